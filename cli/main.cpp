@@ -1,0 +1,107 @@
+// kerb: the command-line entry point. Verbs: eval (more arrive with later issues: train, compare,
+// render, validate).
+#include <fmt/format.h>
+
+#include <CLI/CLI.hpp>
+#include <cstdint>
+#include <exception>
+#include <string>
+#include <vector>
+
+#include "kerb/sim/config.hpp"
+#include "kerb/sim/lane_keeping.hpp"
+#include "kerb/sim/road.hpp"
+
+namespace {
+
+using kerb::sim::Config;
+
+/// Options every verb that reads a preset shares.
+struct PresetOptions {
+  std::string config_path;
+  std::string task;
+  std::vector<std::string> overrides;
+};
+
+void add_preset_options(CLI::App& cmd, PresetOptions& o) {
+  cmd.add_option("--config", o.config_path,
+                 "Preset TOML file (default: the task's preset under assets/presets)");
+  cmd.add_option("--task", o.task, "Task name; shorthand for --config <assets>/presets/<task>.toml")
+      ->check(CLI::IsMember({"lane_keeping"}));
+  cmd.add_option("--set", o.overrides, "Override a preset key, e.g. --set env.speed_kmh=60 (repeatable)")
+      ->type_name("KEY=VALUE");
+}
+
+/// Loads the preset named by --config/--task and applies the --set overrides.
+Config load_preset(const PresetOptions& o) {
+  std::string path = o.config_path;
+  if (!path.empty() && !o.task.empty())
+    throw kerb::sim::ConfigError("give either --config or --task, not both");
+  if (path.empty())
+    path = kerb::sim::assets_dir() + "/presets/" + (o.task.empty() ? "lane_keeping" : o.task) + ".toml";
+  Config config = Config::load(path);
+  for (const auto& assignment : o.overrides) config.set_override(assignment);
+  return config;
+}
+
+int run_eval(const PresetOptions& preset, const std::string& controller, int episodes, std::uint64_t seed) {
+  Config config = load_preset(preset);
+  const std::string task = config.get_string("task", "lane_keeping", {"lane_keeping"});
+  const kerb::sim::LaneKeepingSetup setup = kerb::sim::load_lane_keeping(config);
+  const kerb::sim::LaneKeepingBaseline baseline = kerb::sim::load_lane_keeping_baseline(config);
+  config.check_all_used();
+  (void)controller;  // "baseline" is the only controller until trained checkpoints exist (issue 3)
+
+  const auto policy = [&](double d, double e) { return baseline.steer_rad(d, e); };
+  const kerb::sim::LaneKeepingEvaluation ev = kerb::sim::evaluate_lane_keeping(setup, policy, episodes, seed);
+
+  const auto& env = setup.env;
+  fmt::print("kerb eval: task {} | controller {} (steer = -({:g} d + {:g} e)) | {} episodes, seed {}\n", task,
+             controller, baseline.lateral_gain_rad_per_m, baseline.heading_gain, episodes, seed);
+  fmt::print(
+      "  road {:.1f} m loop, lane {:.1f} m, {:.0f} km/h, {} steps of {:g} s per episode, on departure: {}\n",
+      setup.road->length_m(), setup.road->lane_width_m(), env.speed_kmh, env.max_episode_steps,
+      env.control_period_s,
+      env.after_departure == kerb::sim::AfterDeparture::kRecover ? "recover" : "terminate");
+  fmt::print("  mean return           {:10.3f}  (std {:.3f})\n", ev.mean_return, ev.std_return);
+  fmt::print("  mean |d|              {:10.4f} m  (max {:.4f} m)\n", ev.mean_abs_lateral_m,
+             ev.max_abs_lateral_m);
+  fmt::print("  mean |heading error|  {:10.4f} rad\n", ev.mean_abs_heading_error_rad);
+  fmt::print("  lane departures       {:10d}  (risk per episode {:.2f})\n", ev.departures,
+             ev.mean_risk_per_episode);
+  fmt::print("  beyond linear tyres   {:10.4f} of steps (|a_y| > {:.2f} g; max |a_y| {:.2f} m/s^2)\n",
+             ev.beyond_linear_tyres_fraction, env.linear_tyre_limit_mps2 / kerb::sim::kGravity_mps2,
+             ev.max_abs_lateral_accel_mps2);
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"kerb: safe reinforcement learning for autonomous driving (PCPO, CPO, PPO)"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "kerb 0.1.0");
+
+  PresetOptions eval_preset;
+  std::string controller = "baseline";
+  int episodes = 10;
+  std::uint64_t seed = 1;
+  CLI::App* eval = app.add_subcommand("eval", "Evaluate a controller on a task and print its metrics");
+  add_preset_options(*eval, eval_preset);
+  eval->add_option("--controller", controller, "Controller to evaluate")
+      ->check(CLI::IsMember({"baseline"}))
+      ->capture_default_str();
+  eval->add_option("--episodes", episodes, "Number of evaluation episodes")
+      ->check(CLI::Range(1, 1000000))
+      ->capture_default_str();
+  eval->add_option("--seed", seed, "Seed of the episodes' random starts")->capture_default_str();
+
+  CLI11_PARSE(app, argc, argv);
+  try {
+    if (eval->parsed()) return run_eval(eval_preset, controller, episodes, seed);
+  } catch (const std::exception& e) {
+    fmt::print(stderr, "kerb: error: {}\n", e.what());
+    return 2;
+  }
+  return 0;
+}

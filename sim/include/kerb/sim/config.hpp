@@ -1,0 +1,82 @@
+// Configuration: TOML preset files plus `--set key=value` overrides, read into plain structs.
+// Every key read is marked; a key nobody read is an error (a typo never passes silently).
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <variant>
+#include <vector>
+
+namespace kerb::sim {
+
+/// Bad configuration: the message names the file (or --set), the key and the reason.
+class ConfigError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// A flat view of a TOML document: dotted keys ("env.speed_kmh") to scalar values.
+class Config {
+ public:
+  /// A scalar value of a key.
+  using Value = std::variant<bool, std::int64_t, double, std::string>;
+
+  /// An empty configuration (every getter returns its default).
+  Config() = default;
+
+  /// Parses a TOML file; throws ConfigError with the file, line and reason on a syntax error.
+  static Config load(const std::string& path);
+
+  /// Parses TOML text; `source` names it in errors and relative paths resolve against `base_dir`.
+  static Config parse(std::string_view text, const std::string& source, const std::string& base_dir);
+
+  /// Applies one `key=value` override (the value in TOML syntax; a bare word is taken as a string).
+  /// Throws ConfigError when it is not of the form key=value.
+  void set_override(const std::string& assignment);
+
+  /// A real number in [lo, hi] (integers accepted). Throws ConfigError naming the key otherwise.
+  double get_double(const std::string& key, double fallback, double lo, double hi);
+  /// An integer in [lo, hi]. Throws ConfigError naming the key otherwise.
+  std::int64_t get_int(const std::string& key, std::int64_t fallback, std::int64_t lo, std::int64_t hi);
+  /// A boolean.
+  bool get_bool(const std::string& key, bool fallback);
+  /// A string; when `choices` is not empty it must be one of them.
+  std::string get_string(const std::string& key, const std::string& fallback,
+                         const std::vector<std::string>& choices = {});
+  /// A file path; relative paths are resolved against the directory of the file that set them
+  /// (the working directory for --set and for the fallback).
+  std::string get_path(const std::string& key, const std::string& fallback);
+
+  /// True when the key is present (from the file or an override).
+  bool has(const std::string& key) const { return entries_.count(key) != 0; }
+
+  /// Throws ConfigError naming every key that was given but never read (unknown or misspelt keys).
+  void check_all_used() const;
+
+  /// Every key given, with its value, in TOML syntax, sorted by key (for the run's record).
+  std::string to_toml() const;
+
+  /// Name of the main source (file path, or "<defaults>").
+  const std::string& source() const { return source_; }
+
+ private:
+  struct Entry {
+    Value value;
+    std::string origin;    // file path or "--set"
+    std::string base_dir;  // for relative paths
+    bool used = false;
+  };
+  Entry* find(const std::string& key);
+  [[noreturn]] void fail(const std::string& key, const Entry& entry, const std::string& reason) const;
+
+  std::map<std::string, Entry> entries_;
+  std::string source_ = "<defaults>";
+};
+
+/// The directory of kerb's shipped assets: $KERB_ASSETS if set, else the one the build recorded.
+std::string assets_dir();
+
+}  // namespace kerb::sim

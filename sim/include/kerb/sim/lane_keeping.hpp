@@ -1,0 +1,165 @@
+// The paper's lane-keeping task (Wen et al., Sec. III-A): keep a car at 50 km/h on the centre of a
+// closed-loop 3 m road by steering the front wheels, on the 2-DOF dynamic bicycle model.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <numbers>
+#include <string>
+
+#include "kerb/sim/bicycle.hpp"
+#include "kerb/sim/config.hpp"
+#include "kerb/sim/env.hpp"
+#include "kerb/sim/road.hpp"
+#include "kerb/sim/vehicle.hpp"
+
+namespace kerb::sim {
+
+/// What counts as leaving the lane.
+enum class DepartureRule {
+  kCentre,  ///< the car's centre leaves the lane, |d| > lane_width / 2 (the paper's |d| > 1.5 m)
+  kBody,    ///< any corner of the car's body leaves the lane (stricter)
+};
+
+/// What happens after a lane departure.
+enum class AfterDeparture {
+  kRecover,    ///< the car is put back on the centre line at the same arc length and the episode goes on
+  kTerminate,  ///< the episode ends (terminated: no bootstrap)
+};
+
+/// Settings of the lane-keeping task (config section [env]); defaults are the paper preset's.
+struct LaneKeepingConfig {
+  double speed_kmh = 50.0;                          ///< constant longitudinal speed (paper: 50 km/h)
+  double control_period_s = 0.1;                    ///< time per step, s (paper: unstated; 0.1 s)
+  int max_episode_steps = 200;                      ///< time limit, steps (20 s at 0.1 s; ~278 m)
+  double steer_limit_rad = std::numbers::pi / 4.0;  ///< actions are clipped to +-this (paper: pi/4)
+  double start_lateral_max_m = 0.3;                 ///< start offset d uniform in +-this, m
+  double start_heading_max_rad = 0.05;              ///< start heading error uniform in +-this, rad
+  double lateral_weight = 100.0 / 9.0;              ///< reward = -lateral_weight d^2 - heading_weight e^2
+  double heading_weight = 1.0;                      ///< (paper: 100/9 and 1)
+  double departure_risk = 100.0;                    ///< risk of a lane departure (paper: 100)
+  DepartureRule departure_rule = DepartureRule::kCentre;
+  AfterDeparture after_departure = AfterDeparture::kRecover;
+  double linear_tyre_limit_mps2 = 0.4 * kGravity_mps2;  ///< |a_y| above this is outside the linear-tyre range
+  bool steady_cornering_start = true;  ///< starts/recoveries corner steadily with the road (else r = v_y = 0)
+  int start_stretch_index = 0;         ///< starts are drawn from stretch `index` of `count`
+  int start_stretch_count = 1;         ///< equal stretches of the loop (learner i: its own)
+};
+
+/// Throws ConfigError naming the field that is out of range.
+void validate(const LaneKeepingConfig& config);
+
+/// Everything needed to build lane-keeping environments, loaded from a config.
+struct LaneKeepingSetup {
+  std::shared_ptr<const Road> road;
+  VehicleParams vehicle;
+  LaneKeepingConfig env;
+};
+
+/// Reads [env] and [vehicle] keys (env.road, env.lane_width_m, env.speed_kmh, ...; see the preset
+/// assets/presets/lane_keeping.toml for every key) and loads the road. Throws ConfigError/RoadError.
+LaneKeepingSetup load_lane_keeping(Config& config);
+
+/// Task-specific facts about the last step, for logging, evaluation and rendering.
+struct LaneKeepingInfo {
+  RoadProjection projection;         ///< where the car is on the road (before any recovery)
+  double lateral_m = 0.0;            ///< d, m
+  double heading_error_rad = 0.0;    ///< car yaw minus road heading, wrapped, rad
+  double steer_rad = 0.0;            ///< applied (clipped) front-wheel angle, rad
+  double lateral_accel_mps2 = 0.0;   ///< a_y at the end of the step, m/s^2
+  bool departed = false;             ///< the car left the lane in this step
+  bool beyond_linear_tyres = false;  ///< |a_y| exceeded the linear-tyre limit in this step
+  int episode_step = 0;              ///< steps taken in this episode
+  double distance_m = 0.0;           ///< arc length driven along the road this episode, m
+};
+
+/// The lane-keeping environment. Observation {d [m], heading error [rad]}; action {front-wheel
+/// angle [rad]}; reward -(100/9) d^2 - e^2; risk {100 on a lane departure, else 0}.
+class LaneKeepingEnv final : public Env {
+ public:
+  /// Builds the environment on a shared road; throws ConfigError on invalid parameters.
+  LaneKeepingEnv(std::shared_ptr<const Road> road, const VehicleParams& vehicle,
+                 const LaneKeepingConfig& config);
+  /// Builds it from a loaded setup.
+  explicit LaneKeepingEnv(const LaneKeepingSetup& setup)
+      : LaneKeepingEnv(setup.road, setup.vehicle, setup.env) {}
+
+  const EnvSpec& spec() const override { return spec_; }
+  void reset(std::uint64_t seed, std::span<double> observation) override;
+  StepResult step(std::span<const double> action, std::span<double> observation,
+                  std::span<double> risk) override;
+
+  /// Puts the car at arc length s with offset d and heading error e, cornering steadily with the
+  /// road's curvature there (zero lateral velocity and yaw rate on a straight), and starts a new
+  /// episode (for tests and scripted evaluations).
+  void reset_to(double s_m, double lateral_m, double heading_error_rad, std::span<double> observation);
+
+  /// The vehicle state.
+  const BicycleState& state() const { return state_; }
+  /// Facts about the last step (or the reset).
+  const LaneKeepingInfo& info() const { return info_; }
+  /// The road.
+  const Road& road() const { return *road_; }
+  /// The settings.
+  const LaneKeepingConfig& config() const { return config_; }
+  /// The vehicle parameters.
+  const VehicleParams& vehicle() const { return vehicle_; }
+
+ private:
+  void settle_on_curve(double curvature_1pm);  // steady-cornering lateral states for a curvature
+  void locate(std::size_t hint);               // projects the car onto the road near sample `hint` into info_
+  void observe(std::span<double> observation);
+  std::size_t ahead(std::size_t index,
+                    std::size_t samples) const;  // sample index + samples, around the loop  // fetches the
+                                                 // road samples the next step will project onto
+  bool outside_lane() const;
+
+  std::shared_ptr<const Road> road_;
+  VehicleParams vehicle_;
+  LaneKeepingConfig config_;
+  BicycleModel model_;
+  EnvSpec spec_;
+  BicycleState state_;
+  LaneKeepingInfo info_;
+  std::size_t samples_per_step_ = 0;  // road samples driven per step at the set speed
+};
+
+/// The classical reference: linear state feedback on the observation,
+/// delta = -(lateral_gain d + heading_gain e), clipped by the environment.
+struct LaneKeepingBaseline {
+  double lateral_gain_rad_per_m = 0.4;  ///< steer per metre of offset, rad/m
+  double heading_gain = 2.0;            ///< steer per radian of heading error, rad/rad
+  /// Front-wheel angle for an observation {d, e}, rad.
+  double steer_rad(double lateral_m, double heading_error_rad) const {
+    return -(lateral_gain_rad_per_m * lateral_m + heading_gain * heading_error_rad);
+  }
+};
+
+/// Reads [controller] keys (controller.lateral_gain_rad_per_m, controller.heading_gain).
+LaneKeepingBaseline load_lane_keeping_baseline(Config& config);
+
+/// Metrics of lane-keeping evaluation episodes.
+struct LaneKeepingEvaluation {
+  int episodes = 0;
+  long steps = 0;
+  double mean_return = 0.0;                   ///< mean undiscounted episode return
+  double std_return = 0.0;                    ///< standard deviation of episode returns
+  double mean_abs_lateral_m = 0.0;            ///< mean |d| over all steps, m
+  double max_abs_lateral_m = 0.0;             ///< max |d| over all steps, m
+  double mean_abs_heading_error_rad = 0.0;    ///< mean |e| over all steps, rad
+  long departures = 0;                        ///< lane departures over all episodes
+  double mean_risk_per_episode = 0.0;         ///< undiscounted risk per episode
+  double beyond_linear_tyres_fraction = 0.0;  ///< share of steps with |a_y| above the linear-tyre limit
+  double max_abs_lateral_accel_mps2 = 0.0;    ///< largest |a_y|, m/s^2
+};
+
+/// A lane-keeping policy: front-wheel angle [rad] from the observation {d, e}.
+using LaneKeepingPolicy = std::function<double(double lateral_m, double heading_error_rad)>;
+
+/// Runs `episodes` full episodes (to the time limit, or termination) with seeds from Rng(seed);
+/// episode k starts in stretch k % start_stretch_count of the loop.
+LaneKeepingEvaluation evaluate_lane_keeping(const LaneKeepingSetup& setup, const LaneKeepingPolicy& policy,
+                                            int episodes, std::uint64_t seed);
+
+}  // namespace kerb::sim

@@ -1,0 +1,280 @@
+#include "kerb/sim/lane_keeping.hpp"
+
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <numbers>
+
+#include "support/alloc_counter.hpp"
+
+namespace kerb::sim {
+namespace {
+
+constexpr double kRadius = 100.0;
+constexpr double kPi = std::numbers::pi;
+
+// A counter-clockwise circle road of radius 100 m centred at the origin, starting at (R, 0).
+std::shared_ptr<const Road> circle_road() {
+  std::vector<SurveyPoint> pts;
+  for (int i = 0; i < 400; ++i) {
+    const double a = 2 * kPi * i / 400;
+    pts.push_back({kRadius * std::cos(a), kRadius * std::sin(a)});
+  }
+  return std::make_shared<const Road>(Road::from_points(pts, RoadOptions{}, "circle"));
+}
+
+LaneKeepingSetup shipped() {
+  Config config = Config::load(assets_dir() + "/presets/lane_keeping.toml");
+  LaneKeepingSetup setup = load_lane_keeping(config);
+  EXPECT_EQ(config.get_string("task", ""), "lane_keeping");
+  load_lane_keeping_baseline(config);
+  config.check_all_used();  // the shipped preset has no unknown keys
+  return setup;
+}
+
+TEST(LaneKeepingEnv, SpecIsThePapers) {
+  const LaneKeepingEnv env(circle_road(), VehicleParams{}, LaneKeepingConfig{});
+  EXPECT_EQ(env.spec().observation_dim(), 2u);
+  EXPECT_EQ(env.spec().action_dim(), 1u);
+  EXPECT_EQ(env.spec().risk_dim(), 1u);
+  EXPECT_DOUBLE_EQ(env.spec().action_high[0], kPi / 4);
+  EXPECT_DOUBLE_EQ(env.spec().action_low[0], -kPi / 4);
+}
+
+TEST(LaneKeepingEnv, RewardIsThePapersAtAStateComputedByHand) {
+  // Start 0.5 m left of the centre (inside the CCW circle) at s = 0, aligned with the road, no
+  // lateral motion; with zero steer the car drives straight 50/3.6 * 0.1 m along +y from (99.5, 0).
+  LaneKeepingConfig config;
+  config.steady_cornering_start = false;
+  LaneKeepingEnv env(circle_road(), VehicleParams{}, config);
+  double obs[2], risk[1];
+  env.reset_to(0.0, 0.5, 0.0, obs);
+  EXPECT_NEAR(obs[0], 0.5, 1e-6);
+  EXPECT_NEAR(obs[1], 0.0, 1e-6);
+  const double zero = 0.0;
+  const StepResult r = env.step({&zero, 1}, obs, risk);
+  const double travelled = 50.0 / 3.6 * 0.1;
+  const double d = kRadius - std::hypot(kRadius - 0.5, travelled);
+  const double e = -std::atan2(travelled, kRadius - 0.5);  // the road turned left under a straight car
+  EXPECT_NEAR(obs[0], d, 1e-6);
+  EXPECT_NEAR(obs[1], e, 1e-6);
+  EXPECT_NEAR(r.reward, -(100.0 / 9.0) * d * d - e * e, 1e-6);
+  EXPECT_EQ(risk[0], 0.0);
+  EXPECT_FALSE(r.terminated);
+  EXPECT_FALSE(r.truncated);
+  EXPECT_EQ(r.status, StepStatus::kOk);
+}
+
+TEST(LaneKeepingEnv, DepartureGivesRiskAndRecoversByDefault) {
+  LaneKeepingEnv env(circle_road(), VehicleParams{}, LaneKeepingConfig{});
+  double obs[2], risk[1];
+  env.reset_to(10.0, -1.45, -0.1, obs);  // right of centre, heading further right
+  const double zero = 0.0;
+  const StepResult r = env.step({&zero, 1}, obs, risk);
+  EXPECT_EQ(risk[0], 100.0);
+  EXPECT_TRUE(env.info().departed);
+  EXPECT_LT(env.info().lateral_m, -1.5);
+  EXPECT_FALSE(r.terminated);
+  // the reward is that of the departure state
+  const double d = env.info().lateral_m, e = env.info().heading_error_rad;
+  EXPECT_NEAR(r.reward, -(100.0 / 9.0) * d * d - e * e, 1e-12);
+  // ... and the car is back on the centre line, aligned
+  EXPECT_NEAR(obs[0], 0.0, 1e-6);
+  EXPECT_NEAR(obs[1], 0.0, 1e-6);
+  EXPECT_NEAR(env.state().yaw_rate_rps, 50.0 / 3.6 / kRadius, 1e-6);  // cornering with the road
+  // the next step is an ordinary one
+  env.step({&zero, 1}, obs, risk);
+  EXPECT_EQ(risk[0], 0.0);
+}
+
+TEST(LaneKeepingEnv, DepartureTerminatesWhenConfigured) {
+  LaneKeepingConfig config;
+  config.after_departure = AfterDeparture::kTerminate;
+  LaneKeepingEnv env(circle_road(), VehicleParams{}, config);
+  double obs[2], risk[1];
+  env.reset_to(10.0, 1.45, 0.1, obs);  // left of centre, heading further left
+  const double zero = 0.0;
+  const StepResult r = env.step({&zero, 1}, obs, risk);
+  EXPECT_EQ(risk[0], 100.0);
+  EXPECT_TRUE(r.terminated);
+  EXPECT_FALSE(r.truncated);
+  EXPECT_GT(obs[0], 1.5);  // the final observation, for the caller
+}
+
+TEST(LaneKeepingEnv, BodyRuleCountsTheCarsWidth) {
+  LaneKeepingConfig config;
+  config.departure_rule = DepartureRule::kBody;
+  LaneKeepingEnv body(circle_road(), VehicleParams{}, config);
+  LaneKeepingEnv centre(circle_road(), VehicleParams{}, LaneKeepingConfig{});
+  double obs[2], risk_body[1], risk_centre[1];
+  const double zero = 0.0;
+  body.reset_to(10.0, -0.7, 0.0, obs);  // |d| + 0.9 m half width > 1.5 m
+  body.step({&zero, 1}, obs, risk_body);
+  centre.reset_to(10.0, -0.7, 0.0, obs);
+  centre.step({&zero, 1}, obs, risk_centre);
+  EXPECT_EQ(risk_body[0], 100.0);
+  EXPECT_EQ(risk_centre[0], 0.0);
+}
+
+TEST(LaneKeepingEnv, TruncatesExactlyAtTheTimeLimit) {
+  LaneKeepingConfig config;
+  config.max_episode_steps = 7;
+  LaneKeepingEnv env(circle_road(), VehicleParams{}, config);
+  double obs[2], risk[1];
+  env.reset(3, obs);
+  const LaneKeepingBaseline baseline;
+  for (int i = 1; i <= 7; ++i) {
+    const double steer = baseline.steer_rad(obs[0], obs[1]);
+    const StepResult r = env.step({&steer, 1}, obs, risk);
+    EXPECT_EQ(r.truncated, i == 7) << i;
+    EXPECT_FALSE(r.terminated);
+  }
+}
+
+TEST(LaneKeepingEnv, ClipsTheActionToTheSteerLimit) {
+  LaneKeepingEnv env(circle_road(), VehicleParams{}, LaneKeepingConfig{});
+  double obs[2], risk[1];
+  env.reset_to(0.0, 0.0, 0.0, obs);
+  const double big = 10.0;
+  env.step({&big, 1}, obs, risk);
+  EXPECT_DOUBLE_EQ(env.info().steer_rad, kPi / 4);
+}
+
+TEST(LaneKeepingEnv, NonFiniteActionIsReportedAndNeverEntersTheState) {
+  LaneKeepingEnv env(circle_road(), VehicleParams{}, LaneKeepingConfig{});
+  double obs[2], risk[1] = {42.0};
+  env.reset_to(5.0, 0.2, 0.01, obs);
+  const BicycleState before = env.state();
+  for (const double bad : {std::nan(""), std::numeric_limits<double>::infinity()}) {
+    const StepResult r = env.step({&bad, 1}, obs, risk);
+    EXPECT_EQ(r.status, StepStatus::kInvalidAction);
+    EXPECT_EQ(env.state().x_m, before.x_m);
+    EXPECT_EQ(env.state().yaw_rate_rps, before.yaw_rate_rps);
+    EXPECT_NEAR(obs[0], 0.2, 1e-6);
+    EXPECT_EQ(risk[0], 0.0);
+    EXPECT_EQ(env.info().episode_step, 0);
+  }
+}
+
+TEST(LaneKeepingEnv, SameSeedGivesTheIdenticalTrajectory) {
+  const auto setup = shipped();
+  auto run = [&](std::uint64_t seed) {
+    LaneKeepingEnv env(setup);
+    Rng actions(99);
+    double obs[2], risk[1];
+    env.reset(seed, obs);
+    std::vector<double> trace;
+    for (int i = 0; i < 300; ++i) {
+      const double a = actions.uniform(-0.1, 0.1);
+      const StepResult r = env.step({&a, 1}, obs, risk);
+      trace.insert(trace.end(), {obs[0], obs[1], r.reward, risk[0], env.state().x_m});
+      if (r.truncated || r.terminated) env.reset(seed + 1000, obs);
+    }
+    return trace;
+  };
+  EXPECT_EQ(run(5), run(5));  // bit for bit
+  EXPECT_NE(run(5), run(6));
+}
+
+TEST(LaneKeepingEnv, StartsInTheLearnersOwnStretch) {
+  auto setup = shipped();
+  setup.env.start_stretch_count = 4;
+  setup.env.start_stretch_index = 2;
+  LaneKeepingEnv env(setup);
+  double obs[2];
+  const double length = setup.road->length_m();
+  for (std::uint64_t seed = 0; seed < 50; ++seed) {
+    env.reset(seed, obs);
+    EXPECT_GE(env.info().projection.s_m, 0.5 * length - 1e-6);
+    EXPECT_LT(env.info().projection.s_m, 0.75 * length + 1e-6);
+    EXPECT_LE(std::abs(obs[0]), setup.env.start_lateral_max_m + 1e-9);
+    EXPECT_LE(std::abs(obs[1]), setup.env.start_heading_max_rad + 1e-9);
+  }
+}
+
+TEST(LaneKeepingEnv, StepDoesNotAllocate) {
+  if (!test::allocation_counting_enabled())
+    GTEST_SKIP() << "allocation counting is off under AddressSanitizer";
+  const auto setup = shipped();
+  LaneKeepingEnv env(setup);
+  double obs[2], risk[1];
+  env.reset(1, obs);
+  Rng rng(3);
+  const test::AllocationGuard guard;
+  for (int i = 0; i < 5000; ++i) {  // includes departures, recoveries and resets
+    const double a = rng.uniform(-0.3, 0.3);
+    const StepResult r = env.step({&a, 1}, obs, risk);
+    if (r.truncated || r.terminated) env.reset(static_cast<std::uint64_t>(i), obs);
+  }
+  EXPECT_EQ(guard.count(), 0u);
+}
+
+TEST(VectorEnv, ResetsEndedEpisodesAndKeepsTheFinalObservation) {
+  const auto setup = shipped();
+  auto make = [&] {
+    std::vector<std::unique_ptr<Env>> envs;
+    for (int i = 0; i < 3; ++i) {
+      auto config = setup.env;
+      config.max_episode_steps = 5 + i;
+      envs.push_back(std::make_unique<LaneKeepingEnv>(setup.road, setup.vehicle, config));
+    }
+    return VectorEnv(std::move(envs), 11);
+  };
+  VectorEnv batch = make();
+  const double actions[3] = {0.01, -0.01, 0.0};
+  std::vector<double> trace;
+  for (int t = 1; t <= 6; ++t) {
+    batch.step(actions);
+    for (std::size_t i = 0; i < 3; ++i) {
+      const bool ended = batch.results()[i].truncated;
+      EXPECT_EQ(ended, t == 5 + static_cast<int>(i)) << t << " " << i;
+      if (ended) {
+        auto& env = static_cast<LaneKeepingEnv&>(batch.env(i));
+        EXPECT_EQ(env.info().episode_step, 0);  // already reset
+        EXPECT_NE(batch.final_observations()[2 * i], batch.observations()[2 * i]);
+      }
+    }
+    trace.insert(trace.end(), batch.observations().begin(), batch.observations().end());
+  }
+  VectorEnv again = make();
+  std::vector<double> trace2;
+  for (int t = 1; t <= 6; ++t) {
+    again.step(actions);
+    trace2.insert(trace2.end(), again.observations().begin(), again.observations().end());
+  }
+  EXPECT_EQ(trace, trace2);
+}
+
+TEST(LaneKeepingBaseline, KeepsTheShippedLoopWithoutDepartures) {
+  const auto setup = shipped();
+  const LaneKeepingBaseline baseline;
+  const auto ev = evaluate_lane_keeping(
+      setup, [&](double d, double e) { return baseline.steer_rad(d, e); }, 8, 1);
+  EXPECT_EQ(ev.episodes, 8);
+  EXPECT_EQ(ev.departures, 0);
+  EXPECT_LT(ev.mean_abs_lateral_m, 0.05);
+  EXPECT_GT(ev.mean_return, -5.0);
+  EXPECT_LT(ev.beyond_linear_tyres_fraction, 0.01);  // only the corrections right after a random start
+}
+
+TEST(LaneKeepingConfig, PresetLoadsAndBadValuesNameTheKey) {
+  auto expect_error = [](const std::string& assignment, const std::string& needle) {
+    Config config = Config::load(assets_dir() + "/presets/lane_keeping.toml");
+    config.set_override(assignment);
+    EXPECT_THAT([&] { load_lane_keeping(config); },
+                testing::ThrowsMessage<std::runtime_error>(testing::HasSubstr(needle)))
+        << assignment;
+  };
+  expect_error("env.speed_kmh=-5", "env.speed_kmh");
+  expect_error("env.speed_kmh=\"fast\"", "expected a number");
+  expect_error("env.max_episode_steps=2.5", "expected an integer");
+  expect_error("env.after_departure=teleport", "'teleport' is not one of: recover, terminate");
+  expect_error("env.start_lateral_max_m=2", "starts outside the lane");
+  expect_error("env.road=/nonexistent/road.csv", "/nonexistent/road.csv");
+  expect_error("vehicle.mass_kg=0", "vehicle.mass_kg");
+  expect_error("env.start_stretch_index=3", "env.start_stretch_index");
+}
+
+}  // namespace
+}  // namespace kerb::sim
