@@ -56,8 +56,11 @@ int run_eval(const PresetOptions& preset, const std::string& controller, int epi
   const kerb::sim::LaneKeepingEvaluation ev = kerb::sim::evaluate_lane_keeping(setup, policy, episodes, seed);
 
   const auto& env = setup.env;
-  fmt::print("kerb eval: task {} | controller {} (steer = -({:g} d + {:g} e)) | {} episodes, seed {}\n", task,
-             controller, baseline.lateral_gain_rad_per_m, baseline.heading_gain, episodes, seed);
+  fmt::print(
+      "kerb eval: task {} | controller {} (steer = clip(-({:g} d + {:g} e), +-{:g} rad)) | {} episodes, seed "
+      "{}\n",
+      task, controller, baseline.lateral_gain_rad_per_m, baseline.heading_gain, baseline.max_steer_rad,
+      episodes, seed);
   fmt::print(
       "  road {:.1f} m loop, lane {:.1f} m, {:.0f} km/h, {} steps of {:g} s per episode, on departure: {}\n",
       setup.road->length_m(), setup.road->lane_width_m(), env.speed_kmh, env.max_episode_steps,

@@ -111,8 +111,7 @@ LaneKeepingEnv::LaneKeepingEnv(std::shared_ptr<const Road> road, const VehiclePa
       config_((validate(config), config)),
       model_(vehicle, kmh_to_mps(config.speed_kmh), config.control_period_s) {
   if (!road_) throw ConfigError("lane keeping: no road");
-  samples_per_step_ = static_cast<std::size_t>(
-      model_.speed_mps() * config_.control_period_s / road_->sample_spacing_m() + 0.5);
+  inv_spacing_m_ = 1.0 / road_->sample_spacing_m();
   spec_.name = "lane_keeping";
   spec_.observation_names = {"lateral_offset_m", "heading_error_rad"};
   spec_.action_names = {"front_wheel_angle_rad"};
@@ -146,6 +145,7 @@ void LaneKeepingEnv::reset_to(double s_m, double lateral_m, double heading_error
   const double s_wrapped = s_m - length * std::floor(s_m / length);
   const auto hint = static_cast<std::size_t>(s_wrapped / road_->sample_spacing_m()) % road_->sample_count();
   locate(hint);
+  predict_next_hint();
   if (!observation.empty()) observe(observation);
 }
 
@@ -163,9 +163,21 @@ void LaneKeepingEnv::locate(std::size_t hint) {
   info_.heading_error_rad = wrap_angle(state_.yaw_rad - info_.projection.road_heading_rad);
 }
 
-std::size_t LaneKeepingEnv::ahead(std::size_t index, std::size_t samples) const {
-  const std::size_t n = road_->sample_count(), i = index + samples;
-  return i < n ? i : i % n;
+void LaneKeepingEnv::predict_next_hint() {
+  // Arc length the car covers in the next step, from its motion relative to the road now:
+  // ds/dt = (V cos e - v_y sin e) / (1 - kappa d), in small-angle form (it only seeds the search).
+  const double e = info_.heading_error_rad, d = info_.lateral_m;
+  const double stretch = 1.0 - info_.projection.curvature_1pm * d;  // > 0 while the car is near the road
+  const double advance_m = config_.control_period_s *
+                           (model_.speed_mps() * (1.0 - 0.5 * e * e) - state_.lateral_velocity_mps * e) /
+                           (stretch > 0.1 ? stretch : 1.0);
+  const double samples =
+      std::clamp(advance_m * inv_spacing_m_ + 0.5, 0.0, static_cast<double>(road_->sample_count() - 1));
+  const std::size_t n = road_->sample_count(), i = info_.projection.index + static_cast<std::size_t>(samples);
+  next_hint_ = i < n ? i : i % n;
+  // The road is megabytes and the car jumps ~90 samples (4 KiB) per step, past what hardware
+  // prefetchers predict: fetch the samples the next projection reads while the caller works.
+  road_->prefetch(next_hint_, 1, 2);
 }
 
 void LaneKeepingEnv::observe(std::span<double> observation) {
@@ -195,9 +207,9 @@ StepResult LaneKeepingEnv::step(std::span<const double> action, std::span<double
   const double steer = std::clamp(action[0], -config_.steer_limit_rad, config_.steer_limit_rad);
   const double previous_s = info_.projection.s_m;
   const double lateral_accel = model_.step(state_, steer);
-
-  // The road projection starts where the distance driven puts the car and refines: O(1) per step.
-  locate(ahead(info_.projection.index, samples_per_step_));
+  // The road projection starts where the distance driven puts the car (predicted at the end of
+  // the last step) and refines: O(1) per step.
+  locate(next_hint_);
   info_.steer_rad = steer;
   info_.lateral_accel_mps2 = lateral_accel;
   info_.beyond_linear_tyres = std::abs(lateral_accel) > config_.linear_tyre_limit_mps2;
@@ -227,6 +239,7 @@ StepResult LaneKeepingEnv::step(std::span<const double> action, std::span<double
       const double departed_lateral_m = info_.lateral_m, departed_heading_error_rad = info_.heading_error_rad;
       locate(info_.projection.index);
       observe(observation);
+      predict_next_hint();
       info_.lateral_m = departed_lateral_m;  // info keeps describing the step that departed
       info_.heading_error_rad = departed_heading_error_rad;
       result.truncated = info_.episode_step >= config_.max_episode_steps;
@@ -235,10 +248,7 @@ StepResult LaneKeepingEnv::step(std::span<const double> action, std::span<double
   }
   result.truncated = !result.terminated && info_.episode_step >= config_.max_episode_steps;
   observe(observation);
-  // The samples the projections of the next two steps will read (they land 0 to ~7 samples short of
-  // the distance driven at the set speed), so their cache misses overlap with this and the next step.
-  road_->prefetch(ahead(info_.projection.index, samples_per_step_), 8, 2);
-  road_->prefetch(ahead(info_.projection.index, 2 * samples_per_step_), 12, 2);
+  predict_next_hint();
   return result;
 }
 
@@ -247,6 +257,7 @@ LaneKeepingBaseline load_lane_keeping_baseline(Config& cfg) {
   b.lateral_gain_rad_per_m =
       cfg.get_double("controller.lateral_gain_rad_per_m", b.lateral_gain_rad_per_m, 0.0, 100.0);
   b.heading_gain = cfg.get_double("controller.heading_gain", b.heading_gain, 0.0, 100.0);
+  b.max_steer_rad = cfg.get_double("controller.max_steer_rad", b.max_steer_rad, 0.0, 1.2);
   return b;
 }
 

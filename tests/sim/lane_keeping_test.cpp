@@ -193,6 +193,29 @@ TEST(LaneKeepingEnv, StartsInTheLearnersOwnStretch) {
   }
 }
 
+TEST(LaneKeepingEnv, StepProjectionAlwaysAgreesWithAGlobalSearch) {
+  // The O(1) projection seeded by the predicted distance driven never loses the car, also across the
+  // loop's seam, through recoveries and resets.
+  const auto setup = shipped();
+  LaneKeepingEnv env(setup);
+  double obs[2], risk[1];
+  env.reset(2, obs);
+  Rng rng(4);
+  int checked = 0;
+  for (int i = 0; i < 3000; ++i) {
+    const double a = rng.uniform(-0.2, 0.2);
+    const StepResult r = env.step({&a, 1}, obs, risk);
+    if (!env.info().departed) {
+      const RoadProjection global = setup.road->project_global(env.state().x_m, env.state().y_m);
+      EXPECT_NEAR(obs[0], global.lateral_m, 1e-9) << i;
+      EXPECT_NEAR(std::remainder(env.info().projection.s_m - global.s_m, setup.road->length_m()), 0.0, 1e-9) << i;
+      ++checked;
+    }
+    if (r.truncated || r.terminated) env.reset(static_cast<std::uint64_t>(100 + i), obs);
+  }
+  EXPECT_GT(checked, 2000);
+}
+
 TEST(LaneKeepingEnv, StepDoesNotAllocate) {
   if (!test::allocation_counting_enabled())
     GTEST_SKIP() << "allocation counting is off under AddressSanitizer";
@@ -246,6 +269,14 @@ TEST(VectorEnv, ResetsEndedEpisodesAndKeepsTheFinalObservation) {
   EXPECT_EQ(trace, trace2);
 }
 
+TEST(LaneKeepingBaseline, SteersAgainstTheErrorAndRespectsItsLimit) {
+  const LaneKeepingBaseline b;
+  EXPECT_LT(b.steer_rad(0.01, 0.0), 0.0);  // left of the centre: steer right
+  EXPECT_GT(b.steer_rad(0.0, -0.001), 0.0);
+  EXPECT_DOUBLE_EQ(b.steer_rad(-10.0, 0.0), b.max_steer_rad);
+  EXPECT_DOUBLE_EQ(b.steer_rad(10.0, 0.0), -b.max_steer_rad);
+}
+
 TEST(LaneKeepingBaseline, KeepsTheShippedLoopWithoutDepartures) {
   const auto setup = shipped();
   const LaneKeepingBaseline baseline;
@@ -253,9 +284,9 @@ TEST(LaneKeepingBaseline, KeepsTheShippedLoopWithoutDepartures) {
       setup, [&](double d, double e) { return baseline.steer_rad(d, e); }, 8, 1);
   EXPECT_EQ(ev.episodes, 8);
   EXPECT_EQ(ev.departures, 0);
-  EXPECT_LT(ev.mean_abs_lateral_m, 0.05);
+  EXPECT_LT(ev.mean_abs_lateral_m, 0.02);
   EXPECT_GT(ev.mean_return, -5.0);
-  EXPECT_LT(ev.beyond_linear_tyres_fraction, 0.01);  // only the corrections right after a random start
+  EXPECT_EQ(ev.beyond_linear_tyres_fraction, 0.0);  // its steer limit keeps it inside the linear range
 }
 
 TEST(LaneKeepingConfig, PresetLoadsAndBadValuesNameTheKey) {

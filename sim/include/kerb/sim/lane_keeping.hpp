@@ -110,9 +110,7 @@ class LaneKeepingEnv final : public Env {
   void settle_on_curve(double curvature_1pm);  // steady-cornering lateral states for a curvature
   void locate(std::size_t hint);               // projects the car onto the road near sample `hint` into info_
   void observe(std::span<double> observation);
-  std::size_t ahead(std::size_t index,
-                    std::size_t samples) const;  // sample index + samples, around the loop  // fetches the
-                                                 // road samples the next step will project onto
+  void predict_next_hint();  // where the next step's projection starts (prefetches it)
   bool outside_lane() const;
 
   std::shared_ptr<const Road> road_;
@@ -122,21 +120,25 @@ class LaneKeepingEnv final : public Env {
   EnvSpec spec_;
   BicycleState state_;
   LaneKeepingInfo info_;
-  std::size_t samples_per_step_ = 0;  // road samples driven per step at the set speed
+  std::size_t next_hint_ = 0;   // road sample where the next projection starts
+  double inv_spacing_m_ = 0.0;  // 1 / road sample spacing, 1/m
 };
 
 /// The classical reference: linear state feedback on the observation,
-/// delta = -(lateral_gain d + heading_gain e), clipped by the environment.
+/// delta = clip(-(lateral_gain d + heading_gain e), +-max_steer), then clipped by the environment.
 struct LaneKeepingBaseline {
   double lateral_gain_rad_per_m = 0.4;  ///< steer per metre of offset, rad/m
-  double heading_gain = 2.0;            ///< steer per radian of heading error, rad/rad
+  double heading_gain = 4.0;            ///< steer per radian of heading error, rad/rad
+  double max_steer_rad = 0.06;  ///< its own steer limit, rad (0.06 rad keeps |a_y| < 0.4 g at 50 km/h)
   /// Front-wheel angle for an observation {d, e}, rad.
   double steer_rad(double lateral_m, double heading_error_rad) const {
-    return -(lateral_gain_rad_per_m * lateral_m + heading_gain * heading_error_rad);
+    const double steer = -(lateral_gain_rad_per_m * lateral_m + heading_gain * heading_error_rad);
+    return steer > max_steer_rad ? max_steer_rad : (steer < -max_steer_rad ? -max_steer_rad : steer);
   }
 };
 
-/// Reads [controller] keys (controller.lateral_gain_rad_per_m, controller.heading_gain).
+/// Reads [controller] keys (controller.lateral_gain_rad_per_m, controller.heading_gain,
+/// controller.max_steer_rad).
 LaneKeepingBaseline load_lane_keeping_baseline(Config& config);
 
 /// Metrics of lane-keeping evaluation episodes.
