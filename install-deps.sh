@@ -8,8 +8,8 @@ packages=(
   g++ cmake ninja-build pkg-config
   # simulation and numerics
   libeigen3-dev libbullet-dev
-  # command line, configuration, logging, JSON
-  libcli11-dev libtomlplusplus-dev libfmt-dev nlohmann-json3-dev
+  # command line, configuration, formatting
+  libcli11-dev libtomlplusplus-dev libfmt-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev
 )

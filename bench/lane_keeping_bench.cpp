@@ -1,5 +1,7 @@
-// Lane-keeping environment steps per second through the public interface, on the shipped loop,
-// with uniformly random steer actions: one environment, and the batched API.
+// Lane-keeping environment steps per second through the public interface, on the shipped loop:
+// one environment and the batched API, driven by random steer actions (uniform in +-fraction of
+// the pi/4 limit, from a pre-filled table so the benchmark measures the environment), and one
+// environment driven by the baseline controller (a car that stays in the lane).
 #include <benchmark/benchmark.h>
 
 #include <memory>
@@ -15,42 +17,69 @@ const kerb::sim::LaneKeepingSetup& shipped_setup() {
   static const kerb::sim::LaneKeepingSetup setup = [] {
     kerb::sim::Config config =
         kerb::sim::Config::load(kerb::sim::assets_dir() + "/presets/lane_keeping.toml");
-    auto s = kerb::sim::load_lane_keeping(config);
-    return s;
+    return kerb::sim::load_lane_keeping(config);
   }();
   return setup;
 }
 
-// Random actions are drawn in the loop (a few ns) from a pre-filled table so the benchmark measures
-// the environment; the table covers the whole action range, so episodes see departures and recoveries.
-std::vector<double> random_actions(std::size_t n, double limit) {
+constexpr std::size_t kTable = 4096;  // power of two
+
+/// Uniform random steer in +-(percent / 100) of the steer limit.
+std::vector<double> random_actions(std::size_t n, double limit, long percent) {
   kerb::sim::Rng rng(7);
   std::vector<double> a(n);
-  for (auto& x : a)
-    x = rng.uniform(-limit, limit) * 0.2;  // +-pi/20: random steering that mostly stays on the road
+  for (auto& x : a) x = rng.uniform(-limit, limit) * static_cast<double>(percent) / 100.0;
   return a;
 }
 
+void report(benchmark::State& state, double steps, double departures) {
+  state.SetItemsProcessed(static_cast<std::int64_t>(steps));
+  state.counters["steps_per_s"] = benchmark::Counter(steps, benchmark::Counter::kIsRate);
+  state.counters["departures_per_step"] = departures / steps;
+}
+
+// Arg: the action range in percent of the steer limit (100: the whole action space).
 void BM_LaneKeepingEnvStep(benchmark::State& state) {
   const auto& setup = shipped_setup();
   std::unique_ptr<kerb::sim::Env> env = std::make_unique<kerb::sim::LaneKeepingEnv>(setup);
-  const auto actions = random_actions(4096, setup.env.steer_limit_rad);
+  const auto actions = random_actions(kTable, setup.env.steer_limit_rad, state.range(0));
   double obs[2], risk[1];
   env->reset(1, obs);
   std::uint64_t seed = 1;
   std::size_t k = 0;
+  double departures = 0.0;
   for (auto _ : state) {
-    const kerb::sim::StepResult r = env->step({&actions[k++ & 4095], 1}, obs, risk);
+    const kerb::sim::StepResult r = env->step({&actions[k++ & (kTable - 1)], 1}, obs, risk);
     if (r.terminated || r.truncated) env->reset(++seed, obs);
+    departures += risk[0] > 0.0 ? 1.0 : 0.0;
     benchmark::DoNotOptimize(r.reward);
     benchmark::DoNotOptimize(obs[0]);
   }
-  state.SetItemsProcessed(state.iterations());
-  state.counters["steps_per_s"] =
-      benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  report(state, static_cast<double>(state.iterations()), departures);
 }
-BENCHMARK(BM_LaneKeepingEnvStep);
+BENCHMARK(BM_LaneKeepingEnvStep)->Arg(20)->Arg(100);
 
+// The baseline controller in the loop: the cost of a step of a car that keeps its lane.
+void BM_LaneKeepingEnvStepBaseline(benchmark::State& state) {
+  const auto& setup = shipped_setup();
+  std::unique_ptr<kerb::sim::Env> env = std::make_unique<kerb::sim::LaneKeepingEnv>(setup);
+  const kerb::sim::LaneKeepingBaseline baseline;
+  double obs[2], risk[1], act[1];
+  env->reset(1, obs);
+  std::uint64_t seed = 1;
+  double departures = 0.0;
+  for (auto _ : state) {
+    act[0] = baseline.steer_rad(obs[0], obs[1]);
+    const kerb::sim::StepResult r = env->step(act, obs, risk);
+    if (r.terminated || r.truncated) env->reset(++seed, obs);
+    departures += risk[0] > 0.0 ? 1.0 : 0.0;
+    benchmark::DoNotOptimize(r.reward);
+  }
+  report(state, static_cast<double>(state.iterations()), departures);
+}
+BENCHMARK(BM_LaneKeepingEnvStepBaseline);
+
+// Args: number of environments, action range in percent of the steer limit.
 void BM_LaneKeepingVectorEnvStep(benchmark::State& state) {
   const auto& setup = shipped_setup();
   const auto n = static_cast<std::size_t>(state.range(0));
@@ -62,17 +91,17 @@ void BM_LaneKeepingVectorEnvStep(benchmark::State& state) {
     envs.push_back(std::make_unique<kerb::sim::LaneKeepingEnv>(setup.road, setup.vehicle, config));
   }
   kerb::sim::VectorEnv batch(std::move(envs), 1);
-  const auto table = random_actions(4096 + n, setup.env.steer_limit_rad);
+  const auto table = random_actions(kTable + n, setup.env.steer_limit_rad, state.range(1));
   std::size_t k = 0;
+  double departures = 0.0;
   for (auto _ : state) {
     batch.step({&table[k], n});
-    k = (k + n) & 4095;
+    k = (k + n) & (kTable - 1);
+    for (const double r : batch.risks()) departures += r > 0.0 ? 1.0 : 0.0;
     benchmark::DoNotOptimize(batch.rewards().data());
   }
-  state.SetItemsProcessed(state.iterations() * static_cast<long>(n));
-  state.counters["steps_per_s"] =
-      benchmark::Counter(static_cast<double>(state.iterations() * n), benchmark::Counter::kIsRate);
+  report(state, static_cast<double>(state.iterations() * static_cast<std::int64_t>(n)), departures);
 }
-BENCHMARK(BM_LaneKeepingVectorEnvStep)->Arg(4)->Arg(64)->Arg(1024);
+BENCHMARK(BM_LaneKeepingVectorEnvStep)->Args({4, 20})->Args({64, 20})->Args({1024, 20});
 
 }  // namespace

@@ -2,7 +2,7 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
-# The allocation counter (tests/support) replaces global operator new for the test binaries.
+# The allocation counter (tests/support) interposes malloc in the test binaries.
 add_library(kerb_test_support STATIC support/alloc_counter.cpp)
 target_include_directories(kerb_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 
@@ -13,6 +13,13 @@ target_compile_definitions(kerb_sim_tests PRIVATE KERB_ASSETS_DIR="${KERB_ASSETS
                                                   KERB_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
 gtest_discover_tests(kerb_sim_tests WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR} DISCOVERY_TIMEOUT 60)
 
-# The CLI end to end: the main job's command must run and print its metrics.
-add_test(NAME cli.eval_baseline COMMAND kerb eval --controller baseline --episodes 4)
-set_tests_properties(cli.eval_baseline PROPERTIES PASS_REGULAR_EXPRESSION "mean return")
+file(GLOB KERB_AGENTS_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/agents/*_test.cpp)
+if(KERB_AGENTS_TESTS)
+  add_executable(kerb_agents_tests ${KERB_AGENTS_TESTS})
+  target_link_libraries(kerb_agents_tests PRIVATE kerb_agents kerb_test_support GTest::gtest_main GTest::gmock kerb_warnings)
+  gtest_discover_tests(kerb_agents_tests WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR} DISCOVERY_TIMEOUT 60)
+endif()
+
+# The CLI end to end: the main job's command runs and prints its metrics; bad input exits 2 with
+# a message naming the key or file (tests/cli/cli_test.sh checks exit codes and output).
+add_test(NAME cli.eval COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/cli_test.sh $<TARGET_FILE:kerb>)

@@ -57,9 +57,12 @@ double BicycleModel::steady_state_lateral_velocity_mps(double yaw_rate_rps) cons
   return steady_per_steer_(0) / steady_per_steer_(1) * yaw_rate_rps;
 }
 
+double BicycleModel::lateral_acceleration(double vy, double r, double steer_rad) const {
+  return a_(0, 0) * vy + a_(0, 1) * r + b_(0) * steer_rad + speed_mps_ * r;
+}
+
 double BicycleModel::lateral_acceleration_mps2(const BicycleState& s, double steer_rad) const {
-  const double vy_dot = a_(0, 0) * s.lateral_velocity_mps + a_(0, 1) * s.yaw_rate_rps + b_(0) * steer_rad;
-  return vy_dot + speed_mps_ * s.yaw_rate_rps;
+  return lateral_acceleration(s.lateral_velocity_mps, s.yaw_rate_rps, steer_rad);
 }
 
 double BicycleModel::step(BicycleState& s, double steer_rad) const {
@@ -88,7 +91,16 @@ double BicycleModel::step(BicycleState& s, double steer_rad) const {
   s.x_m += c * dx_body - sn * dy_body;
   s.y_m += sn * dx_body + c * dy_body;
   s.yaw_rad = wrap_angle(s.yaw_rad + dpsi);
-  return lateral_acceleration_mps2(s, steer_rad);
+  // Peak |a_y| over the step, sampled at its start (where a steer change makes a_y jump by
+  // C_f / m times the change: linear tyres build force without delay), middle and end.
+  const double r_half = half_ad_(1, 0) * vy0 + half_ad_(1, 1) * r0 + half_bd_(1) * steer_rad;
+  const double a_start = lateral_acceleration(vy0, r0, steer_rad);
+  const double a_half = lateral_acceleration(vy_half, r_half, steer_rad);
+  const double a_end = lateral_acceleration(s.lateral_velocity_mps, s.yaw_rate_rps, steer_rad);
+  double peak = a_start;
+  if (std::abs(a_half) > std::abs(peak)) peak = a_half;
+  if (std::abs(a_end) > std::abs(peak)) peak = a_end;
+  return peak;
 }
 
 }  // namespace kerb::sim

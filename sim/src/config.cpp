@@ -49,8 +49,11 @@ bool to_value(const toml::node& node, Config::Value& out) {
 
 Config Config::load(const std::string& path) {
   std::error_code ec;
-  if (!std::filesystem::is_regular_file(path, ec)) {
+  if (!std::filesystem::exists(path, ec)) {
     throw ConfigError(fmt::format("config file '{}': cannot open: no such file", path));
+  }
+  if (!std::filesystem::is_regular_file(path, ec)) {
+    throw ConfigError(fmt::format("config file '{}': cannot open: not a regular file", path));
   }
   std::ifstream in(path);
   if (!in) throw ConfigError(fmt::format("config file '{}': cannot open for reading", path));

@@ -6,6 +6,9 @@ namespace kerb::sim {
 
 VectorEnv::VectorEnv(std::vector<std::unique_ptr<Env>> envs, std::uint64_t seed) : envs_(std::move(envs)) {
   if (envs_.empty()) throw std::invalid_argument("VectorEnv: needs at least one environment");
+  for (const auto& e : envs_) {
+    if (!e) throw std::invalid_argument("VectorEnv: an environment is null");
+  }
   const std::size_t n = envs_.size(), obs = spec().observation_dim(), risk = spec().risk_dim();
   for (const auto& e : envs_) {
     if (e->spec().observation_dim() != obs || e->spec().action_dim() != spec().action_dim() ||

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
 
 namespace kerb::sim {
 namespace {
@@ -43,6 +44,22 @@ void validate(const LaneKeepingConfig& c) {
   require(c.start_stretch_count >= 1, "start_stretch_count", c.start_stretch_count, "must be at least 1");
   require(c.start_stretch_index >= 0 && c.start_stretch_index < c.start_stretch_count, "start_stretch_index",
           c.start_stretch_index, "must be in [0, start_stretch_count)");
+}
+
+void check_start_inside_lane(const LaneKeepingConfig& c, const VehicleParams& vehicle, double lane_width_m) {
+  // The widest start (largest offset and heading error) must not already count as a departure.
+  double extent = 0.0;
+  if (c.departure_rule == DepartureRule::kBody) {
+    extent = 0.5 * vehicle.body_length_m * std::sin(c.start_heading_max_rad) +
+             0.5 * vehicle.body_width_m * std::cos(c.start_heading_max_rad);
+  }
+  if (c.start_lateral_max_m + extent >= 0.5 * lane_width_m) {
+    throw ConfigError(fmt::format("env.start_lateral_max_m: {} m starts outside the lane (half width {} m{})",
+                                  c.start_lateral_max_m, 0.5 * lane_width_m,
+                                  c.departure_rule == DepartureRule::kBody
+                                      ? fmt::format(", less {:.2f} m of body under the body rule", extent)
+                                      : ""));
+  }
 }
 
 LaneKeepingSetup load_lane_keeping(Config& cfg) {
@@ -94,11 +111,8 @@ LaneKeepingSetup load_lane_keeping(Config& cfg) {
   road_options.lane_width_m = cfg.get_double("env.lane_width_m", road_options.lane_width_m, 0.5, 100.0);
   road_options.sample_spacing_m =
       cfg.get_double("env.road_sample_spacing_m", road_options.sample_spacing_m, 1e-3, 10.0);
-  if (e.start_lateral_max_m >= road_options.lane_width_m / 2) {
-    throw ConfigError(fmt::format("env.start_lateral_max_m: {} m starts outside the lane (half width {} m)",
-                                  e.start_lateral_max_m, road_options.lane_width_m / 2));
-  }
   validate(e);
+  check_start_inside_lane(e, v, road_options.lane_width_m);
   const std::string road_path = cfg.get_path("env.road", assets_dir() + "/roads/test_field.csv");
   setup.road = std::make_shared<const Road>(Road::load_csv(road_path, road_options));
   return setup;
@@ -111,6 +125,7 @@ LaneKeepingEnv::LaneKeepingEnv(std::shared_ptr<const Road> road, const VehiclePa
       config_((validate(config), config)),
       model_(vehicle, kmh_to_mps(config.speed_kmh), config.control_period_s) {
   if (!road_) throw ConfigError("lane keeping: no road");
+  check_start_inside_lane(config_, vehicle_, road_->lane_width_m());
   inv_spacing_m_ = 1.0 / road_->sample_spacing_m();
   spec_.name = "lane_keeping";
   spec_.observation_names = {"lateral_offset_m", "heading_error_rad"};
@@ -134,6 +149,15 @@ void LaneKeepingEnv::reset(std::uint64_t seed, std::span<double> observation) {
 
 void LaneKeepingEnv::reset_to(double s_m, double lateral_m, double heading_error_rad,
                               std::span<double> observation) {
+  if (!std::isfinite(s_m) || !std::isfinite(lateral_m) || !std::isfinite(heading_error_rad)) {
+    throw std::invalid_argument(
+        fmt::format("lane keeping reset_to: non-finite start (s {} m, d {} m, e {} rad)", s_m, lateral_m,
+                    heading_error_rad));
+  }
+  if (!observation.empty() && observation.size() != 2) {
+    throw std::invalid_argument(
+        fmt::format("lane keeping reset: observation buffer of size {}, expected 2", observation.size()));
+  }
   const CentreSample c = road_->at(s_m);
   state_ = BicycleState{};
   state_.x_m = c.x_m - lateral_m * c.sin_heading;
@@ -198,6 +222,10 @@ bool LaneKeepingEnv::outside_lane() const {
 StepResult LaneKeepingEnv::step(std::span<const double> action, std::span<double> observation,
                                 std::span<double> risk) {
   StepResult result;
+  if (action.size() != 1 || observation.size() != 2 || risk.size() != 1) {
+    result.status = StepStatus::kBadBufferSize;
+    return result;
+  }
   if (!std::isfinite(action[0])) {  // rejected at the boundary: the state never sees it
     result.status = StepStatus::kInvalidAction;
     risk[0] = 0.0;
@@ -236,12 +264,11 @@ StepResult LaneKeepingEnv::step(std::span<const double> action, std::span<double
       state_.y_m = c.y_m;
       state_.yaw_rad = c.heading_rad;
       settle_on_curve(c.curvature_1pm);
-      const double departed_lateral_m = info_.lateral_m, departed_heading_error_rad = info_.heading_error_rad;
+      const LaneKeepingInfo departed = info_;
       locate(info_.projection.index);
       observe(observation);
       predict_next_hint();
-      info_.lateral_m = departed_lateral_m;  // info keeps describing the step that departed
-      info_.heading_error_rad = departed_heading_error_rad;
+      info_ = departed;  // info keeps describing the step that departed (before the recovery)
       result.truncated = info_.episode_step >= config_.max_episode_steps;
       return result;
     }

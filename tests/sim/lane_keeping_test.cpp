@@ -3,7 +3,9 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 #include "support/alloc_counter.hpp"
@@ -76,6 +78,7 @@ TEST(LaneKeepingEnv, DepartureGivesRiskAndRecoversByDefault) {
   EXPECT_TRUE(env.info().departed);
   EXPECT_LT(env.info().lateral_m, -1.5);
   EXPECT_FALSE(r.terminated);
+  EXPECT_LT(env.info().projection.lateral_m, -1.5);  // info describes the departure, not the recovery
   // the reward is that of the departure state
   const double d = env.info().lateral_m, e = env.info().heading_error_rad;
   EXPECT_NEAR(r.reward, -(100.0 / 9.0) * d * d - e * e, 1e-12);
@@ -157,6 +160,43 @@ TEST(LaneKeepingEnv, NonFiniteActionIsReportedAndNeverEntersTheState) {
   }
 }
 
+TEST(LaneKeepingEnv, WrongBufferSizesAreReportedAndChangeNothing) {
+  LaneKeepingEnv env(circle_road(), VehicleParams{}, LaneKeepingConfig{});
+  double obs[3] = {7, 7, 7}, risk[2] = {7, 7};
+  env.reset_to(5.0, 0.2, 0.0, std::span(obs, 2));
+  const BicycleState before = env.state();
+  const double a[2] = {0.0, 0.0};
+  EXPECT_EQ(env.step(std::span(a, 2), std::span(obs, 2), std::span(risk, 1)).status,
+            StepStatus::kBadBufferSize);
+  EXPECT_EQ(env.step(std::span(a, 1), std::span(obs, 3), std::span(risk, 1)).status,
+            StepStatus::kBadBufferSize);
+  EXPECT_EQ(env.step(std::span(a, 1), std::span(obs, 2), std::span(risk, 0)).status,
+            StepStatus::kBadBufferSize);
+  EXPECT_EQ(env.state().x_m, before.x_m);
+  EXPECT_EQ(env.info().episode_step, 0);
+  EXPECT_EQ(risk[0], 7.0);
+  EXPECT_THROW(env.reset(1, std::span(obs, 3)), std::invalid_argument);
+}
+
+TEST(LaneKeepingEnv, NonFiniteScriptedStartIsAnError) {
+  LaneKeepingEnv env(circle_road(), VehicleParams{}, LaneKeepingConfig{});
+  double obs[2];
+  EXPECT_THROW(env.reset_to(std::nan(""), 0.0, 0.0, obs), std::invalid_argument);
+  EXPECT_THROW(env.reset_to(1.0, std::numeric_limits<double>::infinity(), 0.0, obs), std::invalid_argument);
+}
+
+TEST(LaneKeepingEnv, StartsThatWouldAlreadyDepartAreRejected) {
+  LaneKeepingConfig config;
+  config.start_lateral_max_m = 1.5;
+  EXPECT_THAT([&] { LaneKeepingEnv(circle_road(), VehicleParams{}, config); },
+              testing::ThrowsMessage<ConfigError>(testing::HasSubstr("env.start_lateral_max_m")));
+  config.start_lateral_max_m = 0.7;  // fine for the centre rule, not with the 0.9 m half body width
+  EXPECT_NO_THROW(LaneKeepingEnv(circle_road(), VehicleParams{}, config));
+  config.departure_rule = DepartureRule::kBody;
+  EXPECT_THAT([&] { LaneKeepingEnv(circle_road(), VehicleParams{}, config); },
+              testing::ThrowsMessage<ConfigError>(testing::HasSubstr("body rule")));
+}
+
 TEST(LaneKeepingEnv, SameSeedGivesTheIdenticalTrajectory) {
   const auto setup = shipped();
   auto run = [&](std::uint64_t seed) {
@@ -208,7 +248,8 @@ TEST(LaneKeepingEnv, StepProjectionAlwaysAgreesWithAGlobalSearch) {
     if (!env.info().departed) {
       const RoadProjection global = setup.road->project_global(env.state().x_m, env.state().y_m);
       EXPECT_NEAR(obs[0], global.lateral_m, 1e-9) << i;
-      EXPECT_NEAR(std::remainder(env.info().projection.s_m - global.s_m, setup.road->length_m()), 0.0, 1e-9) << i;
+      EXPECT_NEAR(std::remainder(env.info().projection.s_m - global.s_m, setup.road->length_m()), 0.0, 1e-9)
+          << i;
       ++checked;
     }
     if (r.truncated || r.terminated) env.reset(static_cast<std::uint64_t>(100 + i), obs);
@@ -269,6 +310,73 @@ TEST(VectorEnv, ResetsEndedEpisodesAndKeepsTheFinalObservation) {
   EXPECT_EQ(trace, trace2);
 }
 
+TEST(VectorEnv, EachEnvReplaysAsASingleEnvOnItsOwnSeedStream) {
+  // The documented contract: env i resets with seeds from Rng(seed, i), first at construction, then
+  // after every episode; terminations (departures, after_departure = terminate) included.
+  auto setup = shipped();
+  setup.env.after_departure = AfterDeparture::kTerminate;
+  setup.env.max_episode_steps = 40;
+  constexpr std::size_t kEnvs = 3;
+  std::vector<std::unique_ptr<Env>> envs;
+  for (std::size_t i = 0; i < kEnvs; ++i) envs.push_back(std::make_unique<LaneKeepingEnv>(setup));
+  VectorEnv batch(std::move(envs), 21);
+
+  std::vector<LaneKeepingEnv> singles;
+  std::vector<Rng> streams;
+  std::vector<std::array<double, 2>> obs(kEnvs);
+  for (std::size_t i = 0; i < kEnvs; ++i) {
+    singles.emplace_back(setup);
+    streams.emplace_back(21, i);
+    singles[i].reset(streams[i].next_u64(), obs[i]);
+  }
+  Rng actions(5);
+  int terminations = 0, truncations = 0;
+  double act[kEnvs], risk[1];
+  for (int t = 0; t < 400; ++t) {
+    for (auto& a : act) a = actions.uniform(-0.08, 0.08);
+    batch.step(act);
+    for (std::size_t i = 0; i < kEnvs; ++i) {
+      const StepResult r = singles[i].step({&act[i], 1}, obs[i], risk);
+      ASSERT_EQ(batch.results()[i].terminated, r.terminated) << t << " " << i;
+      ASSERT_EQ(batch.results()[i].truncated, r.truncated) << t << " " << i;
+      ASSERT_EQ(batch.rewards()[i], r.reward);
+      ASSERT_EQ(batch.risks()[i], risk[0]);
+      if (r.terminated || r.truncated) {
+        ASSERT_EQ(batch.final_observations()[2 * i], obs[i][0]);
+        ASSERT_EQ(batch.final_observations()[2 * i + 1], obs[i][1]);
+        terminations += r.terminated;
+        truncations += r.truncated;
+        singles[i].reset(streams[i].next_u64(), obs[i]);
+      }
+      ASSERT_EQ(batch.observations()[2 * i], obs[i][0]);
+      ASSERT_EQ(batch.observations()[2 * i + 1], obs[i][1]);
+    }
+  }
+  EXPECT_GT(terminations, 0);
+  EXPECT_GT(truncations, 0);
+}
+
+TEST(VectorEnv, StepDoesNotAllocate) {
+  if (!test::allocation_counting_enabled())
+    GTEST_SKIP() << "allocation counting is off under AddressSanitizer";
+  const auto setup = shipped();
+  std::vector<std::unique_ptr<Env>> envs;
+  for (int i = 0; i < 4; ++i) envs.push_back(std::make_unique<LaneKeepingEnv>(setup));
+  VectorEnv batch(std::move(envs), 3);
+  const double actions[4] = {0.3, -0.3, 0.01, 0.0};  // departures and resets included
+  const test::AllocationGuard guard;
+  for (int t = 0; t < 2000; ++t) batch.step(actions);
+  EXPECT_EQ(guard.count(), 0u);
+}
+
+TEST(VectorEnv, RejectsNullAndMismatchedEnvironments) {
+  std::vector<std::unique_ptr<Env>> none;
+  EXPECT_THROW(VectorEnv(std::move(none), 1), std::invalid_argument);
+  std::vector<std::unique_ptr<Env>> with_null;
+  with_null.push_back(nullptr);
+  EXPECT_THROW(VectorEnv(std::move(with_null), 1), std::invalid_argument);
+}
+
 TEST(LaneKeepingBaseline, SteersAgainstTheErrorAndRespectsItsLimit) {
   const LaneKeepingBaseline b;
   EXPECT_LT(b.steer_rad(0.01, 0.0), 0.0);  // left of the centre: steer right
@@ -286,7 +394,9 @@ TEST(LaneKeepingBaseline, KeepsTheShippedLoopWithoutDepartures) {
   EXPECT_EQ(ev.departures, 0);
   EXPECT_LT(ev.mean_abs_lateral_m, 0.02);
   EXPECT_GT(ev.mean_return, -5.0);
-  EXPECT_EQ(ev.beyond_linear_tyres_fraction, 0.0);  // its steer limit keeps it inside the linear range
+  // Its steer limit keeps steady cornering under 0.4 g; what remains are the peaks of a_y right after
+  // a steer change (linear tyres build force at once), mostly just after the random starts.
+  EXPECT_LT(ev.beyond_linear_tyres_fraction, 0.02);
 }
 
 TEST(LaneKeepingConfig, PresetLoadsAndBadValuesNameTheKey) {

@@ -373,7 +373,7 @@ TEST(RoadTestField, ShippedLoop) {
   EXPECT_NEAR(road.sample(0).heading_rad, 0.0, 1e-4);
   EXPECT_NEAR(road.at(50.0).curvature_1pm, 0.0, 1e-4);
   // Mid-way through the first turn's R = 70 m arc: 340 m to the turn, its 50 m clothoid, half the
-  // (70 pi - 50) m arc. (The survey's 4-decimal rounding alone moves the curvature by up to ~0.7%.)
+  // (70 pi - 50) m arc.
   EXPECT_NEAR(road.at(340.0 + 50.0 + 0.5 * (70.0 * kPi - 50.0)).curvature_1pm, 1.0 / 70.0, 0.01 / 70.0);
   // Half-way round (after the first turn) it heads west.
   EXPECT_NEAR(std::abs(road.at(0.5 * kTestFieldLength).heading_rad), kPi, 1e-3);
@@ -385,6 +385,13 @@ TEST(RoadErrors, MissingFile) {
   const std::string path = data_file("no_such_road.csv");
   expect_road_error([&] { Road::load_csv(path); },
                     {"road file '" + path + "': cannot open: ", "No such file or directory"});
+}
+
+TEST(RoadErrors, UnreadableFile) {
+  // A directory opens (fopen succeeds on Linux) but cannot be read.
+  const std::string path = std::string(KERB_TEST_DATA_DIR) + "/roads";
+  expect_road_error([&] { Road::load_csv(path); },
+                    {"road file '" + path + "': cannot read: ", "Is a directory"});
 }
 
 TEST(RoadErrors, FieldIsNotANumber) {

@@ -32,7 +32,8 @@ class BicycleModel {
   BicycleModel(const VehicleParams& params, double speed_mps, double dt_s);
 
   /// Advances `state` by one step with the front-wheel angle held at `steer_rad`; returns the
-  /// lateral acceleration a_y = dv_y/dt + V r at the end of the step, m/s^2.
+  /// step's peak lateral acceleration a_y = dv_y/dt + V r (largest |a_y| of the start, middle and
+  /// end of the step, with its sign), m/s^2.
   double step(BicycleState& state, double steer_rad) const;
 
   /// Continuous-time lateral acceleration a_y = dv_y/dt + V r of a state under `steer_rad`, m/s^2.
@@ -55,6 +56,7 @@ class BicycleModel {
   double dt_s() const { return dt_s_; }
 
  private:
+  double lateral_acceleration(double vy, double r, double steer_rad) const;  // a_y, m/s^2
   // exact zero-order-hold maps over h: x(h) = Ad x0 + Bd delta, integral of x = Aint x0 + Bint delta
   void discretize(double h, Eigen::Matrix2d& ad, Eigen::Vector2d& bd, Eigen::Matrix2d& integral_a,
                   Eigen::Vector2d& integral_b) const;

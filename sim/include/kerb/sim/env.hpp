@@ -34,6 +34,7 @@ struct EnvSpec {
 enum class StepStatus : std::uint8_t {
   kOk = 0,             ///< the step ran
   kInvalidAction = 1,  ///< the action had a non-finite entry: nothing changed, reward and risk are 0
+  kBadBufferSize = 2,  ///< a buffer's size does not match the spec: nothing changed or written
 };
 
 /// What one step returns besides the observation and risk buffers.
@@ -50,10 +51,12 @@ class Env {
   virtual ~Env() = default;
   /// The static spec (sizes, bounds, names).
   virtual const EnvSpec& spec() const = 0;
-  /// Starts an episode; the seed fixes its random start. Writes the first observation.
+  /// Starts an episode; the seed fixes its random start. Writes the first observation (its size must
+  /// be the spec's, else std::invalid_argument).
   virtual void reset(std::uint64_t seed, std::span<double> observation) = 0;
   /// Advances one control period with `action` (clipped to the bounds). Writes the next observation
-  /// (when the episode ends, the final one, for bootstrapping) and the risk vector.
+  /// (when the episode ends, the final one, for bootstrapping) and the risk vector. Buffers of the
+  /// wrong size give StepStatus::kBadBufferSize; a non-finite action kInvalidAction.
   virtual StepResult step(std::span<const double> action, std::span<double> observation,
                           std::span<double> risk) = 0;
 };

@@ -19,7 +19,8 @@ namespace kerb::sim {
 /// What counts as leaving the lane.
 enum class DepartureRule {
   kCentre,  ///< the car's centre leaves the lane, |d| > lane_width / 2 (the paper's |d| > 1.5 m)
-  kBody,    ///< any corner of the car's body leaves the lane (stricter)
+  kBody,    ///< the body's corners leave the lane (stricter; approximate: a rectangle centred on the CG,
+            ///< the road straight over the car's length)
 };
 
 /// What happens after a lane departure.
@@ -49,6 +50,11 @@ struct LaneKeepingConfig {
 
 /// Throws ConfigError naming the field that is out of range.
 void validate(const LaneKeepingConfig& config);
+
+/// Throws ConfigError (naming env.start_lateral_max_m) when the widest random start would already
+/// be a departure on a lane of `lane_width_m`.
+void check_start_inside_lane(const LaneKeepingConfig& config, const VehicleParams& vehicle,
+                             double lane_width_m);
 
 /// Everything needed to build lane-keeping environments, loaded from a config.
 struct LaneKeepingSetup {
@@ -92,7 +98,8 @@ class LaneKeepingEnv final : public Env {
 
   /// Puts the car at arc length s with offset d and heading error e, cornering steadily with the
   /// road's curvature there (zero lateral velocity and yaw rate on a straight), and starts a new
-  /// episode (for tests and scripted evaluations).
+  /// episode (for tests and scripted evaluations). Throws std::invalid_argument on a non-finite
+  /// start or an observation buffer of the wrong size.
   void reset_to(double s_m, double lateral_m, double heading_error_rad, std::span<double> observation);
 
   /// The vehicle state.
@@ -128,8 +135,8 @@ class LaneKeepingEnv final : public Env {
 /// delta = clip(-(lateral_gain d + heading_gain e), +-max_steer), then clipped by the environment.
 struct LaneKeepingBaseline {
   double lateral_gain_rad_per_m = 0.4;  ///< steer per metre of offset, rad/m
-  double heading_gain = 4.0;            ///< steer per radian of heading error, rad/rad
-  double max_steer_rad = 0.06;  ///< its own steer limit, rad (0.06 rad keeps |a_y| < 0.4 g at 50 km/h)
+  double heading_gain = 3.0;            ///< steer per radian of heading error, rad/rad
+  double max_steer_rad = 0.06;  ///< its own steer limit, rad (0.06 rad: 0.4 g in steady cornering at 50 km/h)
   /// Front-wheel angle for an observation {d, e}, rad.
   double steer_rad(double lateral_m, double heading_error_rad) const {
     const double steer = -(lateral_gain_rad_per_m * lateral_m + heading_gain * heading_error_rad);
