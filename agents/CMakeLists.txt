@@ -1,5 +1,12 @@
-# kerb_agents: the Actor-Critic-Risk networks and the synchronized parallel car-learners (issue 3).
-# No sources yet; the target fixes the dependency direction sim <- agents.
-add_library(kerb_agents INTERFACE)
+# kerb_agents: the Actor-Critic-Risk networks (MLP, Gaussian policy, value and risk critics), the
+# observation normalizer, Adam, checkpoints, GAE and the synchronized parallel car-learners on a
+# thread pool (issue 3). Dependency direction sim <- agents.
+find_package(Threads REQUIRED)
+file(GLOB KERB_AGENTS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+add_library(kerb_agents ${KERB_AGENTS_SOURCES})
 add_library(kerb::agents ALIAS kerb_agents)
-target_link_libraries(kerb_agents INTERFACE kerb_sim)
+target_include_directories(kerb_agents PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(kerb_agents PUBLIC kerb_sim Eigen3::Eigen Threads::Threads PRIVATE kerb_warnings kerb_fastmath)
+# The ELU loop vectorizes only when the compiler may evaluate min/max without caring about
+# floating-point traps (kerb never enables them).
+set_source_files_properties(src/mlp.cpp PROPERTIES COMPILE_OPTIONS -fno-trapping-math)

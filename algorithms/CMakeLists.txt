@@ -1,5 +1,7 @@
-# kerb_algorithms: PPO, CPO and Parallel CPO behind one algorithm interface (issues 3, 4).
-# No sources yet; the target fixes the dependency direction agents <- algorithms.
-add_library(kerb_algorithms INTERFACE)
+# kerb_algorithms: the algorithm interface and PPO (issue 3); CPO and Parallel CPO follow (issue 4).
+# Dependency direction agents <- algorithms; nothing here knows about rendering.
+file(GLOB KERB_ALGORITHMS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+add_library(kerb_algorithms ${KERB_ALGORITHMS_SOURCES})
 add_library(kerb::algorithms ALIAS kerb_algorithms)
-target_link_libraries(kerb_algorithms INTERFACE kerb_agents)
+target_include_directories(kerb_algorithms PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(kerb_algorithms PUBLIC kerb_agents PRIVATE kerb_warnings kerb_fastmath)

@@ -14,11 +14,16 @@ target_compile_definitions(kerb_sim_tests PRIVATE KERB_ASSETS_DIR="${KERB_ASSETS
 gtest_discover_tests(kerb_sim_tests WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR} DISCOVERY_TIMEOUT 60)
 
 file(GLOB KERB_AGENTS_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/agents/*_test.cpp)
-if(KERB_AGENTS_TESTS)
-  add_executable(kerb_agents_tests ${KERB_AGENTS_TESTS})
-  target_link_libraries(kerb_agents_tests PRIVATE kerb_agents kerb_test_support GTest::gtest_main GTest::gmock kerb_warnings)
-  gtest_discover_tests(kerb_agents_tests WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR} DISCOVERY_TIMEOUT 60)
-endif()
+add_executable(kerb_agents_tests ${KERB_AGENTS_TESTS})
+target_link_libraries(kerb_agents_tests PRIVATE kerb_agents kerb_test_support GTest::gtest_main GTest::gmock kerb_warnings)
+target_compile_definitions(kerb_agents_tests PRIVATE KERB_ASSETS_DIR="${KERB_ASSETS_DIR}")
+gtest_discover_tests(kerb_agents_tests WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR} DISCOVERY_TIMEOUT 60)
+
+file(GLOB KERB_ALGORITHMS_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/algorithms/*_test.cpp)
+add_executable(kerb_algorithms_tests ${KERB_ALGORITHMS_TESTS})
+target_link_libraries(kerb_algorithms_tests PRIVATE kerb_algorithms kerb_test_support GTest::gtest_main GTest::gmock
+                                                    kerb_warnings)
+gtest_discover_tests(kerb_algorithms_tests WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR} DISCOVERY_TIMEOUT 60)
 
 # The CLI end to end: the main job's command runs and prints its metrics; bad input exits 2 with
 # a message naming the key or file (tests/cli/cli_test.sh checks exit codes and output).

@@ -1,0 +1,97 @@
+// A small multilayer perceptron on Eigen with exact reverse-mode (backward) and forward-mode (JVP)
+// derivatives: ELU hidden layers, a linear output layer, all parameters in one flat vector.
+//
+// Batches are column-major: one column per sample, so an input batch is in_dim x B and an output
+// batch out_dim x B. Scratch lives in an MlpWorkspace the caller owns; once it is sized for a batch
+// size, forward(), backward() and jvp() allocate nothing (for layers of up to 16384 weights, the
+// paper's 100 x 100 included: larger ones make Eigen's matrix product take its packing buffers
+// from the heap).
+#pragma once
+
+#include <Eigen/Core>
+#include <vector>
+
+#include "kerb/sim/rng.hpp"
+
+namespace kerb::agents {
+
+/// Per-call scratch of an Mlp: the last input, per-layer pre-activations and activations, and the
+/// buffers of backward() and jvp(). One workspace per thread; sized on first use for a batch size
+/// and reused (resized only when the batch size or the network's sizes change).
+struct MlpWorkspace {
+  Eigen::MatrixXd input;                 ///< copy of the last forward input, in_dim x B
+  std::vector<Eigen::MatrixXd> pre;      ///< pre[l] = W_l a_{l-1} + b_l, sizes[l+1] x B (last: the output)
+  std::vector<Eigen::MatrixXd> act;      ///< act[l] = ELU(pre[l]) for hidden layers l < L-1, sizes[l+1] x B
+  std::vector<Eigen::MatrixXd> delta;    ///< backward: dL/dpre[l] for hidden layers, sizes[l+1] x B
+  std::vector<Eigen::MatrixXd> tangent;  ///< jvp: directional derivative of act[l] (last: of the output)
+
+  /// Batch size the workspace is sized for (0 before the first use).
+  Eigen::Index batch_size() const { return input.cols(); }
+  /// The output of the last forward() or jvp() call, out_dim x B.
+  const Eigen::MatrixXd& output() const { return pre.back(); }
+};
+
+/// A fully connected network sizes[0] -> sizes[1] -> ... -> sizes[L]: ELU (alpha = 1) after every
+/// hidden layer, linear output. Parameters are stored flat, layer by layer: W_l (sizes[l+1] x
+/// sizes[l], column-major), then b_l (sizes[l+1]); the layers are Eigen::Map views into that vector.
+class Mlp {
+ public:
+  /// A network with layer widths `sizes` = {in, h1, ..., out} (at least {in, out}, all >= 1);
+  /// parameters zero until init(). Throws std::invalid_argument on bad sizes.
+  explicit Mlp(std::vector<Eigen::Index> sizes);
+
+  /// Draws W_l ~ N(0, gain^2 / fan_in) with gain sqrt(2) (He et al. 2015, the usual choice for the
+  /// ReLU family ELU belongs to) for hidden layers and gain output_scale for the output layer;
+  /// biases 0. Draws in parameter order from `rng`, so a seed fixes the network.
+  void init(sim::Rng& rng, double output_scale);
+
+  /// Layer widths {in, h1, ..., out}.
+  const std::vector<Eigen::Index>& sizes() const { return sizes_; }
+  /// Input width sizes.front().
+  Eigen::Index in_dim() const { return sizes_.front(); }
+  /// Output width sizes.back().
+  Eigen::Index out_dim() const { return sizes_.back(); }
+  /// Number of weight layers L = sizes.size() - 1.
+  Eigen::Index layer_count() const { return static_cast<Eigen::Index>(sizes_.size()) - 1; }
+  /// Number of parameters, sum_l sizes[l+1] (sizes[l] + 1).
+  Eigen::Index param_count() const { return params_.size(); }
+  /// All parameters, flat (layout in the class comment). Changing them changes the network.
+  Eigen::VectorXd& params() { return params_; }
+  /// All parameters, flat.
+  const Eigen::VectorXd& params() const { return params_; }
+
+  /// Weights of layer l, sizes[l+1] x sizes[l] (a view into params()).
+  Eigen::Map<const Eigen::MatrixXd> weights(Eigen::Index l) const;
+  /// Biases of layer l, sizes[l+1] (a view into params()).
+  Eigen::Map<const Eigen::VectorXd> bias(Eigen::Index l) const;
+  /// Offset of layer l's weights in params(); its biases follow them.
+  Eigen::Index layer_offset(Eigen::Index l) const { return offsets_[static_cast<std::size_t>(l)]; }
+
+  /// Sizes `ws` for batch size `batch` (no-op if it already is). forward() does this itself.
+  void prepare(MlpWorkspace& ws, Eigen::Index batch) const;
+
+  /// Evaluates the network on x (in_dim x B), keeping what backward() needs in ws; returns the
+  /// output (out_dim x B, a reference into ws, valid until ws is used again).
+  const Eigen::MatrixXd& forward(const Eigen::Ref<const Eigen::MatrixXd>& x, MlpWorkspace& ws) const;
+
+  /// Reverse mode after forward(x, ws): given d_out = dL/d(output) (out_dim x B), ADDS dL/dparams
+  /// into grad_params (param_count()) and, if d_input is given, writes dL/dx (in_dim x B) there.
+  void backward(const Eigen::Ref<const Eigen::MatrixXd>& d_out, MlpWorkspace& ws,
+                Eigen::Ref<Eigen::VectorXd> grad_params, Eigen::MatrixXd* d_input = nullptr) const;
+
+  /// Forward mode: runs forward(x, ws) and returns J v (out_dim x B), the derivative of the outputs
+  /// with respect to the parameters in direction v (param_count(), layout of params()). The
+  /// forward activations stay in ws, so ws.output() and backward() can follow.
+  const Eigen::MatrixXd& jvp(const Eigen::Ref<const Eigen::MatrixXd>& x,
+                             const Eigen::Ref<const Eigen::VectorXd>& v, MlpWorkspace& ws) const;
+
+ private:
+  // Samples per matrix-product call: keeps Eigen's packing buffers on the stack (see file comment).
+  Eigen::Index chunk_columns(Eigen::Index l) const;
+
+  std::vector<Eigen::Index> sizes_;
+  std::vector<Eigen::Index> offsets_;  // offsets_[l]: start of W_l in params_
+  Eigen::VectorXd params_;
+};
+
+}  // namespace kerb::agents

@@ -1,0 +1,291 @@
+// The Gaussian policy's distribution, its statistics and their exact gradients (see policy.hpp).
+#include "kerb/agents/policy.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+#include <utility>
+
+namespace kerb::agents {
+namespace {
+
+using Eigen::Index;
+
+constexpr double kHalfLogTwoPi = 0.91893853320467274178;  // 0.5 log(2 pi)
+
+// softplus(y) = log(1 + e^y), in a form that neither overflows nor loses small values.
+double softplus(double y) {
+  return std::max(y, 0.0) + std::log1p(std::exp(-std::abs(y)));
+}
+
+// softplus^-1(x) = log(e^x - 1) = x + log(1 - e^-x), for x > 0.
+double inverse_softplus(double x) {
+  return x + std::log(-std::expm1(-x));
+}
+
+// d softplus / dy = sigmoid(y).
+double sigmoid(double y) {
+  return 1.0 / (1.0 + std::exp(-y));
+}
+
+bool finite(double x) {
+  return std::isfinite(x);
+}
+
+// Means over the batch need at least one sample.
+void require_samples(Index batch, const char* where) {
+  if (batch < 1) throw std::invalid_argument(std::string("GaussianPolicy::") + where + ": empty batch");
+}
+
+std::vector<Index> network_sizes(Index obs_dim, const PolicyConfig& config, std::size_t act_dim) {
+  std::vector<Index> sizes{obs_dim};
+  sizes.insert(sizes.end(), config.hidden.begin(), config.hidden.end());
+  sizes.push_back(2 * static_cast<Index>(act_dim));
+  return sizes;
+}
+
+// Returns config once the constructor's arguments are checked; throws std::invalid_argument otherwise.
+PolicyConfig validated(Index obs_dim, const std::vector<double>& low, const std::vector<double>& high,
+                       PolicyConfig config) {
+  auto fail = [](const std::string& why) { throw std::invalid_argument("GaussianPolicy: " + why); };
+  if (obs_dim < 1) fail("observation size must be >= 1");
+  if (low.empty() || low.size() != high.size()) {
+    fail("action bounds must be two non-empty vectors of one size");
+  }
+  for (std::size_t k = 0; k < low.size(); ++k) {
+    if (!finite(low[k]) || !finite(high[k]) || !(low[k] < high[k])) {
+      fail("action bound " + std::to_string(k) + " must be finite with low < high");
+    }
+  }
+  if (!finite(config.std_floor) || !(config.std_floor > 0.0)) fail("std_floor must be finite and > 0");
+  if (!finite(config.init_std) || !(config.init_std > config.std_floor)) {
+    fail("init_std must be finite and > std_floor");
+  }
+  if (!finite(config.output_scale)) fail("output_scale must be finite");
+  return config;
+}
+
+}  // namespace
+
+GaussianPolicy::GaussianPolicy(Index obs_dim, const std::vector<double>& action_low,
+                               const std::vector<double>& action_high, PolicyConfig config)
+    : config_(validated(obs_dim, action_low, action_high, std::move(config))),
+      net_(network_sizes(obs_dim, config_, action_low.size())),
+      low_(Eigen::Map<const Eigen::VectorXd>(action_low.data(), static_cast<Index>(action_low.size()))),
+      high_(Eigen::Map<const Eigen::VectorXd>(action_high.data(), static_cast<Index>(action_high.size()))),
+      centre_(0.5 * (low_ + high_)),
+      half_range_(0.5 * (high_ - low_)),
+      sigma_bias_(inverse_softplus(config_.init_std - config_.std_floor)) {}
+
+void GaussianPolicy::init(sim::Rng& rng) {
+  net_.init(rng, config_.output_scale);
+}
+
+void GaussianPolicy::prepare(PolicyWorkspace& ws, Index batch) const {
+  const Index a = action_dim();
+  ws.mean.resize(a, batch);  // each resize is a no-op when the size is unchanged
+  ws.stddev.resize(a, batch);
+  ws.dmean_dz.resize(a, batch);
+  ws.dstd_dz.resize(a, batch);
+  ws.d_out.resize(2 * a, batch);
+  ws.actions.resize(a, batch);
+  ws.per_sample.resize(batch);
+}
+
+void GaussianPolicy::distribution_from_outputs(PolicyWorkspace& ws) const {
+  const Eigen::MatrixXd& z = ws.net.output();
+  const Index a = action_dim(), batch = z.cols();
+  prepare(ws, batch);
+  for (Index i = 0; i < batch; ++i) {
+    for (Index k = 0; k < a; ++k) {
+      const double t = std::tanh(z(k, i));
+      ws.mean(k, i) = centre_(k) + half_range_(k) * t;
+      ws.dmean_dz(k, i) = half_range_(k) * (1.0 - t * t);
+      const double y = z(a + k, i) + sigma_bias_;
+      ws.stddev(k, i) = config_.std_floor + softplus(y);
+      ws.dstd_dz(k, i) = sigmoid(y);
+    }
+  }
+}
+
+void GaussianPolicy::backward_from_distribution(PolicyWorkspace& ws, Eigen::Ref<Eigen::VectorXd> grad) const {
+  // Chain rule through the output transforms: dL/dz_mu = dL/dmean dmean/dz_mu, likewise for sigma.
+  const Index a = action_dim();
+  ws.d_out.topRows(a).array() *= ws.dmean_dz.array();
+  ws.d_out.bottomRows(a).array() *= ws.dstd_dz.array();
+  net_.backward(ws.d_out, ws.net, grad);
+}
+
+void GaussianPolicy::forward(const Eigen::Ref<const Eigen::MatrixXd>& states, PolicyWorkspace& ws) const {
+  net_.forward(states, ws.net);
+  distribution_from_outputs(ws);
+}
+
+const Eigen::VectorXd& GaussianPolicy::log_prob(const Eigen::Ref<const Eigen::MatrixXd>& states,
+                                                const Eigen::Ref<const Eigen::MatrixXd>& actions,
+                                                PolicyWorkspace& ws) const {
+  if (actions.rows() != action_dim() || actions.cols() != states.cols()) {
+    throw std::invalid_argument("GaussianPolicy::log_prob: actions must be act_dim x B");
+  }
+  forward(states, ws);
+  // log N(a; m, s^2) = -0.5 ((a - m) / s)^2 - log s - 0.5 log(2 pi), summed over the entries.
+  for (Index i = 0; i < states.cols(); ++i) {
+    double sum = 0.0;
+    for (Index k = 0; k < action_dim(); ++k) {
+      const double u = (actions(k, i) - ws.mean(k, i)) / ws.stddev(k, i);
+      sum += -0.5 * u * u - std::log(ws.stddev(k, i)) - kHalfLogTwoPi;
+    }
+    ws.per_sample(i) = sum;
+  }
+  return ws.per_sample;
+}
+
+const Eigen::VectorXd& GaussianPolicy::entropy(const Eigen::Ref<const Eigen::MatrixXd>& states,
+                                               PolicyWorkspace& ws) const {
+  forward(states, ws);
+  // H(N(m, s^2)) = log s + 0.5 (1 + log(2 pi)) per entry.
+  for (Index i = 0; i < states.cols(); ++i) {
+    double sum = 0.0;
+    for (Index k = 0; k < action_dim(); ++k) sum += std::log(ws.stddev(k, i)) + 0.5 + kHalfLogTwoPi;
+    ws.per_sample(i) = sum;
+  }
+  return ws.per_sample;
+}
+
+double GaussianPolicy::kl(const Eigen::Ref<const Eigen::MatrixXd>& old_mean,
+                          const Eigen::Ref<const Eigen::MatrixXd>& old_std,
+                          const Eigen::Ref<const Eigen::MatrixXd>& new_mean,
+                          const Eigen::Ref<const Eigen::MatrixXd>& new_std, Eigen::VectorXd& per_sample) {
+  const Index a = old_mean.rows(), batch = old_mean.cols();
+  if (old_std.rows() != a || new_mean.rows() != a || new_std.rows() != a || old_std.cols() != batch ||
+      new_mean.cols() != batch || new_std.cols() != batch) {
+    throw std::invalid_argument("GaussianPolicy::kl: means and stds must all be act_dim x B");
+  }
+  per_sample.resize(batch);
+  // KL(N(m0, s0^2) || N(m1, s1^2)) = log(s1 / s0) + (s0^2 + (m0 - m1)^2) / (2 s1^2) - 1/2 per entry.
+  for (Index i = 0; i < batch; ++i) {
+    double sum = 0.0;
+    for (Index k = 0; k < a; ++k) {
+      const double s0 = old_std(k, i), s1 = new_std(k, i), dm = old_mean(k, i) - new_mean(k, i);
+      sum += std::log(s1 / s0) + (s0 * s0 + dm * dm) / (2.0 * s1 * s1) - 0.5;
+    }
+    per_sample(i) = sum;
+  }
+  return batch > 0 ? per_sample.mean() : 0.0;
+}
+
+double GaussianPolicy::mean_kl(const Eigen::Ref<const Eigen::MatrixXd>& states,
+                               const Eigen::Ref<const Eigen::MatrixXd>& old_mean,
+                               const Eigen::Ref<const Eigen::MatrixXd>& old_std, PolicyWorkspace& ws) const {
+  forward(states, ws);
+  return kl(old_mean, old_std, ws.mean, ws.stddev, ws.per_sample);
+}
+
+const Eigen::MatrixXd& GaussianPolicy::sample(const Eigen::Ref<const Eigen::MatrixXd>& states, sim::Rng& rng,
+                                              PolicyWorkspace& ws) const {
+  forward(states, ws);
+  for (Index i = 0; i < states.cols(); ++i) {
+    for (Index k = 0; k < action_dim(); ++k)
+      ws.actions(k, i) = ws.mean(k, i) + ws.stddev(k, i) * rng.normal();
+  }
+  return ws.actions;
+}
+
+const Eigen::MatrixXd& GaussianPolicy::mean_action(const Eigen::Ref<const Eigen::MatrixXd>& states,
+                                                   PolicyWorkspace& ws) const {
+  forward(states, ws);
+  return ws.mean;
+}
+
+Eigen::VectorXd GaussianPolicy::sample(const Eigen::VectorXd& state, sim::Rng& rng) const {
+  PolicyWorkspace ws;
+  return sample(state, rng, ws).col(0);
+}
+
+Eigen::VectorXd GaussianPolicy::mean_action(const Eigen::VectorXd& state) const {
+  PolicyWorkspace ws;
+  return mean_action(state, ws).col(0);
+}
+
+double GaussianPolicy::log_prob_gradient(const Eigen::Ref<const Eigen::MatrixXd>& states,
+                                         const Eigen::Ref<const Eigen::MatrixXd>& actions,
+                                         const Eigen::Ref<const Eigen::VectorXd>& weights,
+                                         PolicyWorkspace& ws, Eigen::Ref<Eigen::VectorXd> grad) const {
+  if (weights.size() != states.cols())
+    throw std::invalid_argument("GaussianPolicy::log_prob_gradient: B weights");
+  const double objective = log_prob(states, actions, ws).dot(weights);
+  // d log N / dm = (a - m) / s^2, d log N / ds = (a - m)^2 / s^3 - 1 / s.
+  const Index a = action_dim();
+  for (Index i = 0; i < states.cols(); ++i) {
+    for (Index k = 0; k < a; ++k) {
+      const double s = ws.stddev(k, i), diff = actions(k, i) - ws.mean(k, i);
+      ws.d_out(k, i) = weights(i) * diff / (s * s);
+      ws.d_out(a + k, i) = weights(i) * (diff * diff / (s * s * s) - 1.0 / s);
+    }
+  }
+  backward_from_distribution(ws, grad);
+  return objective;
+}
+
+double GaussianPolicy::kl_gradient(const Eigen::Ref<const Eigen::MatrixXd>& states,
+                                   const Eigen::Ref<const Eigen::MatrixXd>& old_mean,
+                                   const Eigen::Ref<const Eigen::MatrixXd>& old_std, PolicyWorkspace& ws,
+                                   Eigen::Ref<Eigen::VectorXd> grad) const {
+  require_samples(states.cols(), "kl_gradient");
+  const double mean = mean_kl(states, old_mean, old_std, ws);
+  // With respect to the new (m1, s1): dKL/dm1 = (m1 - m0) / s1^2, dKL/ds1 = 1/s1 - (s0^2 + (m0 - m1)^2) /
+  // s1^3.
+  const Index a = action_dim(), batch = states.cols();
+  const double inv_batch = 1.0 / static_cast<double>(batch);
+  for (Index i = 0; i < batch; ++i) {
+    for (Index k = 0; k < a; ++k) {
+      const double s0 = old_std(k, i), s1 = ws.stddev(k, i), dm = ws.mean(k, i) - old_mean(k, i);
+      ws.d_out(k, i) = inv_batch * dm / (s1 * s1);
+      ws.d_out(a + k, i) = inv_batch * (1.0 / s1 - (s0 * s0 + dm * dm) / (s1 * s1 * s1));
+    }
+  }
+  backward_from_distribution(ws, grad);
+  return mean;
+}
+
+double GaussianPolicy::entropy_gradient(const Eigen::Ref<const Eigen::MatrixXd>& states, PolicyWorkspace& ws,
+                                        Eigen::Ref<Eigen::VectorXd> grad) const {
+  require_samples(states.cols(), "entropy_gradient");
+  const double mean = entropy(states, ws).mean();
+  // dH/dm = 0, dH/ds = 1/s per entry.
+  const Index a = action_dim(), batch = states.cols();
+  const double inv_batch = 1.0 / static_cast<double>(batch);
+  ws.d_out.topRows(a).setZero();
+  ws.d_out.bottomRows(a).array() = inv_batch / ws.stddev.array();
+  backward_from_distribution(ws, grad);
+  return mean;
+}
+
+void GaussianPolicy::fisher_vector_product(const Eigen::Ref<const Eigen::MatrixXd>& states,
+                                           const Eigen::Ref<const Eigen::VectorXd>& v, double damping,
+                                           PolicyWorkspace& ws, Eigen::Ref<Eigen::VectorXd> out) const {
+  require_samples(states.cols(), "fisher_vector_product");
+  if (out.size() != param_count())
+    throw std::invalid_argument("GaussianPolicy::fisher_vector_product: out size");
+  // J_z v by forward mode (z the network outputs); the forward pass it runs gives mean and std.
+  const Eigen::MatrixXd& jz_v = net_.jvp(states, v, ws.net);
+  distribution_from_outputs(ws);
+  // J v = D J_z v with D = diag(dmean/dz_mu, dstd/dz_sigma); then M (J v) / B, and J^T of that is
+  // J_z^T (D M D J_z v) / B: one reverse pass with seed D M D J_z v / B (backward_from_distribution
+  // applies the last D).
+  const Index a = action_dim(), batch = states.cols();
+  const double inv_batch = 1.0 / static_cast<double>(batch);
+  for (Index i = 0; i < batch; ++i) {
+    for (Index k = 0; k < a; ++k) {
+      const double inv_var = 1.0 / (ws.stddev(k, i) * ws.stddev(k, i));
+      ws.d_out(k, i) = inv_batch * inv_var * ws.dmean_dz(k, i) * jz_v(k, i);
+      ws.d_out(a + k, i) = inv_batch * 2.0 * inv_var * ws.dstd_dz(k, i) * jz_v(a + k, i);
+    }
+  }
+  ws.scratch.setZero(param_count());
+  backward_from_distribution(ws, ws.scratch);
+  out = ws.scratch + damping * v;  // elementwise, so out may be v itself
+}
+
+}  // namespace kerb::agents

@@ -1,0 +1,52 @@
+// The one interface PPO, CPO and Parallel CPO implement: a policy update from the per-learner sample
+// sets, after the trainer has computed their advantages and risk estimates.
+#pragma once
+
+#include <Eigen/Core>
+#include <span>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+#include "kerb/agents/learners.hpp"
+#include "kerb/agents/policy.hpp"
+#include "kerb/sim/rng.hpp"
+
+namespace kerb::algorithms {
+
+/// One learner's sample set, prepared for a policy update.
+struct LearnerBatch {
+  const agents::SampleSet* samples =
+      nullptr;                      ///< observations (normalized), actions, log-probs, old mean/std
+  Eigen::VectorXd advantages;       ///< reward GAE advantages, one per step
+  Eigen::VectorXd risk_advantages;  ///< risk GAE advantages, one per step
+  double risk_estimate =
+      0.0;  ///< J_risk of the set: the mean of its discounted risk-to-go targets (mission.md)
+};
+
+/// What a policy update reports. Common fields first; algorithm-specific ones in `extra`.
+struct UpdateDiagnostics {
+  double surrogate_before =
+      0.0;  ///< reward surrogate at the old policy (0 by construction for PPO's ratio form)
+  double surrogate_after = 0.0;  ///< reward surrogate at the new policy, on the update's samples
+  double kl = 0.0;               ///< mean KL(old || new) over the update's samples
+  double entropy = 0.0;          ///< mean entropy of the new policy over the update's samples, nats
+  int gradient_steps = 0;        ///< optimizer steps (PPO) or accepted line-search steps (CPO)
+  bool policy_changed = true;    ///< false when the update kept the old policy (e.g. a rejected step)
+  std::vector<std::pair<std::string, double>> extra;  ///< algorithm-specific values, named
+};
+
+/// A policy-update rule. The trainer owns the critics; an algorithm changes only the policy.
+class Algorithm {
+ public:
+  virtual ~Algorithm() = default;
+  /// Short name: "ppo", "cpo", "pcpo".
+  virtual std::string_view name() const = 0;
+  /// Updates `policy` from the batches of every learner (in learner order); `rng` is the algorithm's
+  /// own stream (minibatch shuffles).
+  virtual UpdateDiagnostics update(std::span<const LearnerBatch> batches, agents::GaussianPolicy& policy,
+                                   sim::Rng& rng) = 0;
+};
+
+}  // namespace kerb::algorithms

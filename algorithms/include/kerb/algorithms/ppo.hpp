@@ -1,0 +1,56 @@
+// Proximal Policy Optimization with the clipped surrogate (Schulman et al. 2017, eq. 7), as the
+// paper's comparison uses it (Wen et al., Sec. III-A: epsilon = 0.2, policy learning rate 1e-4).
+#pragma once
+
+#include "kerb/agents/adam.hpp"
+#include "kerb/algorithms/algorithm.hpp"
+
+namespace kerb::algorithms {
+
+/// PPO's settings (config section [ppo]).
+struct PpoConfig {
+  double clip = 0.2;            ///< epsilon of the clipped ratio (paper: 0.2)
+  double learning_rate = 1e-4;  ///< policy Adam step size (paper: 1e-4)
+  int epochs = 10;              ///< passes over the iteration's samples
+  Eigen::Index minibatch = 64;  ///< samples per gradient step (the paper's 4 learners x 16 steps = 64)
+  double entropy_coef = 0.0;    ///< weight of the entropy bonus
+  double max_grad_norm = 0.5;   ///< gradient-norm clip of the policy's Adam (0: off)
+  double target_kl = 0.0;       ///< stop the epochs early once the mean KL exceeds 1.5 x this (0: off)
+};
+
+/// The clipped surrogate L = mean_i min(rho_i A_i, clip(rho_i, 1 - eps, 1 + eps) A_i), rho_i =
+/// pi(a_i | s_i) / pi_old(a_i | s_i), and ADDS its gradient with respect to the policy parameters into
+/// grad (where the clip binds the term is constant: zero gradient). Returns L; writes the share of
+/// samples where the clip binds into clip_fraction.
+double clipped_surrogate(const agents::GaussianPolicy& policy,
+                         const Eigen::Ref<const Eigen::MatrixXd>& states,
+                         const Eigen::Ref<const Eigen::MatrixXd>& actions,
+                         const Eigen::Ref<const Eigen::VectorXd>& old_log_probs,
+                         const Eigen::Ref<const Eigen::VectorXd>& advantages, double clip,
+                         agents::PolicyWorkspace& ws, Eigen::VectorXd& weights,
+                         Eigen::Ref<Eigen::VectorXd> grad, double& clip_fraction);
+
+/// PPO on the pooled samples of all learners (advantages standardized over the pool). It ignores
+/// the risk (the paper's unconstrained reference); the trainer still fits and logs the risk critic.
+class Ppo final : public Algorithm {
+ public:
+  /// PPO for a policy of `param_count` parameters. Throws std::invalid_argument on bad settings.
+  Ppo(Eigen::Index param_count, const PpoConfig& config);
+  std::string_view name() const override { return "ppo"; }
+  UpdateDiagnostics update(std::span<const LearnerBatch> batches, agents::GaussianPolicy& policy,
+                           sim::Rng& rng) override;
+  /// Settings.
+  const PpoConfig& config() const { return config_; }
+
+ private:
+  PpoConfig config_;
+  agents::Adam adam_;
+  agents::PolicyWorkspace ws_;
+  // Pooled samples of the current update and minibatch scratch, kept to avoid reallocation.
+  Eigen::MatrixXd states_, actions_, old_mean_, old_std_, mb_states_, mb_actions_;
+  Eigen::VectorXd old_log_probs_, advantages_, mb_old_log_probs_, mb_advantages_, weights_, grad_,
+      entropy_grad_;
+  std::vector<Eigen::Index> order_;
+};
+
+}  // namespace kerb::algorithms

@@ -1,0 +1,140 @@
+#include "kerb/algorithms/ppo.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <stdexcept>
+
+namespace kerb::algorithms {
+namespace {
+
+agents::AdamConfig adam_config(const PpoConfig& c) {
+  agents::AdamConfig a;
+  a.learning_rate = c.learning_rate;
+  a.max_grad_norm = c.max_grad_norm;
+  return a;
+}
+
+}  // namespace
+
+double clipped_surrogate(const agents::GaussianPolicy& policy,
+                         const Eigen::Ref<const Eigen::MatrixXd>& states,
+                         const Eigen::Ref<const Eigen::MatrixXd>& actions,
+                         const Eigen::Ref<const Eigen::VectorXd>& old_log_probs,
+                         const Eigen::Ref<const Eigen::VectorXd>& advantages, double clip,
+                         agents::PolicyWorkspace& ws, Eigen::VectorXd& weights,
+                         Eigen::Ref<Eigen::VectorXd> grad, double& clip_fraction) {
+  const Eigen::Index n = states.cols();
+  const Eigen::VectorXd& log_probs = policy.log_prob(states, actions, ws);
+  weights.resize(n);
+  double surrogate = 0.0, clipped = 0.0;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double ratio = std::exp(log_probs(i) - old_log_probs(i));
+    const double a = advantages(i);
+    // min(rho A, clip(rho) A) is the clipped term exactly when the clip binds on the side A favours.
+    const bool clip_binds = (a > 0.0 && ratio > 1.0 + clip) || (a < 0.0 && ratio < 1.0 - clip);
+    surrogate += clip_binds ? std::clamp(ratio, 1.0 - clip, 1.0 + clip) * a : ratio * a;
+    // d(rho A) = rho A dlog pi: log_prob_gradient with weight rho A / n.
+    weights(i) = clip_binds ? 0.0 : ratio * a / static_cast<double>(n);
+    clipped += clip_binds ? 1.0 : 0.0;
+  }
+  policy.log_prob_gradient(states, actions, weights, ws, grad);
+  clip_fraction = n > 0 ? clipped / static_cast<double>(n) : 0.0;
+  return n > 0 ? surrogate / static_cast<double>(n) : 0.0;
+}
+
+Ppo::Ppo(Eigen::Index param_count, const PpoConfig& config)
+    : config_(config), adam_(param_count, adam_config(config)) {
+  if (!(config.clip > 0.0 && config.clip < 1.0)) throw std::invalid_argument("ppo.clip must be in (0, 1)");
+  if (config.epochs < 1) throw std::invalid_argument("ppo.epochs must be >= 1");
+  if (config.minibatch < 1) throw std::invalid_argument("ppo.minibatch must be >= 1");
+  if (!(config.entropy_coef >= 0.0)) throw std::invalid_argument("ppo.entropy_coef must be >= 0");
+  if (!(config.target_kl >= 0.0)) throw std::invalid_argument("ppo.target_kl must be >= 0");
+}
+
+UpdateDiagnostics Ppo::update(std::span<const LearnerBatch> batches, agents::GaussianPolicy& policy,
+                              sim::Rng& rng) {
+  // Pool the learners' samples in learner order.
+  Eigen::Index total = 0;
+  for (const LearnerBatch& b : batches) total += b.samples->size();
+  if (total == 0) return UpdateDiagnostics{};
+  const Eigen::Index obs_dim = policy.observation_dim(), act_dim = policy.action_dim();
+  states_.resize(obs_dim, total);
+  actions_.resize(act_dim, total);
+  old_mean_.resize(act_dim, total);
+  old_std_.resize(act_dim, total);
+  old_log_probs_.resize(total);
+  advantages_.resize(total);
+  Eigen::Index at = 0;
+  for (const LearnerBatch& b : batches) {
+    const agents::SampleSet& s = *b.samples;
+    const Eigen::Index n = s.size();
+    states_.middleCols(at, n) = s.observations;
+    actions_.middleCols(at, n) = s.actions;
+    old_mean_.middleCols(at, n) = s.old_mean;
+    old_std_.middleCols(at, n) = s.old_std;
+    old_log_probs_.segment(at, n) = s.log_probs;
+    advantages_.segment(at, n) = b.advantages;
+    at += n;
+  }
+  // Standardized advantages (mean 0, std 1) over the pool.
+  const double mean = advantages_.mean();
+  const double sd = std::sqrt((advantages_.array() - mean).square().mean());
+  advantages_ = (advantages_.array() - mean) / (sd + 1e-8);
+
+  UpdateDiagnostics out;
+  grad_.resize(policy.param_count());
+  order_.resize(static_cast<std::size_t>(total));
+  const Eigen::Index mb = std::min(config_.minibatch, total);
+  double clipped = 0.0, seen = 0.0;
+  for (int epoch = 0; epoch < config_.epochs; ++epoch) {
+    std::iota(order_.begin(), order_.end(), Eigen::Index{0});
+    for (std::size_t k = order_.size(); k > 1; --k) {  // Fisher-Yates from the algorithm's stream
+      const auto j = static_cast<std::size_t>(rng.next_u64() % k);
+      std::swap(order_[k - 1], order_[j]);
+    }
+    for (Eigen::Index start = 0; start < total; start += mb) {
+      const Eigen::Index n = std::min(mb, total - start);
+      mb_states_.resize(obs_dim, n);
+      mb_actions_.resize(act_dim, n);
+      mb_old_log_probs_.resize(n);
+      mb_advantages_.resize(n);
+      for (Eigen::Index c = 0; c < n; ++c) {
+        const Eigen::Index i = order_[static_cast<std::size_t>(start + c)];
+        mb_states_.col(c) = states_.col(i);
+        mb_actions_.col(c) = actions_.col(i);
+        mb_old_log_probs_(c) = old_log_probs_(i);
+        mb_advantages_(c) = advantages_(i);
+      }
+      double fraction = 0.0;
+      grad_.setZero();
+      clipped_surrogate(policy, mb_states_, mb_actions_, mb_old_log_probs_, mb_advantages_, config_.clip, ws_,
+                        weights_, grad_, fraction);
+      clipped += fraction * static_cast<double>(n);
+      seen += static_cast<double>(n);
+      if (config_.entropy_coef > 0.0) {
+        entropy_grad_.setZero(policy.param_count());
+        policy.entropy_gradient(mb_states_, ws_, entropy_grad_);
+        grad_ += config_.entropy_coef * entropy_grad_;
+      }
+      grad_ = -grad_;  // Adam minimizes; the surrogate is maximized
+      if (adam_.step(policy.params(), grad_)) ++out.gradient_steps;
+    }
+    if (config_.target_kl > 0.0 &&
+        policy.mean_kl(states_, old_mean_, old_std_, ws_) > 1.5 * config_.target_kl)
+      break;
+  }
+  out.kl = policy.mean_kl(states_, old_mean_, old_std_, ws_);
+  out.entropy = policy.entropy(states_, ws_).mean();
+  double unused_fraction = 0.0;
+  entropy_grad_.setZero(policy.param_count());  // scratch: the gradient is not needed here
+  const double surrogate = clipped_surrogate(policy, states_, actions_, old_log_probs_, advantages_,
+                                             config_.clip, ws_, weights_, entropy_grad_, unused_fraction);
+  out.surrogate_before = advantages_.mean();  // ratio 1 everywhere: the mean standardized advantage, ~0
+  out.surrogate_after = surrogate;
+  out.policy_changed = out.gradient_steps > 0;
+  out.extra.emplace_back("clip_fraction", seen > 0.0 ? clipped / seen : 0.0);
+  return out;
+}
+
+}  // namespace kerb::algorithms

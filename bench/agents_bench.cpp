@@ -1,0 +1,85 @@
+// The Actor-Critic-Risk networks at the paper's sizes (lane keeping: 2 inputs, 2 x 100 ELU; the policy
+// has 2 outputs, mu and sigma of the steer, the critics 1): MLP forward and forward + backward at
+// batch 1, 64 and 4096, and the policy's Fisher-vector product at batch 64 (4 learners x 16 steps).
+#include <benchmark/benchmark.h>
+
+#include <Eigen/Core>
+
+#include "kerb/agents/mlp.hpp"
+#include "kerb/agents/policy.hpp"
+#include "kerb/sim/rng.hpp"
+
+namespace {
+
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+
+MatrixXd random_matrix(Eigen::Index rows, Eigen::Index cols, kerb::sim::Rng& rng) {
+  MatrixXd m(rows, cols);
+  for (double& x : m.reshaped()) x = rng.normal();
+  return m;
+}
+
+kerb::agents::Mlp paper_net(Eigen::Index outputs) {
+  kerb::agents::Mlp net({2, 100, 100, outputs});
+  kerb::sim::Rng rng(1);
+  net.init(rng, 0.01);
+  return net;
+}
+
+// state.range(0): batch size; state.range(1): outputs (2 policy, 1 critic).
+void BM_MlpForward(benchmark::State& state) {
+  const Eigen::Index batch = state.range(0);
+  const kerb::agents::Mlp net = paper_net(state.range(1));
+  kerb::sim::Rng rng(2);
+  const MatrixXd x = random_matrix(2, batch, rng);
+  kerb::agents::MlpWorkspace ws;
+  net.forward(x, ws);
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(net.forward(x, ws).data());
+    benchmark::ClobberMemory();
+  }
+  state.SetItemsProcessed(state.iterations() * batch);
+}
+BENCHMARK(BM_MlpForward)->ArgNames({"batch", "out"})->ArgsProduct({{1, 64, 4096}, {2, 1}});
+
+void BM_MlpForwardBackward(benchmark::State& state) {
+  const Eigen::Index batch = state.range(0);
+  const kerb::agents::Mlp net = paper_net(state.range(1));
+  kerb::sim::Rng rng(3);
+  const MatrixXd x = random_matrix(2, batch, rng);
+  const MatrixXd d_out = random_matrix(net.out_dim(), batch, rng);
+  VectorXd grad = VectorXd::Zero(net.param_count());
+  kerb::agents::MlpWorkspace ws;
+  net.forward(x, ws);
+  for (auto _ : state) {
+    net.forward(x, ws);
+    net.backward(d_out, ws, grad);
+    benchmark::DoNotOptimize(grad.data());
+    benchmark::ClobberMemory();
+  }
+  state.SetItemsProcessed(state.iterations() * batch);
+}
+BENCHMARK(BM_MlpForwardBackward)->ArgNames({"batch", "out"})->ArgsProduct({{1, 64, 4096}, {2, 1}});
+
+// One (F + 0.1 I) v of the paper's lane-keeping policy (2 x 100 ELU, 10 502 parameters).
+void BM_PolicyFisherVectorProduct(benchmark::State& state) {
+  const Eigen::Index batch = state.range(0);
+  kerb::agents::GaussianPolicy policy(2, {-0.7853981633974483}, {0.7853981633974483});
+  kerb::sim::Rng rng(4);
+  policy.init(rng);
+  const MatrixXd states = random_matrix(2, batch, rng);
+  const VectorXd v = random_matrix(policy.param_count(), 1, rng);
+  VectorXd out(policy.param_count());
+  kerb::agents::PolicyWorkspace ws;
+  policy.fisher_vector_product(states, v, 0.1, ws, out);
+  for (auto _ : state) {
+    policy.fisher_vector_product(states, v, 0.1, ws, out);
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+  }
+  state.SetItemsProcessed(state.iterations() * batch);
+}
+BENCHMARK(BM_PolicyFisherVectorProduct)->ArgName("batch")->Arg(64);
+
+}  // namespace

@@ -1,0 +1,291 @@
+#include "kerb/agents/mlp.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include "support/alloc_counter.hpp"
+
+namespace kerb::agents {
+namespace {
+
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+
+constexpr double kStep = 1e-5;  // central-difference step: truncation ~1e-10, rounding ~1e-11
+
+MatrixXd random_matrix(Eigen::Index rows, Eigen::Index cols, sim::Rng& rng, double scale = 1.0) {
+  MatrixXd m(rows, cols);
+  for (Eigen::Index j = 0; j < cols; ++j) {
+    for (Eigen::Index i = 0; i < rows; ++i) m(i, j) = scale * rng.normal();
+  }
+  return m;
+}
+
+// A net with several layers of odd sizes whose pre-activations land on both sides of ELU's kink:
+// weights of unit gain and random (not zero) biases.
+Mlp odd_net(sim::Rng& rng) {
+  Mlp net({3, 7, 5, 4, 2});
+  net.init(rng, 1.0);
+  for (Eigen::Index l = 0; l < net.layer_count(); ++l) {
+    const Eigen::Index start = net.layer_offset(l) + net.weights(l).size();
+    for (Eigen::Index i = 0; i < net.bias(l).size(); ++i) net.params()(start + i) = 0.5 * rng.normal();
+  }
+  return net;
+}
+
+// ||a - b|| / ||b||.
+double relative_error(const Eigen::Ref<const MatrixXd>& a, const Eigen::Ref<const MatrixXd>& b) {
+  return (a - b).norm() / b.norm();
+}
+
+TEST(Mlp, ParamCountAndLayoutAreLayerByLayerWeightsThenBiases) {
+  const Mlp net({3, 7, 5, 2});
+  EXPECT_EQ(net.param_count(), 7 * 4 + 5 * 8 + 2 * 6);
+  EXPECT_EQ(net.layer_offset(0), 0);
+  EXPECT_EQ(net.layer_offset(1), 7 * 4);
+  EXPECT_EQ(net.layer_offset(2), 7 * 4 + 5 * 8);
+  EXPECT_EQ(net.weights(1).data(), net.params().data() + 28);
+  EXPECT_EQ(net.bias(1).data(), net.params().data() + 28 + 35);
+  EXPECT_EQ(net.weights(1).rows(), 5);
+  EXPECT_EQ(net.weights(1).cols(), 7);
+}
+
+TEST(Mlp, LinearOutputAndEluHiddenLayerMatchHandComputation) {
+  // {2 -> 1 -> 2}: h = ELU(w0 . x + b0), out = w1 h + b1, W column-major then b in the flat vector.
+  Mlp net({2, 1, 2});
+  net.params() << 0.5, -1.0, 0.25, /* W1 */ 2.0, -3.0, /* b1 */ 0.1, 0.2;
+  MatrixXd x(2, 2);
+  x << 1.0, 1.0,  //
+      2.0, -2.0;
+  MlpWorkspace ws;
+  const MatrixXd& out = net.forward(x, ws);
+  const double h0 = std::exp(0.5 - 2.0 + 0.25) - 1.0;  // pre -1.25 < 0: exp(z) - 1
+  const double h1 = 0.5 + 2.0 + 0.25;                  // pre 2.75 > 0: identity
+  EXPECT_NEAR(out(0, 0), 2.0 * h0 + 0.1, 1e-15);
+  EXPECT_NEAR(out(1, 0), -3.0 * h0 + 0.2, 1e-15);
+  EXPECT_NEAR(out(0, 1), 2.0 * h1 + 0.1, 1e-15);
+  EXPECT_NEAR(out(1, 1), -3.0 * h1 + 0.2, 1e-15);
+}
+
+TEST(Mlp, EluMatchesLibmExpm1WithinTwoUlpFromMinusFiftyToFive) {
+  // {1 -> 1 -> 1} with unit weights and zero biases: the output is ELU(x).
+  Mlp net({1, 1, 1});
+  net.params() << 1.0, 0.0, 1.0, 0.0;
+  MatrixXd x(1, 60001);
+  for (Eigen::Index i = 0; i < x.cols(); ++i) x(0, i) = -50.0 + 55.0 * static_cast<double>(i) / 60000.0;
+  MatrixXd tiny(1, 400);  // where e^z - 1 would lose all relative accuracy
+  for (Eigen::Index i = 0; i < tiny.cols(); ++i)
+    tiny(0, i) = -std::pow(10.0, -1.0 - 0.05 * static_cast<double>(i));
+  MlpWorkspace ws;
+  for (const MatrixXd* input : {&x, &tiny}) {
+    const MatrixXd out = net.forward(*input, ws);
+    for (Eigen::Index i = 0; i < input->cols(); ++i) {
+      const double z = (*input)(0, i);
+      const double expected = z > 0.0 ? z : std::expm1(z);
+      ASSERT_LE(std::abs(out(0, i) - expected),
+                2.0 * std::numeric_limits<double>::epsilon() * std::abs(expected))
+          << "z = " << z;
+    }
+  }
+}
+
+TEST(Mlp, NonFiniteInputsGiveNonFiniteOutputs) {
+  Mlp net({1, 1, 1});
+  net.params() << 1.0, 0.0, 1.0, 0.0;
+  MatrixXd x(1, 3);
+  x << std::numeric_limits<double>::quiet_NaN(), -std::numeric_limits<double>::infinity(), 0.5;
+  MlpWorkspace ws;
+  const MatrixXd& out = net.forward(x, ws);
+  EXPECT_TRUE(std::isnan(out(0, 0)));
+  EXPECT_EQ(out(0, 1), -1.0);  // ELU(-inf) = -1
+  EXPECT_EQ(out(0, 2), 0.5);
+}
+
+TEST(Mlp, BackwardParamGradientMatchesCentralDifferences) {
+  sim::Rng rng(11);
+  Mlp net = odd_net(rng);
+  const MatrixXd x = random_matrix(3, 5, rng, 1.5);
+  const MatrixXd c = random_matrix(2, 5, rng);  // L = sum(c .* out), so dL/dout = c
+  MlpWorkspace ws;
+  net.forward(x, ws);
+  VectorXd grad = VectorXd::Zero(net.param_count());
+  net.backward(c, ws, grad);
+
+  VectorXd fd(net.param_count());
+  for (Eigen::Index p = 0; p < net.param_count(); ++p) {
+    const double saved = net.params()(p);
+    net.params()(p) = saved + kStep;
+    const double up = c.cwiseProduct(net.forward(x, ws)).sum();
+    net.params()(p) = saved - kStep;
+    const double down = c.cwiseProduct(net.forward(x, ws)).sum();
+    net.params()(p) = saved;
+    fd(p) = (up - down) / (2 * kStep);
+  }
+  EXPECT_LT(relative_error(grad, fd), 1e-8);
+  EXPECT_LT((grad - fd).cwiseAbs().maxCoeff(), 1e-8);
+}
+
+TEST(Mlp, BackwardInputGradientMatchesCentralDifferences) {
+  sim::Rng rng(12);
+  const Mlp net = odd_net(rng);
+  MatrixXd x = random_matrix(3, 5, rng, 1.5);
+  const MatrixXd c = random_matrix(2, 5, rng);
+  MlpWorkspace ws;
+  net.forward(x, ws);
+  VectorXd grad = VectorXd::Zero(net.param_count());
+  MatrixXd d_input;
+  net.backward(c, ws, grad, &d_input);
+
+  MatrixXd fd(3, 5);
+  for (Eigen::Index j = 0; j < x.cols(); ++j) {
+    for (Eigen::Index i = 0; i < x.rows(); ++i) {
+      const double saved = x(i, j);
+      x(i, j) = saved + kStep;
+      const double up = c.cwiseProduct(net.forward(x, ws)).sum();
+      x(i, j) = saved - kStep;
+      const double down = c.cwiseProduct(net.forward(x, ws)).sum();
+      x(i, j) = saved;
+      fd(i, j) = (up - down) / (2 * kStep);
+    }
+  }
+  ASSERT_EQ(d_input.rows(), 3);
+  ASSERT_EQ(d_input.cols(), 5);
+  EXPECT_LT(relative_error(d_input, fd), 1e-8);
+}
+
+TEST(Mlp, BackwardAddsIntoTheGradientItIsGiven) {
+  sim::Rng rng(13);
+  const Mlp net = odd_net(rng);
+  const MatrixXd x = random_matrix(3, 4, rng);
+  const MatrixXd c = random_matrix(2, 4, rng);
+  MlpWorkspace ws;
+  net.forward(x, ws);
+  VectorXd fresh = VectorXd::Zero(net.param_count());
+  net.backward(c, ws, fresh);
+  VectorXd accumulated = VectorXd::Constant(net.param_count(), 1.0);
+  net.backward(c, ws, accumulated);
+  EXPECT_LT((accumulated - VectorXd::Constant(net.param_count(), 1.0) - fresh).cwiseAbs().maxCoeff(), 1e-15);
+}
+
+TEST(Mlp, JvpMatchesCentralDifferencesOfTheForwardPass) {
+  sim::Rng rng(14);
+  Mlp net = odd_net(rng);
+  const MatrixXd x = random_matrix(3, 5, rng, 1.5);
+  const VectorXd v = random_matrix(net.param_count(), 1, rng);
+  MlpWorkspace ws;
+  const MatrixXd jv = net.jvp(x, v, ws);
+
+  const VectorXd saved = net.params();
+  net.params() = saved + kStep * v;
+  const MatrixXd up = net.forward(x, ws);
+  net.params() = saved - kStep * v;
+  const MatrixXd down = net.forward(x, ws);
+  net.params() = saved;
+  const MatrixXd fd = (up - down) / (2 * kStep);
+  EXPECT_LT(relative_error(jv, fd), 1e-8);
+}
+
+TEST(Mlp, JvpLeavesTheForwardPassForOutputAndBackward) {
+  sim::Rng rng(15);
+  const Mlp net = odd_net(rng);
+  const MatrixXd x = random_matrix(3, 5, rng);
+  const VectorXd v = random_matrix(net.param_count(), 1, rng);
+  const MatrixXd c = random_matrix(2, 5, rng);
+  MlpWorkspace after_forward, after_jvp;
+  const MatrixXd out = net.forward(x, after_forward);
+  net.jvp(x, v, after_jvp);
+  EXPECT_EQ(after_jvp.output(), out);
+  VectorXd g1 = VectorXd::Zero(net.param_count()), g2 = VectorXd::Zero(net.param_count());
+  net.backward(c, after_forward, g1);
+  net.backward(c, after_jvp, g2);
+  EXPECT_EQ(g1, g2);
+}
+
+TEST(Mlp, BatchedPassesEqualPerSamplePassesAcrossProductChunks) {
+  // 2 x 100 x 100 x 2 splits batches into products of 160 samples: 400 samples span three of them.
+  sim::Rng rng(16);
+  Mlp net({2, 100, 100, 2});
+  net.init(rng, 1.0);
+  const MatrixXd x = random_matrix(2, 400, rng);
+  const MatrixXd c = random_matrix(2, 400, rng);
+  const VectorXd v = random_matrix(net.param_count(), 1, rng);
+  MlpWorkspace batch_ws, one_ws;
+  const MatrixXd out = net.forward(x, batch_ws);
+  VectorXd grad = VectorXd::Zero(net.param_count());
+  MatrixXd d_input;
+  net.backward(c, batch_ws, grad, &d_input);
+  const MatrixXd jv = net.jvp(x, v, batch_ws);
+
+  VectorXd grad_sum = VectorXd::Zero(net.param_count());
+  MatrixXd d_input_one;
+  for (Eigen::Index j = 0; j < x.cols(); ++j) {
+    const MatrixXd out_one = net.forward(x.col(j), one_ws);
+    EXPECT_LT((out_one - out.col(j)).cwiseAbs().maxCoeff(), 1e-12) << "sample " << j;
+    net.backward(c.col(j), one_ws, grad_sum, &d_input_one);
+    EXPECT_LT((d_input_one - d_input.col(j)).cwiseAbs().maxCoeff(), 1e-12) << "sample " << j;
+    const MatrixXd jv_one = net.jvp(x.col(j), v, one_ws);
+    EXPECT_LT((jv_one - jv.col(j)).cwiseAbs().maxCoeff(), 1e-11) << "sample " << j;
+  }
+  EXPECT_LT(relative_error(grad, grad_sum), 1e-12);
+}
+
+TEST(Mlp, InitDrawsHeScaledHiddenWeightsScaledOutputWeightsAndZeroBiases) {
+  sim::Rng rng(17);
+  Mlp net({300, 200, 50});
+  net.init(rng, 0.01);
+  const auto w0 = net.weights(0);
+  const auto w1 = net.weights(1);
+  const double var0 = w0.squaredNorm() / static_cast<double>(w0.size());
+  const double var1 = w1.squaredNorm() / static_cast<double>(w1.size());
+  EXPECT_NEAR(var0, 2.0 / 300.0, 0.03 * 2.0 / 300.0);    // 60 000 draws: ~0.6% standard error
+  EXPECT_NEAR(var1, 1e-4 / 200.0, 0.05 * 1e-4 / 200.0);  // 10 000 draws: ~1.4%
+  EXPECT_EQ(net.bias(0).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_EQ(net.bias(1).cwiseAbs().maxCoeff(), 0.0);
+
+  sim::Rng same(17);
+  Mlp again({300, 200, 50});
+  again.init(same, 0.01);
+  EXPECT_EQ(again.params(), net.params());
+}
+
+TEST(Mlp, RejectsBadSizesAndInputs) {
+  EXPECT_THROW(Mlp({3}), std::invalid_argument);
+  EXPECT_THROW(Mlp({3, 0, 2}), std::invalid_argument);
+  const Mlp net({3, 4, 2});
+  MlpWorkspace ws;
+  EXPECT_THROW(net.forward(MatrixXd::Zero(2, 5), ws), std::invalid_argument);
+  net.forward(MatrixXd::Zero(3, 5), ws);
+  VectorXd grad = VectorXd::Zero(net.param_count());
+  EXPECT_THROW(net.backward(MatrixXd::Zero(2, 4), ws, grad), std::invalid_argument);
+  EXPECT_THROW(net.jvp(MatrixXd::Zero(3, 5), VectorXd::Zero(3), ws), std::invalid_argument);
+}
+
+TEST(Mlp, ForwardBackwardAndJvpDoNotAllocateOnceTheWorkspaceIsSized) {
+  if (!kerb::test::allocation_counting_enabled())
+    GTEST_SKIP() << "allocation counting is off (sanitizer build)";
+  sim::Rng rng(18);
+  Mlp net({2, 100, 100, 2});
+  net.init(rng, 0.01);
+  for (const Eigen::Index batch : {1, 64, 4096}) {
+    const MatrixXd x = random_matrix(2, batch, rng);
+    const MatrixXd c = random_matrix(2, batch, rng);
+    const VectorXd v = random_matrix(net.param_count(), 1, rng);
+    VectorXd grad = VectorXd::Zero(net.param_count());
+    MatrixXd d_input(2, batch);
+    MlpWorkspace ws;
+    net.forward(x, ws);  // sizes the workspace
+    net.backward(c, ws, grad, &d_input);
+    kerb::test::AllocationGuard guard;
+    net.forward(x, ws);
+    net.backward(c, ws, grad, &d_input);
+    net.jvp(x, v, ws);
+    net.backward(c, ws, grad);
+    EXPECT_EQ(guard.count(), 0u) << "batch " << batch;
+  }
+}
+
+}  // namespace
+}  // namespace kerb::agents
