@@ -8,20 +8,17 @@
 #include <string>
 #include <vector>
 
+#include "commands.hpp"
+#include "kerb/algorithms/ppo.hpp"
+#include "kerb/algorithms/trainer.hpp"
 #include "kerb/sim/config.hpp"
 #include "kerb/sim/lane_keeping.hpp"
 #include "kerb/sim/road.hpp"
 
 namespace {
 
+using kerb::cli::PresetOptions;
 using kerb::sim::Config;
-
-/// Options every verb that reads a preset shares.
-struct PresetOptions {
-  std::string config_path;
-  std::string task;
-  std::vector<std::string> overrides;
-};
 
 void add_preset_options(CLI::App& cmd, PresetOptions& o) {
   cmd.add_option("--config", o.config_path,
@@ -32,23 +29,16 @@ void add_preset_options(CLI::App& cmd, PresetOptions& o) {
       ->type_name("KEY=VALUE");
 }
 
-/// Loads the preset named by --config/--task and applies the --set overrides.
-Config load_preset(const PresetOptions& o) {
-  std::string path = o.config_path;
-  if (!path.empty() && !o.task.empty())
-    throw kerb::sim::ConfigError("give either --config or --task, not both");
-  if (path.empty())
-    path = kerb::sim::assets_dir() + "/presets/" + (o.task.empty() ? "lane_keeping" : o.task) + ".toml";
-  Config config = Config::load(path);
-  for (const auto& assignment : o.overrides) config.set_override(assignment);
-  return config;
-}
-
 int run_eval(const PresetOptions& preset, const std::string& controller, int episodes, std::uint64_t seed) {
-  Config config = load_preset(preset);
+  Config config = kerb::cli::load_preset(preset);
   const std::string task = config.get_string("task", "lane_keeping", {"lane_keeping"});
   const kerb::sim::LaneKeepingSetup setup = kerb::sim::load_lane_keeping(config);
   const kerb::sim::LaneKeepingBaseline baseline = kerb::sim::load_lane_keeping_baseline(config);
+  config.get_int("schema_version", 1, 1, 1);
+  // Training keys are part of every preset: read them so that each one is checked.
+  kerb::algorithms::load_trainer_config(config);
+  kerb::algorithms::load_ppo_config(config);
+  config.get_int("train.checkpoint_every", 10, 0, 1000000);
   config.check_all_used();
   (void)controller;  // "baseline" is the only controller until trained checkpoints exist (issue 3)
 
@@ -87,21 +77,43 @@ int main(int argc, char** argv) {
 
   PresetOptions eval_preset;
   std::string controller = "baseline";
+  std::string checkpoint;
   int episodes = 10;
   std::uint64_t seed = 1;
-  CLI::App* eval = app.add_subcommand("eval", "Evaluate a controller on a task and print its metrics");
+  CLI::App* eval = app.add_subcommand("eval", "Evaluate a controller or a trained checkpoint on a task");
   add_preset_options(*eval, eval_preset);
   eval->add_option("--controller", controller, "Controller to evaluate")
       ->check(CLI::IsMember({"baseline"}))
       ->capture_default_str();
+  eval->add_option("--checkpoint", checkpoint,
+                   "A trained policy (kerb train's checkpoints/*.kerbckpt), mean action");
   eval->add_option("--episodes", episodes, "Number of evaluation episodes")
       ->check(CLI::Range(1, 1000000))
       ->capture_default_str();
   eval->add_option("--seed", seed, "Seed of the episodes' random starts")->capture_default_str();
 
+  kerb::cli::TrainOptions train;
+  CLI::App* train_cmd =
+      app.add_subcommand("train", "Train a policy; writes a run folder (config, progress, checkpoints)");
+  add_preset_options(*train_cmd, train.preset);
+  train_cmd->add_option("--algo", train.algo, "Algorithm")
+      ->check(CLI::IsMember({"ppo"}))
+      ->capture_default_str();
+  train_cmd->add_option("--seed", train.seed, "Seed (default: the preset's train.seed)");
+  train_cmd->add_option("--epochs", train.epochs, "Epochs (default: the preset's train.epochs)");
+  train_cmd->add_option("--out", train.out, "Run folder to write")->required();
+  train_cmd
+      ->add_option("--threads", train.threads, "Threads (default: all cores); results do not depend on it")
+      ->check(CLI::Range(1, 1024));
+  train_cmd->add_flag("--force", train.force, "Overwrite a run folder that already holds a run");
+
   CLI11_PARSE(app, argc, argv);
   try {
+    if (eval->parsed() && !checkpoint.empty()) {
+      return kerb::cli::run_checkpoint_eval({eval_preset, checkpoint, episodes, seed});
+    }
     if (eval->parsed()) return run_eval(eval_preset, controller, episodes, seed);
+    if (train_cmd->parsed()) return kerb::cli::run_train(train);
   } catch (const std::exception& e) {
     fmt::print(stderr, "kerb: error: {}\n", e.what());
     return 2;

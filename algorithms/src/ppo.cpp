@@ -17,6 +17,18 @@ agents::AdamConfig adam_config(const PpoConfig& c) {
 
 }  // namespace
 
+PpoConfig load_ppo_config(sim::Config& cfg) {
+  PpoConfig c;
+  c.clip = cfg.get_double("ppo.clip", c.clip, 1e-6, 0.999);
+  c.learning_rate = cfg.get_double("ppo.learning_rate", c.learning_rate, 1e-9, 1.0);
+  c.epochs = static_cast<int>(cfg.get_int("ppo.epochs", c.epochs, 1, 100000));
+  c.minibatch = cfg.get_int("ppo.minibatch", c.minibatch, 1, 100000000);
+  c.entropy_coef = cfg.get_double("ppo.entropy_coef", c.entropy_coef, 0.0, 1e3);
+  c.max_grad_norm = cfg.get_double("ppo.max_grad_norm", c.max_grad_norm, 0.0, 1e9);
+  c.target_kl = cfg.get_double("ppo.target_kl", c.target_kl, 0.0, 1e3);
+  return c;
+}
+
 double clipped_surrogate(const agents::GaussianPolicy& policy,
                          const Eigen::Ref<const Eigen::MatrixXd>& states,
                          const Eigen::Ref<const Eigen::MatrixXd>& actions,

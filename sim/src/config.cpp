@@ -131,9 +131,16 @@ void Config::fail(const std::string& key, const Entry& entry, const std::string&
   throw ConfigError(fmt::format("config file '{}': key '{}': {}", entry.origin, key, reason));
 }
 
+void Config::remember_default(const std::string& key, Value value) {
+  entries_[key] = Entry{std::move(value), "<default>", "", true};
+}
+
 double Config::get_double(const std::string& key, double fallback, double lo, double hi) {
   const Entry* e = find(key);
-  if (!e) return fallback;
+  if (!e) {
+    remember_default(key, fallback);
+    return fallback;
+  }
   double v = 0.0;
   if (const auto* d = std::get_if<double>(&e->value)) {
     v = *d;
@@ -159,7 +166,10 @@ std::int64_t Config::get_int(const std::string& key, std::int64_t fallback, std:
 
 bool Config::get_bool(const std::string& key, bool fallback) {
   const Entry* e = find(key);
-  if (!e) return fallback;
+  if (!e) {
+    remember_default(key, fallback);
+    return fallback;
+  }
   const auto* b = std::get_if<bool>(&e->value);
   if (!b) fail(key, *e, fmt::format("expected true or false, got {}", describe(e->value)));
   return *b;
@@ -168,7 +178,10 @@ bool Config::get_bool(const std::string& key, bool fallback) {
 std::string Config::get_string(const std::string& key, const std::string& fallback,
                                const std::vector<std::string>& choices) {
   const Entry* e = find(key);
-  if (!e) return fallback;
+  if (!e) {
+    remember_default(key, fallback);
+    return fallback;
+  }
   const auto* s = std::get_if<std::string>(&e->value);
   if (!s) fail(key, *e, fmt::format("expected a string, got {}", describe(e->value)));
   if (!choices.empty()) {
@@ -180,14 +193,19 @@ std::string Config::get_string(const std::string& key, const std::string& fallba
 }
 
 std::string Config::get_path(const std::string& key, const std::string& fallback) {
-  const Entry* e = find(key);
-  if (!e) return fallback;
+  Entry* e = find(key);
+  if (!e) {
+    remember_default(key, fallback);
+    return fallback;
+  }
   const auto* s = std::get_if<std::string>(&e->value);
   if (!s) fail(key, *e, fmt::format("expected a path string, got {}", describe(e->value)));
   if (s->empty()) fail(key, *e, "the path is empty");
   std::filesystem::path p(*s);
   if (p.is_relative()) p = std::filesystem::path(e->base_dir) / p;
-  return p.lexically_normal().string();
+  const std::string resolved = p.lexically_normal().string();
+  e->value = resolved;  // the run's record (to_toml) names the file itself, wherever it is read from
+  return resolved;
 }
 
 void Config::check_all_used() const {

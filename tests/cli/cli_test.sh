@@ -33,6 +33,22 @@ expect 2 "config file '/nonexistent.toml': cannot open" -- eval --config /nonexi
 expect 2 "road file '/nonexistent/road.csv': cannot open" -- eval --set env.road=/nonexistent/road.csv
 expect 2 "either --config or --task" -- eval --task lane_keeping --config /x.toml
 
+# kerb train writes a run folder that kerb eval --checkpoint reads, and never overwrites a run.
+run=$(mktemp -d)
+trap 'rm -rf "$run"' EXIT
+expect 0 "kerb train: done" -- train --task lane_keeping --algo ppo --seed 3 --epochs 2 --out "$run/r" --threads 2 \
+  --set train.iterations_per_epoch=2 --set train.checkpoint_every=1
+for f in config.toml run.toml progress.csv checkpoints/final.kerbckpt checkpoints/epoch_0002.kerbckpt; do
+  if [ ! -s "$run/r/$f" ]; then echo "FAIL: kerb train did not write $f"; failures=$((failures + 1)); fi
+done
+if [ "$(wc -l < "$run/r/progress.csv")" != 3 ]; then
+  echo "FAIL: progress.csv should hold a header and 2 epochs"; failures=$((failures + 1))
+fi
+expect 2 "already holds a run" -- train --task lane_keeping --epochs 1 --out "$run/r"
+expect 0 "mean \|d\|" -- eval --checkpoint "$run/r/checkpoints/final.kerbckpt" --episodes 2
+expect 2 "unknown configuration key: --set train.epoch" -- train --epochs 1 --out "$run/s" --set train.epoch=3
+expect 2 "cannot open" -- eval --checkpoint "$run/none.kerbckpt"
+
 if [ "$failures" -gt 0 ]; then
   echo "$failures CLI check(s) failed"
   exit 1

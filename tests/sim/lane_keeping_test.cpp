@@ -31,7 +31,8 @@ LaneKeepingSetup shipped() {
   LaneKeepingSetup setup = load_lane_keeping(config);
   EXPECT_EQ(config.get_string("task", ""), "lane_keeping");
   load_lane_keeping_baseline(config);
-  config.check_all_used();  // the shipped preset has no unknown keys
+  // (That the preset has no unknown key at all is checked by the CLI test: kerb eval reads every
+  // section, the training ones included, which kerb_sim does not know.)
   return setup;
 }
 

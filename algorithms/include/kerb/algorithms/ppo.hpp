@@ -4,6 +4,7 @@
 
 #include "kerb/agents/adam.hpp"
 #include "kerb/algorithms/algorithm.hpp"
+#include "kerb/sim/config.hpp"
 
 namespace kerb::algorithms {
 
@@ -17,6 +18,10 @@ struct PpoConfig {
   double max_grad_norm = 0.5;   ///< gradient-norm clip of the policy's Adam (0: off)
   double target_kl = 0.0;       ///< stop the epochs early once the mean KL exceeds 1.5 x this (0: off)
 };
+
+/// Reads [ppo] keys (ppo.clip, ppo.learning_rate, ppo.epochs, ppo.minibatch, ppo.entropy_coef,
+/// ppo.max_grad_norm, ppo.target_kl). Throws sim::ConfigError naming the key.
+PpoConfig load_ppo_config(sim::Config& config);
 
 /// The clipped surrogate L = mean_i min(rho_i A_i, clip(rho_i, 1 - eps, 1 + eps) A_i), rho_i =
 /// pi(a_i | s_i) / pi_old(a_i | s_i), and ADDS its gradient with respect to the policy parameters into

@@ -50,13 +50,17 @@ class Config {
   /// (the working directory for --set and for the fallback).
   std::string get_path(const std::string& key, const std::string& fallback);
 
-  /// True when the key is present (from the file or an override).
-  bool has(const std::string& key) const { return entries_.count(key) != 0; }
+  /// True when the key was given (in the file or by an override), not just defaulted by a getter.
+  bool has(const std::string& key) const {
+    const auto it = entries_.find(key);
+    return it != entries_.end() && it->second.origin != "<default>";
+  }
 
   /// Throws ConfigError naming every key that was given but never read (unknown or misspelt keys).
   void check_all_used() const;
 
-  /// Every key given, with its value, in TOML syntax, sorted by key (for the run's record).
+  /// Every key given or read (a getter's fallback is recorded when the key is absent), with its value,
+  /// in TOML syntax, sorted by key: the fully resolved configuration, for the run's record.
   std::string to_toml() const;
 
   /// Name of the main source (file path, or "<defaults>").
@@ -70,6 +74,7 @@ class Config {
     bool used = false;
   };
   Entry* find(const std::string& key);
+  void remember_default(const std::string& key, Value value);  // records a getter's fallback
   [[noreturn]] void fail(const std::string& key, const Entry& entry, const std::string& reason) const;
 
   std::map<std::string, Entry> entries_;

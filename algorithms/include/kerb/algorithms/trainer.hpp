@@ -1,0 +1,134 @@
+// The training loop of the paper's framework (Wen et al., Algorithm 1): every iteration the N
+// learners collect T steps each with the shared policy, the value and risk critics are fitted on all
+// samples, and the algorithm updates the policy from the per-learner sets. An epoch is a fixed
+// number of iterations (the paper's "25 episodes", read as 25 iterations), closed by deterministic
+// evaluation episodes.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include "kerb/agents/critic.hpp"
+#include "kerb/agents/learners.hpp"
+#include "kerb/agents/normalizer.hpp"
+#include "kerb/agents/policy.hpp"
+#include "kerb/agents/thread_pool.hpp"
+#include "kerb/algorithms/algorithm.hpp"
+#include "kerb/sim/config.hpp"
+#include "kerb/sim/env.hpp"
+
+namespace kerb::algorithms {
+
+/// Settings of the trainer (config section [train]); defaults are the paper's where it gives them.
+struct TrainerConfig {
+  int learners = 4;                       ///< parallel car-learners (paper: 4)
+  Eigen::Index steps_per_iteration = 16;  ///< steps each learner collects per iteration (paper: 16)
+  int iterations_per_epoch = 25;          ///< iterations per epoch (paper: "25 episodes", our reading)
+  int epochs = 100;                       ///< epochs to train
+  double gamma = 0.95;                    ///< reward discount (paper: 0.95)
+  double gae_lambda = 1.0;                ///< reward GAE lambda (1: the paper's n-step return)
+  double risk_gamma = 0.95;               ///< risk discount (paper: 0.95)
+  double risk_gae_lambda = 1.0;           ///< risk GAE lambda
+  double risk_limit = 1.0;                ///< the safe limit d on J_risk (paper: 1 for lane keeping)
+  double critic_learning_rate = 1e-3;     ///< value and risk critics' Adam step (paper: 1e-3)
+  int critic_epochs = 10;                 ///< passes over an iteration's samples per critic fit
+  Eigen::Index critic_minibatch = 64;     ///< samples per critic gradient step
+  bool normalize_observations = false;    ///< running observation normalizer (saved with the policy)
+  int eval_episodes = 2;                  ///< mean-action evaluation episodes per epoch
+  std::uint64_t seed = 1;                 ///< fixes everything: networks, learners, evaluation
+  agents::PolicyConfig policy;            ///< the policy network and its initial distribution
+  agents::CriticConfig critic;            ///< the value and risk critics' networks
+};
+
+/// Reads [train], [policy] and [critic] keys (train.learners, train.steps_per_iteration, ...,
+/// policy.init_std, policy.std_floor, policy.output_scale, critic.output_scale). Throws
+/// sim::ConfigError naming the key on a bad value.
+TrainerConfig load_trainer_config(sim::Config& config);
+
+/// What one epoch measured (one row of progress.csv).
+struct EpochStats {
+  int epoch = 0;                    ///< 1-based
+  std::int64_t env_steps = 0;       ///< environment steps so far, all learners
+  int episodes = 0;                 ///< episodes the learners finished in this epoch
+  double mean_return = 0.0;         ///< mean undiscounted return of those episodes (NaN if none)
+  double risk_estimate = 0.0;       ///< J_risk: mean discounted risk-to-go target over the epoch's samples
+  std::int64_t violations = 0;      ///< steps with positive risk in the epoch (lane departures, collisions)
+  double risk_per_episode = 0.0;    ///< undiscounted risk per finished episode (NaN if none)
+  double eval_return = 0.0;         ///< mean return of the mean-action evaluation episodes
+  double eval_risk_estimate = 0.0;  ///< J_risk of the evaluation episodes (mean discounted risk-to-go)
+  double eval_violations = 0.0;     ///< violations per evaluation episode
+  double kl = 0.0;                  ///< mean KL(old || new) of the epoch's updates
+  double entropy = 0.0;             ///< mean policy entropy of the epoch's updates, nats
+  double value_loss = 0.0;          ///< mean value-critic loss after its fits
+  double risk_loss = 0.0;           ///< mean risk-critic loss after its fits
+  double seconds = 0.0;             ///< wall time of the epoch, s
+  double steps_per_second = 0.0;    ///< env steps per wall second in the epoch (all work included)
+};
+
+/// Makes the environment of learner `index` of `count` (index == count: the evaluation environment).
+using EnvFactory = std::function<std::unique_ptr<sim::Env>(std::size_t index, std::size_t count)>;
+
+/// Trains a policy with an Algorithm on environments from a factory.
+class Trainer {
+ public:
+  /// Builds the networks (seeded), the learners and the evaluation environment. Throws
+  /// std::invalid_argument on settings out of range.
+  Trainer(const TrainerConfig& config, const EnvFactory& make_env, std::unique_ptr<Algorithm> algorithm,
+          int threads);
+
+  /// Called after every epoch with its statistics (for logs, progress lines, checkpoints, videos).
+  using EpochCallback = std::function<void(const EpochStats&, const Trainer&)>;
+
+  /// Runs config().epochs epochs. Throws std::runtime_error when the policy produces a non-finite
+  /// action or a critic a non-finite value (the run stops; what was written stays).
+  void run(const EpochCallback& on_epoch);
+
+  /// Runs one epoch and returns its statistics.
+  EpochStats run_epoch();
+
+  /// The policy.
+  const agents::GaussianPolicy& policy() const { return policy_; }
+  /// The value critic.
+  const agents::Critic& value_critic() const { return value_; }
+  /// The risk critic.
+  const agents::Critic& risk_critic() const { return risk_; }
+  /// The observation normalizer, if enabled.
+  const std::optional<agents::RunningNormalizer>& normalizer() const { return normalizer_; }
+  /// The settings.
+  const TrainerConfig& config() const { return config_; }
+  /// The algorithm.
+  const Algorithm& algorithm() const { return *algorithm_; }
+  /// Threads in use.
+  int threads() const { return pool_.threads(); }
+
+ private:
+  struct IterationStats {
+    double risk_target_sum = 0.0, kl = 0.0, entropy = 0.0, value_loss = 0.0, risk_loss = 0.0;
+    std::int64_t samples = 0;
+  };
+  IterationStats iteration();
+  void evaluate(EpochStats& stats);
+
+  TrainerConfig config_;
+  std::unique_ptr<Algorithm> algorithm_;
+  agents::ThreadPool pool_;
+  agents::GaussianPolicy policy_;
+  agents::Critic value_, risk_;
+  agents::Adam value_adam_, risk_adam_;
+  std::optional<agents::RunningNormalizer> normalizer_;
+  agents::ParallelLearners learners_;
+  std::unique_ptr<sim::Env> eval_env_;
+  sim::Rng critic_rng_, algorithm_rng_, eval_rng_;
+  std::vector<LearnerBatch> batches_;
+  std::int64_t env_steps_ = 0;
+  int epoch_ = 0;
+  // Per-iteration scratch: pooled critic inputs and targets.
+  Eigen::MatrixXd pooled_states_;
+  Eigen::VectorXd pooled_value_targets_, pooled_risk_targets_;
+};
+
+}  // namespace kerb::algorithms

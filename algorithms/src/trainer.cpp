@@ -1,0 +1,277 @@
+#include "kerb/algorithms/trainer.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <span>
+#include <stdexcept>
+#include <string>
+
+#include "kerb/agents/gae.hpp"
+
+namespace kerb::algorithms {
+namespace {
+
+// Stream indices of the trainer's own random streams (learners use 0 .. 2 N - 1).
+constexpr std::uint64_t kInitStream = 1u << 20, kCriticStream = kInitStream + 1,
+                        kAlgorithmStream = kInitStream + 2, kEvalStream = kInitStream + 3;
+
+std::span<const double> view(const Eigen::VectorXd& v) {
+  return {v.data(), static_cast<std::size_t>(v.size())};
+}
+std::span<double> view(Eigen::VectorXd& v) {
+  return {v.data(), static_cast<std::size_t>(v.size())};
+}
+
+agents::AdamConfig critic_adam(const TrainerConfig& c) {
+  agents::AdamConfig a;
+  a.learning_rate = c.critic_learning_rate;
+  return a;
+}
+
+std::vector<std::unique_ptr<sim::Env>> learner_envs(const EnvFactory& make, int count) {
+  std::vector<std::unique_ptr<sim::Env>> envs;
+  for (int i = 0; i < count; ++i)
+    envs.push_back(make(static_cast<std::size_t>(i), static_cast<std::size_t>(count)));
+  return envs;
+}
+
+void check(const TrainerConfig& c) {
+  auto require = [](bool ok, const char* what) {
+    if (!ok) throw std::invalid_argument(std::string("train.") + what);
+  };
+  require(c.learners >= 1, "learners must be >= 1");
+  require(c.steps_per_iteration >= 1, "steps_per_iteration must be >= 1");
+  require(c.iterations_per_epoch >= 1, "iterations_per_epoch must be >= 1");
+  require(c.epochs >= 0, "epochs must be >= 0");
+  require(c.gamma > 0.0 && c.gamma <= 1.0, "gamma must be in (0, 1]");
+  require(c.risk_gamma > 0.0 && c.risk_gamma <= 1.0, "risk_gamma must be in (0, 1]");
+  require(c.gae_lambda >= 0.0 && c.gae_lambda <= 1.0, "gae_lambda must be in [0, 1]");
+  require(c.risk_gae_lambda >= 0.0 && c.risk_gae_lambda <= 1.0, "risk_gae_lambda must be in [0, 1]");
+  require(c.critic_epochs >= 1, "critic_epochs must be >= 1");
+  require(c.critic_minibatch >= 1, "critic_minibatch must be >= 1");
+  require(c.eval_episodes >= 0, "eval_episodes must be >= 0");
+}
+
+}  // namespace
+
+TrainerConfig load_trainer_config(sim::Config& cfg) {
+  TrainerConfig c;
+  c.learners = static_cast<int>(cfg.get_int("train.learners", c.learners, 1, 1024));
+  c.steps_per_iteration = cfg.get_int("train.steps_per_iteration", c.steps_per_iteration, 1, 1000000);
+  c.iterations_per_epoch =
+      static_cast<int>(cfg.get_int("train.iterations_per_epoch", c.iterations_per_epoch, 1, 1000000));
+  c.epochs = static_cast<int>(cfg.get_int("train.epochs", c.epochs, 0, 10000000));
+  c.gamma = cfg.get_double("train.gamma", c.gamma, 1e-6, 1.0);
+  c.gae_lambda = cfg.get_double("train.gae_lambda", c.gae_lambda, 0.0, 1.0);
+  c.risk_gamma = cfg.get_double("train.risk_gamma", c.risk_gamma, 1e-6, 1.0);
+  c.risk_gae_lambda = cfg.get_double("train.risk_gae_lambda", c.risk_gae_lambda, 0.0, 1.0);
+  c.risk_limit = cfg.get_double("train.risk_limit", c.risk_limit, -1e9, 1e9);
+  c.critic_learning_rate = cfg.get_double("train.critic_learning_rate", c.critic_learning_rate, 1e-9, 1.0);
+  c.critic_epochs = static_cast<int>(cfg.get_int("train.critic_epochs", c.critic_epochs, 1, 100000));
+  c.critic_minibatch = cfg.get_int("train.critic_minibatch", c.critic_minibatch, 1, 100000000);
+  c.normalize_observations = cfg.get_bool("train.normalize_observations", c.normalize_observations);
+  c.eval_episodes = static_cast<int>(cfg.get_int("train.eval_episodes", c.eval_episodes, 0, 100000));
+  c.seed = static_cast<std::uint64_t>(cfg.get_int("train.seed", static_cast<std::int64_t>(c.seed), 0,
+                                                  std::numeric_limits<std::int64_t>::max()));
+  c.policy.init_std = cfg.get_double("policy.init_std", c.policy.init_std, 1e-6, 1e6);
+  c.policy.std_floor = cfg.get_double("policy.std_floor", c.policy.std_floor, 1e-9, 1e6);
+  c.policy.output_scale = cfg.get_double("policy.output_scale", c.policy.output_scale, 0.0, 1e3);
+  c.critic.output_scale = cfg.get_double("critic.output_scale", c.critic.output_scale, 0.0, 1e3);
+  if (!(c.policy.std_floor < c.policy.init_std)) {
+    throw sim::ConfigError("policy.std_floor: must be below policy.init_std");
+  }
+  return c;
+}
+
+Trainer::Trainer(const TrainerConfig& config, const EnvFactory& make_env,
+                 std::unique_ptr<Algorithm> algorithm, int threads)
+    : config_((check(config), config)),
+      algorithm_(std::move(algorithm)),
+      pool_(threads),
+      policy_(static_cast<Eigen::Index>(make_env(0, 1)->spec().observation_dim()),
+              make_env(0, 1)->spec().action_low, make_env(0, 1)->spec().action_high, config.policy),
+      value_(policy_.observation_dim(), config.critic),
+      risk_(policy_.observation_dim(), config.critic),
+      value_adam_(value_.param_count(), critic_adam(config)),
+      risk_adam_(risk_.param_count(), critic_adam(config)),
+      learners_(learner_envs(make_env, config.learners), config.seed, config.steps_per_iteration),
+      eval_env_(
+          make_env(static_cast<std::size_t>(config.learners), static_cast<std::size_t>(config.learners))),
+      critic_rng_(config.seed, kCriticStream),
+      algorithm_rng_(config.seed, kAlgorithmStream),
+      eval_rng_(config.seed, kEvalStream) {
+  if (!algorithm_) throw std::invalid_argument("Trainer: no algorithm");
+  sim::Rng init(config.seed, kInitStream);
+  policy_.init(init);
+  value_.init(init);
+  risk_.init(init);
+  if (config.normalize_observations) normalizer_.emplace(policy_.observation_dim());
+  batches_.resize(learners_.size());
+}
+
+Trainer::IterationStats Trainer::iteration() {
+  learners_.collect(policy_, normalizer_ ? &*normalizer_ : nullptr, pool_);
+  IterationStats stats;
+  const auto& sets = learners_.sets();
+  const Eigen::Index per_set = config_.steps_per_iteration;
+  const auto total = static_cast<Eigen::Index>(sets.size()) * per_set;
+  pooled_states_.resize(policy_.observation_dim(), total);
+  pooled_value_targets_.resize(total);
+  pooled_risk_targets_.resize(total);
+  agents::MlpWorkspace ws;
+  Eigen::VectorXd values, final_values, risk_values, final_risk_values, risks, value_targets, risk_targets;
+  for (std::size_t i = 0; i < sets.size(); ++i) {
+    const agents::SampleSet& s = sets[i];
+    for (const sim::StepStatus status : s.statuses) {
+      if (status != sim::StepStatus::kOk) {
+        throw std::runtime_error("training stopped: the policy produced a non-finite action (epoch " +
+                                 std::to_string(epoch_ + 1) + "); parameters have diverged");
+      }
+    }
+    values = value_.predict(s.observations, ws).row(0).transpose();
+    final_values = value_.predict(s.final_observations, ws).row(0).transpose();
+    const double cut_value = value_.predict(s.cut_observation, ws)(0, 0);
+    risk_values = risk_.predict(s.observations, ws).row(0).transpose();
+    final_risk_values = risk_.predict(s.final_observations, ws).row(0).transpose();
+    const double cut_risk_value = risk_.predict(s.cut_observation, ws)(0, 0);
+    if (!values.allFinite() || !risk_values.allFinite() || !std::isfinite(cut_value) ||
+        !std::isfinite(cut_risk_value)) {
+      throw std::runtime_error("training stopped: a critic produced a non-finite value (epoch " +
+                               std::to_string(epoch_ + 1) + ")");
+    }
+    risks = s.risks.row(0).transpose();  // constraint 0: both of the paper's tasks have one
+    LearnerBatch& b = batches_[i];
+    b.samples = &s;
+    b.advantages.resize(per_set);
+    b.risk_advantages.resize(per_set);
+    value_targets.resize(per_set);
+    risk_targets.resize(per_set);
+    agents::compute_gae(view(s.rewards), view(values), s.ends, view(final_values), cut_value, config_.gamma,
+                        config_.gae_lambda, view(b.advantages), view(value_targets));
+    agents::compute_gae(view(risks), view(risk_values), s.ends, view(final_risk_values), cut_risk_value,
+                        config_.risk_gamma, config_.risk_gae_lambda, view(b.risk_advantages),
+                        view(risk_targets));
+    // mission.md: J_risk of a set is the mean of its discounted risk-to-go targets.
+    b.risk_estimate = risk_targets.mean();
+    stats.risk_target_sum += risk_targets.sum();
+    const auto at = static_cast<Eigen::Index>(i) * per_set;
+    pooled_states_.middleCols(at, per_set) = s.observations;
+    pooled_value_targets_.segment(at, per_set) = value_targets;
+    pooled_risk_targets_.segment(at, per_set) = risk_targets;
+  }
+  stats.samples = total;
+  // The critics first (Algorithm 1: value, then risk network), on all samples; the advantages above
+  // come from the critics before this fit.
+  stats.value_loss = value_.fit(pooled_states_, pooled_value_targets_, value_adam_, config_.critic_epochs,
+                                config_.critic_minibatch, critic_rng_);
+  stats.risk_loss = risk_.fit(pooled_states_, pooled_risk_targets_, risk_adam_, config_.critic_epochs,
+                              config_.critic_minibatch, critic_rng_);
+  const UpdateDiagnostics d = algorithm_->update(batches_, policy_, algorithm_rng_);
+  stats.kl = d.kl;
+  stats.entropy = d.entropy;
+  // The normalizer learns from this iteration's raw observations, merged in learner order.
+  if (normalizer_) {
+    for (const agents::SampleSet& s : sets) normalizer_->update(s.raw_observations);
+  }
+  env_steps_ += total;
+  return stats;
+}
+
+void Trainer::evaluate(EpochStats& stats) {
+  // The same starts every epoch (a fresh copy of the evaluation stream), so curves compare policies.
+  sim::Rng seeds = eval_rng_;
+  const sim::EnvSpec& spec = eval_env_->spec();
+  Eigen::VectorXd obs(static_cast<Eigen::Index>(spec.observation_dim()));
+  Eigen::VectorXd risk(static_cast<Eigen::Index>(spec.risk_dim()));
+  Eigen::MatrixXd state(obs.size(), 1);
+  agents::PolicyWorkspace ws;
+  std::vector<double> episode_risks;
+  double total_return = 0.0, risk_to_go_sum = 0.0, violations = 0.0;
+  std::int64_t steps = 0;
+  for (int k = 0; k < config_.eval_episodes; ++k) {
+    eval_env_->reset(seeds.next_u64(), {obs.data(), static_cast<std::size_t>(obs.size())});
+    episode_risks.clear();
+    for (;;) {
+      if (normalizer_) {
+        normalizer_->normalize(obs, state);
+      } else {
+        state.col(0) = obs;
+      }
+      Eigen::VectorXd action = policy_.mean_action(state, ws).col(0);
+      const sim::StepResult r = eval_env_->step({action.data(), static_cast<std::size_t>(action.size())},
+                                                {obs.data(), static_cast<std::size_t>(obs.size())},
+                                                {risk.data(), static_cast<std::size_t>(risk.size())});
+      if (r.status != sim::StepStatus::kOk) {
+        throw std::runtime_error(
+            "training stopped: the policy's mean action is not finite (evaluation, epoch " +
+            std::to_string(epoch_) + ")");
+      }
+      total_return += r.reward;
+      episode_risks.push_back(risk(0));
+      violations += risk(0) > 0.0 ? 1.0 : 0.0;
+      if (r.terminated || r.truncated) break;
+    }
+    // Discounted risk-to-go at every step of the episode (the risk estimate's definition).
+    double to_go = 0.0;
+    for (std::size_t t = episode_risks.size(); t-- > 0;) {
+      to_go = episode_risks[t] + config_.risk_gamma * to_go;
+      risk_to_go_sum += to_go;
+    }
+    steps += static_cast<std::int64_t>(episode_risks.size());
+  }
+  const double episodes = static_cast<double>(config_.eval_episodes);
+  stats.eval_return = episodes > 0 ? total_return / episodes : std::numeric_limits<double>::quiet_NaN();
+  stats.eval_risk_estimate = steps > 0 ? risk_to_go_sum / static_cast<double>(steps) : 0.0;
+  stats.eval_violations = episodes > 0 ? violations / episodes : 0.0;
+}
+
+EpochStats Trainer::run_epoch() {
+  const auto start = std::chrono::steady_clock::now();
+  ++epoch_;
+  EpochStats stats;
+  stats.epoch = epoch_;
+  double risk_targets = 0.0, kl = 0.0, entropy = 0.0, value_loss = 0.0, risk_loss = 0.0, return_sum = 0.0,
+         risk_sum = 0.0;
+  std::int64_t samples = 0;
+  for (int it = 0; it < config_.iterations_per_epoch; ++it) {
+    const IterationStats s = iteration();
+    risk_targets += s.risk_target_sum;
+    samples += s.samples;
+    kl += s.kl;
+    entropy += s.entropy;
+    value_loss += s.value_loss;
+    risk_loss += s.risk_loss;
+    for (const agents::SampleSet& set : learners_.sets()) {
+      for (Eigen::Index t = 0; t < set.size(); ++t) stats.violations += set.risks(0, t) > 0.0 ? 1 : 0;
+      for (const agents::EpisodeStats& e : set.finished) {
+        ++stats.episodes;
+        return_sum += e.episode_return;
+        risk_sum += e.risk;
+      }
+    }
+  }
+  const double iterations = config_.iterations_per_epoch;
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  stats.env_steps = env_steps_;
+  stats.mean_return = stats.episodes > 0 ? return_sum / stats.episodes : nan;
+  stats.risk_per_episode = stats.episodes > 0 ? risk_sum / stats.episodes : nan;
+  stats.risk_estimate = samples > 0 ? risk_targets / static_cast<double>(samples) : 0.0;
+  stats.kl = kl / iterations;
+  stats.entropy = entropy / iterations;
+  stats.value_loss = value_loss / iterations;
+  stats.risk_loss = risk_loss / iterations;
+  evaluate(stats);
+  stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  stats.steps_per_second = stats.seconds > 0 ? static_cast<double>(samples) / stats.seconds : 0.0;
+  return stats;
+}
+
+void Trainer::run(const EpochCallback& on_epoch) {
+  for (int e = 0; e < config_.epochs; ++e) {
+    const EpochStats stats = run_epoch();
+    if (on_epoch) on_epoch(stats, *this);
+  }
+}
+
+}  // namespace kerb::algorithms

@@ -1,0 +1,208 @@
+// kerb train and kerb eval --checkpoint.
+#include <fmt/format.h>
+#include <fmt/os.h>
+
+#include <chrono>
+#include <cmath>
+#include <ctime>
+#include <filesystem>
+#include <fstream>
+#include <stdexcept>
+
+#include "commands.hpp"
+#include "kerb/agents/checkpoint.hpp"
+#include "kerb/agents/thread_pool.hpp"
+#include "kerb/algorithms/ppo.hpp"
+#include "kerb/algorithms/trainer.hpp"
+#include "kerb/sim/lane_keeping.hpp"
+
+namespace kerb::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+/// The preset schema this build reads.
+constexpr std::int64_t kSchemaVersion = 1;
+
+void check_schema(sim::Config& config) {
+  const std::int64_t version = config.get_int("schema_version", kSchemaVersion, 0, 1000000);
+  if (version != kSchemaVersion) {
+    throw sim::ConfigError(
+        fmt::format("config file '{}': key 'schema_version': {} is not supported (this kerb reads {})",
+                    config.source(), version, kSchemaVersion));
+  }
+}
+
+std::string format_number(double v) {
+  return std::isfinite(v) ? fmt::format("{:.6g}", v) : std::string("nan");
+}
+
+/// Writes text to path via a temporary file and a rename (never a half-written file).
+void write_file(const fs::path& path, const std::string& text) {
+  const fs::path tmp = path.string() + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) throw std::runtime_error(fmt::format("cannot write '{}'", tmp.string()));
+    out << text;
+    if (!out.flush()) throw std::runtime_error(fmt::format("cannot write '{}'", tmp.string()));
+  }
+  fs::rename(tmp, path);
+}
+
+agents::Checkpoint make_checkpoint(const algorithms::Trainer& trainer) {
+  agents::Checkpoint c{trainer.policy(), trainer.normalizer(), {}};
+  c.critics.push_back({"value", trainer.value_critic()});
+  c.critics.push_back({"risk", trainer.risk_critic()});
+  return c;
+}
+
+}  // namespace
+
+sim::Config load_preset(const PresetOptions& o, const std::string& default_path) {
+  std::string path = o.config_path;
+  if (!path.empty() && !o.task.empty()) throw sim::ConfigError("give either --config or --task, not both");
+  if (path.empty() && o.task.empty() && !default_path.empty()) path = default_path;
+  if (path.empty())
+    path = sim::assets_dir() + "/presets/" + (o.task.empty() ? "lane_keeping" : o.task) + ".toml";
+  sim::Config config = sim::Config::load(path);
+  for (const auto& assignment : o.overrides) config.set_override(assignment);
+  return config;
+}
+
+int run_train(const TrainOptions& o) {
+  sim::Config config = load_preset(o.preset);
+  if (o.seed >= 0) config.set_override(fmt::format("train.seed={}", o.seed));
+  if (o.epochs >= 0) config.set_override(fmt::format("train.epochs={}", o.epochs));
+  check_schema(config);
+  const std::string task = config.get_string("task", "lane_keeping", {"lane_keeping"});
+  const sim::LaneKeepingSetup setup = sim::load_lane_keeping(config);
+  sim::load_lane_keeping_baseline(config);  // the baseline's keys belong to the preset too
+  const algorithms::TrainerConfig train = algorithms::load_trainer_config(config);
+  const algorithms::PpoConfig ppo = algorithms::load_ppo_config(config);
+  const int checkpoint_every = static_cast<int>(config.get_int("train.checkpoint_every", 10, 0, 1000000));
+  config.check_all_used();
+  if (o.algo != "ppo") throw sim::ConfigError(fmt::format("--algo {}: not available yet (ppo only)", o.algo));
+
+  // The run folder: never overwrite a finished or running run unless asked to.
+  const fs::path dir(o.out);
+  if (fs::exists(dir / "progress.csv") && !o.force) {
+    throw std::runtime_error(
+        fmt::format("run folder '{}' already holds a run (progress.csv); choose another --out "
+                    "or pass --force to overwrite it",
+                    dir.string()));
+  }
+  fs::create_directories(dir / "checkpoints");
+
+  auto make_env = [&](std::size_t i, std::size_t n) -> std::unique_ptr<sim::Env> {
+    sim::LaneKeepingConfig c = setup.env;
+    if (i < n) {  // learner i starts on its own stretch of the loop; evaluation anywhere
+      c.start_stretch_count = static_cast<int>(n);
+      c.start_stretch_index = static_cast<int>(i);
+    }
+    return std::make_unique<sim::LaneKeepingEnv>(setup.road, setup.vehicle, c);
+  };
+  const int threads = o.threads > 0 ? o.threads : agents::ThreadPool::hardware_threads();
+  const auto probe = make_env(0, 1);
+  const agents::GaussianPolicy sizes(static_cast<Eigen::Index>(probe->spec().observation_dim()),
+                                     probe->spec().action_low, probe->spec().action_high, train.policy);
+  algorithms::Trainer trainer(train, make_env, std::make_unique<algorithms::Ppo>(sizes.param_count(), ppo),
+                              threads);
+
+  write_file(dir / "config.toml",
+             fmt::format("# The fully resolved configuration of this run (defaults included).\n{}",
+                         config.to_toml()));
+  const std::time_t now = std::time(nullptr);
+  char started[32];
+  std::strftime(started, sizeof started, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&now));
+  write_file(
+      dir / "run.toml",
+      fmt::format("kerb_version = \"{}\"\ngit_commit = \"{}\"\ncompiler = \"{}\"\nbuild_type = \"{}\"\n"
+                  "cxx_flags = \"{}\"\nthreads = {}\nalgorithm = \"{}\"\ntask = \"{}\"\nseed = {}\n"
+                  "started = \"{}\"\n",
+                  KERB_VERSION, KERB_GIT_COMMIT, KERB_COMPILER, KERB_BUILD_TYPE, KERB_CXX_FLAGS, threads,
+                  o.algo, task, train.seed, started));
+
+  std::ofstream progress(dir / "progress.csv", std::ios::trunc);
+  if (!progress) throw std::runtime_error(fmt::format("cannot write '{}'", (dir / "progress.csv").string()));
+  progress << "epoch,env_steps,episodes,mean_return,risk_estimate,violations,risk_per_episode,eval_return,"
+              "eval_risk_estimate,eval_violations,kl,entropy,value_loss,risk_loss,seconds,steps_per_s\n";
+  fmt::print(
+      "kerb train: {} on {} | {} learners x {} steps, {} iterations per epoch, {} epochs | seed {} | {} "
+      "threads "
+      "| {}\n",
+      o.algo, task, train.learners, train.steps_per_iteration, train.iterations_per_epoch, train.epochs,
+      train.seed, threads, dir.string());
+  trainer.run([&](const algorithms::EpochStats& s, const algorithms::Trainer& t) {
+    progress << fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n", s.epoch, s.env_steps,
+                            s.episodes, format_number(s.mean_return), format_number(s.risk_estimate),
+                            s.violations, format_number(s.risk_per_episode), format_number(s.eval_return),
+                            format_number(s.eval_risk_estimate), format_number(s.eval_violations),
+                            format_number(s.kl), format_number(s.entropy), format_number(s.value_loss),
+                            format_number(s.risk_loss), format_number(s.seconds),
+                            format_number(s.steps_per_second));
+    progress.flush();
+    fmt::print(
+        "epoch {:4d}/{} | steps {:8d} | return {:9.2f} | risk {:7.3f} | violations {:3d} | eval return "
+        "{:8.2f} "
+        "| kl {:.1e} | {:6.0f} steps/s\n",
+        s.epoch, train.epochs, s.env_steps, s.mean_return, s.risk_estimate, s.violations, s.eval_return, s.kl,
+        s.steps_per_second);
+    std::fflush(stdout);
+    if (checkpoint_every > 0 && s.epoch % checkpoint_every == 0) {
+      agents::save_checkpoint(dir / "checkpoints" / fmt::format("epoch_{:04d}.kerbckpt", s.epoch),
+                              make_checkpoint(t));
+    }
+  });
+  agents::save_checkpoint(dir / "checkpoints" / "final.kerbckpt", make_checkpoint(trainer));
+  fmt::print("kerb train: done; progress {}, checkpoint {}\n", (dir / "progress.csv").string(),
+             (dir / "checkpoints" / "final.kerbckpt").string());
+  return 0;
+}
+
+int run_checkpoint_eval(const CheckpointEvalOptions& o) {
+  // A checkpoint inside a run folder evaluates on that run's configuration unless told otherwise.
+  const fs::path run_config = fs::path(o.checkpoint).parent_path().parent_path() / "config.toml";
+  sim::Config config = load_preset(o.preset, fs::exists(run_config) ? run_config.string() : "");
+  check_schema(config);
+  config.get_string("task", "lane_keeping", {"lane_keeping"});
+  const sim::LaneKeepingSetup setup = sim::load_lane_keeping(config);
+  // The rest of a preset or run configuration is read (so every key is checked), then unused here.
+  sim::load_lane_keeping_baseline(config);
+  algorithms::load_trainer_config(config);
+  algorithms::load_ppo_config(config);
+  config.get_int("train.checkpoint_every", 10, 0, 1000000);
+  config.check_all_used();
+  const agents::Checkpoint checkpoint = agents::load_checkpoint(o.checkpoint);
+  const sim::LaneKeepingEnv probe(setup);
+  const auto& policy = checkpoint.policy;
+  if (policy.observation_dim() != static_cast<Eigen::Index>(probe.spec().observation_dim()) ||
+      policy.action_dim() != static_cast<Eigen::Index>(probe.spec().action_dim())) {
+    throw std::runtime_error(
+        fmt::format("checkpoint '{}': its policy has {} observations and {} actions, the task {} "
+                    "and {}",
+                    o.checkpoint, policy.observation_dim(), policy.action_dim(),
+                    probe.spec().observation_dim(), probe.spec().action_dim()));
+  }
+  agents::PolicyWorkspace ws;
+  Eigen::MatrixXd state(2, 1);
+  const auto act = [&](double d, double e) {
+    state(0, 0) = d;
+    state(1, 0) = e;
+    if (checkpoint.normalizer) checkpoint.normalizer->normalize(state, state);
+    return policy.mean_action(state, ws)(0, 0);
+  };
+  const sim::LaneKeepingEvaluation ev = sim::evaluate_lane_keeping(setup, act, o.episodes, o.seed);
+  fmt::print("kerb eval: checkpoint {} (mean action) | {} episodes, seed {}\n", o.checkpoint, o.episodes,
+             o.seed);
+  fmt::print("  mean return           {:10.3f}  (std {:.3f})\n", ev.mean_return, ev.std_return);
+  fmt::print("  mean |d|              {:10.4f} m  (max {:.4f} m)\n", ev.mean_abs_lateral_m,
+             ev.max_abs_lateral_m);
+  fmt::print("  mean |heading error|  {:10.4f} rad\n", ev.mean_abs_heading_error_rad);
+  fmt::print("  lane departures       {:10d}  (risk per episode {:.2f})\n", ev.departures,
+             ev.mean_risk_per_episode);
+  fmt::print("  beyond linear tyres   {:10.4f} of steps (max |a_y| {:.2f} m/s^2)\n",
+             ev.beyond_linear_tyres_fraction, ev.max_abs_lateral_accel_mps2);
+  return 0;
+}
+
+}  // namespace kerb::cli
