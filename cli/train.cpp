@@ -125,7 +125,9 @@ int run_train(const TrainOptions& o) {
   std::ofstream progress(dir / "progress.csv", std::ios::trunc);
   if (!progress) throw std::runtime_error(fmt::format("cannot write '{}'", (dir / "progress.csv").string()));
   progress << "epoch,env_steps,episodes,mean_return,risk_estimate,violations,risk_per_episode,eval_return,"
-              "eval_risk_estimate,eval_violations,kl,entropy,value_loss,risk_loss,seconds,steps_per_s\n";
+              "eval_risk_estimate,eval_violations,kl,entropy,value_loss,risk_loss,seconds,steps_per_s";
+  for (const auto& name : trainer.metric_names()) progress << ",eval_" << name;  // task-specific columns
+  progress << "\n";
   fmt::print(
       "kerb train: {} on {} | {} learners x {} steps, {} iterations per epoch, {} epochs | seed {} | {} "
       "threads "
@@ -133,13 +135,15 @@ int run_train(const TrainOptions& o) {
       o.algo, task, train.learners, train.steps_per_iteration, train.iterations_per_epoch, train.epochs,
       train.seed, threads, dir.string());
   trainer.run([&](const algorithms::EpochStats& s, const algorithms::Trainer& t) {
-    progress << fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n", s.epoch, s.env_steps,
+    progress << fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}", s.epoch, s.env_steps,
                             s.episodes, format_number(s.mean_return), format_number(s.risk_estimate),
                             s.violations, format_number(s.risk_per_episode), format_number(s.eval_return),
                             format_number(s.eval_risk_estimate), format_number(s.eval_violations),
                             format_number(s.kl), format_number(s.entropy), format_number(s.value_loss),
                             format_number(s.risk_loss), format_number(s.seconds),
                             format_number(s.steps_per_second));
+    for (const double v : s.eval_metrics) progress << "," << format_number(v);  // the task's own columns
+    progress << "\n";
     progress.flush();
     fmt::print(
         "epoch {:4d}/{} | steps {:8d} | return {:9.2f} | risk {:7.3f} | violations {:3d} | eval return "

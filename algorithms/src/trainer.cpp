@@ -187,6 +187,7 @@ void Trainer::evaluate(EpochStats& stats) {
   Eigen::MatrixXd state(obs.size(), 1);
   agents::PolicyWorkspace ws;
   std::vector<double> episode_risks;
+  std::vector<double> info(spec.metric_names.size()), info_sum(spec.metric_names.size(), 0.0);
   double total_return = 0.0, risk_to_go_sum = 0.0, violations = 0.0;
   std::int64_t steps = 0;
   for (int k = 0; k < config_.eval_episodes; ++k) {
@@ -208,6 +209,8 @@ void Trainer::evaluate(EpochStats& stats) {
             std::to_string(epoch_) + ")");
       }
       total_return += r.reward;
+      eval_env_->task_metrics(info);
+      for (std::size_t k2 = 0; k2 < info.size(); ++k2) info_sum[k2] += info[k2];
       episode_risks.push_back(risk(0));
       violations += risk(0) > 0.0 ? 1.0 : 0.0;
       if (r.terminated || r.truncated) break;
@@ -224,6 +227,11 @@ void Trainer::evaluate(EpochStats& stats) {
   stats.eval_return = episodes > 0 ? total_return / episodes : std::numeric_limits<double>::quiet_NaN();
   stats.eval_risk_estimate = steps > 0 ? risk_to_go_sum / static_cast<double>(steps) : 0.0;
   stats.eval_violations = episodes > 0 ? violations / episodes : 0.0;
+  stats.eval_metrics.resize(info_sum.size());
+  for (std::size_t k = 0; k < info_sum.size(); ++k) {
+    stats.eval_metrics[k] =
+        steps > 0 ? info_sum[k] / static_cast<double>(steps) : std::numeric_limits<double>::quiet_NaN();
+  }
 }
 
 EpochStats Trainer::run_epoch() {

@@ -131,6 +131,7 @@ LaneKeepingEnv::LaneKeepingEnv(std::shared_ptr<const Road> road, const VehiclePa
   spec_.observation_names = {"lateral_offset_m", "heading_error_rad"};
   spec_.action_names = {"front_wheel_angle_rad"};
   spec_.risk_names = {"lane_departure"};
+  spec_.metric_names = {"abs_lateral_m", "beyond_linear_tyres"};
   spec_.action_low = {-config_.steer_limit_rad};
   spec_.action_high = {config_.steer_limit_rad};
   spec_.max_episode_steps = config_.max_episode_steps;
@@ -207,6 +208,12 @@ void LaneKeepingEnv::predict_next_hint() {
 void LaneKeepingEnv::observe(std::span<double> observation) {
   observation[0] = info_.lateral_m;
   observation[1] = info_.heading_error_rad;
+}
+
+void LaneKeepingEnv::task_metrics(std::span<double> values) const {
+  if (values.size() != 2) return;
+  values[0] = std::abs(info_.lateral_m);
+  values[1] = info_.beyond_linear_tyres ? 1.0 : 0.0;
 }
 
 bool LaneKeepingEnv::outside_lane() const {

@@ -10,6 +10,7 @@
 #include <functional>
 #include <memory>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include "kerb/agents/critic.hpp"
@@ -51,22 +52,23 @@ TrainerConfig load_trainer_config(sim::Config& config);
 
 /// What one epoch measured (one row of progress.csv).
 struct EpochStats {
-  int epoch = 0;                    ///< 1-based
-  std::int64_t env_steps = 0;       ///< environment steps so far, all learners
-  int episodes = 0;                 ///< episodes the learners finished in this epoch
-  double mean_return = 0.0;         ///< mean undiscounted return of those episodes (NaN if none)
-  double risk_estimate = 0.0;       ///< J_risk: mean discounted risk-to-go target over the epoch's samples
-  std::int64_t violations = 0;      ///< steps with positive risk in the epoch (lane departures, collisions)
-  double risk_per_episode = 0.0;    ///< undiscounted risk per finished episode (NaN if none)
-  double eval_return = 0.0;         ///< mean return of the mean-action evaluation episodes
-  double eval_risk_estimate = 0.0;  ///< J_risk of the evaluation episodes (mean discounted risk-to-go)
-  double eval_violations = 0.0;     ///< violations per evaluation episode
-  double kl = 0.0;                  ///< mean KL(old || new) of the epoch's updates
-  double entropy = 0.0;             ///< mean policy entropy of the epoch's updates, nats
-  double value_loss = 0.0;          ///< mean value-critic loss after its fits
-  double risk_loss = 0.0;           ///< mean risk-critic loss after its fits
-  double seconds = 0.0;             ///< wall time of the epoch, s
-  double steps_per_second = 0.0;    ///< env steps per wall second in the epoch (all work included)
+  int epoch = 0;                     ///< 1-based
+  std::int64_t env_steps = 0;        ///< environment steps so far, all learners
+  int episodes = 0;                  ///< episodes the learners finished in this epoch
+  double mean_return = 0.0;          ///< mean undiscounted return of those episodes (NaN if none)
+  double risk_estimate = 0.0;        ///< J_risk: mean discounted risk-to-go target over the epoch's samples
+  std::int64_t violations = 0;       ///< steps with positive risk in the epoch (lane departures, collisions)
+  double risk_per_episode = 0.0;     ///< undiscounted risk per finished episode (NaN if none)
+  double eval_return = 0.0;          ///< mean return of the mean-action evaluation episodes
+  double eval_risk_estimate = 0.0;   ///< J_risk of the evaluation episodes (mean discounted risk-to-go)
+  double eval_violations = 0.0;      ///< violations per evaluation episode
+  std::vector<double> eval_metrics;  ///< mean over evaluation steps of each task metric (metric_names())
+  double kl = 0.0;                   ///< mean KL(old || new) of the epoch's updates
+  double entropy = 0.0;              ///< mean policy entropy of the epoch's updates, nats
+  double value_loss = 0.0;           ///< mean value-critic loss after its fits
+  double risk_loss = 0.0;            ///< mean risk-critic loss after its fits
+  double seconds = 0.0;              ///< wall time of the epoch, s
+  double steps_per_second = 0.0;     ///< env steps per wall second in the epoch (all work included)
 };
 
 /// Makes the environment of learner `index` of `count` (index == count: the evaluation environment).
@@ -102,6 +104,8 @@ class Trainer {
   const TrainerConfig& config() const { return config_; }
   /// The algorithm.
   const Algorithm& algorithm() const { return *algorithm_; }
+  /// Names of the task metrics in EpochStats::eval_metrics (the environment's spec().metric_names).
+  const std::vector<std::string>& metric_names() const { return eval_env_->spec().metric_names; }
   /// Threads in use.
   int threads() const { return pool_.threads(); }
 

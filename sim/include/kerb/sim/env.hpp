@@ -17,6 +17,7 @@ struct EnvSpec {
   std::vector<std::string> observation_names;  ///< one per observation entry, with units
   std::vector<std::string> action_names;       ///< one per action entry, with units
   std::vector<std::string> risk_names;         ///< one per constraint (risk vector entry)
+  std::vector<std::string> metric_names;       ///< task metrics of a step (Env::task_metrics()), with units
   std::vector<double> action_low;              ///< lower action bounds (actions are clipped to them)
   std::vector<double> action_high;             ///< upper action bounds
   int max_episode_steps = 0;                   ///< time limit, steps (truncation)
@@ -59,6 +60,9 @@ class Env {
   /// wrong size give StepStatus::kBadBufferSize; a non-finite action kInvalidAction.
   virtual StepResult step(std::span<const double> action, std::span<double> observation,
                           std::span<double> risk) = 0;
+  /// Writes the task metrics of the last step (spec().metric_names, e.g. |d| for lane keeping) into
+  /// `values` (size metric_names.size()); for logging and evaluation, never for the policy.
+  virtual void task_metrics(std::span<double> values) const { (void)values; }
 };
 
 /// Steps many environments of one spec together, resetting each when its episode ends.

@@ -96,6 +96,9 @@ class LaneKeepingEnv final : public Env {
   StepResult step(std::span<const double> action, std::span<double> observation,
                   std::span<double> risk) override;
 
+  /// {|d| [m], 1 if the step's peak |a_y| exceeded the linear-tyre limit else 0}.
+  void task_metrics(std::span<double> values) const override;
+
   /// Puts the car at arc length s with offset d and heading error e, cornering steadily with the
   /// road's curvature there (zero lateral velocity and yaw rate on a straight), and starts a new
   /// episode (for tests and scripted evaluations). Throws std::invalid_argument on a non-finite
