@@ -56,15 +56,7 @@ int run_eval(const PresetOptions& preset, const std::string& controller, int epi
       setup.road->length_m(), setup.road->lane_width_m(), env.speed_kmh, env.max_episode_steps,
       env.control_period_s,
       env.after_departure == kerb::sim::AfterDeparture::kRecover ? "recover" : "terminate");
-  fmt::print("  mean return           {:10.3f}  (std {:.3f})\n", ev.mean_return, ev.std_return);
-  fmt::print("  mean |d|              {:10.4f} m  (max {:.4f} m)\n", ev.mean_abs_lateral_m,
-             ev.max_abs_lateral_m);
-  fmt::print("  mean |heading error|  {:10.4f} rad\n", ev.mean_abs_heading_error_rad);
-  fmt::print("  lane departures       {:10d}  (risk per episode {:.2f})\n", ev.departures,
-             ev.mean_risk_per_episode);
-  fmt::print("  beyond linear tyres   {:10.4f} of steps (|a_y| > {:.2f} g; max |a_y| {:.2f} m/s^2)\n",
-             ev.beyond_linear_tyres_fraction, env.linear_tyre_limit_mps2 / kerb::sim::kGravity_mps2,
-             ev.max_abs_lateral_accel_mps2);
+  kerb::cli::print_evaluation(ev, env.linear_tyre_limit_mps2);
   return 0;
 }
 

@@ -58,6 +58,18 @@ agents::Checkpoint make_checkpoint(const algorithms::Trainer& trainer) {
 
 }  // namespace
 
+void print_evaluation(const sim::LaneKeepingEvaluation& ev, double linear_tyre_limit_mps2) {
+  fmt::print("  mean return           {:10.3f}  (std {:.3f})\n", ev.mean_return, ev.std_return);
+  fmt::print("  mean |d|              {:10.4f} m  (max {:.4f} m)\n", ev.mean_abs_lateral_m,
+             ev.max_abs_lateral_m);
+  fmt::print("  mean |heading error|  {:10.4f} rad\n", ev.mean_abs_heading_error_rad);
+  fmt::print("  lane departures       {:10d}  (risk per episode {:.2f})\n", ev.departures,
+             ev.mean_risk_per_episode);
+  fmt::print("  beyond linear tyres   {:10.4f} of steps (|a_y| > {:.2f} g; max |a_y| {:.2f} m/s^2)\n",
+             ev.beyond_linear_tyres_fraction, linear_tyre_limit_mps2 / sim::kGravity_mps2,
+             ev.max_abs_lateral_accel_mps2);
+}
+
 sim::Config load_preset(const PresetOptions& o, const std::string& default_path) {
   std::string path = o.config_path;
   if (!path.empty() && !o.task.empty()) throw sim::ConfigError("give either --config or --task, not both");
@@ -198,14 +210,7 @@ int run_checkpoint_eval(const CheckpointEvalOptions& o) {
   const sim::LaneKeepingEvaluation ev = sim::evaluate_lane_keeping(setup, act, o.episodes, o.seed);
   fmt::print("kerb eval: checkpoint {} (mean action) | {} episodes, seed {}\n", o.checkpoint, o.episodes,
              o.seed);
-  fmt::print("  mean return           {:10.3f}  (std {:.3f})\n", ev.mean_return, ev.std_return);
-  fmt::print("  mean |d|              {:10.4f} m  (max {:.4f} m)\n", ev.mean_abs_lateral_m,
-             ev.max_abs_lateral_m);
-  fmt::print("  mean |heading error|  {:10.4f} rad\n", ev.mean_abs_heading_error_rad);
-  fmt::print("  lane departures       {:10d}  (risk per episode {:.2f})\n", ev.departures,
-             ev.mean_risk_per_episode);
-  fmt::print("  beyond linear tyres   {:10.4f} of steps (max |a_y| {:.2f} m/s^2)\n",
-             ev.beyond_linear_tyres_fraction, ev.max_abs_lateral_accel_mps2);
+  print_evaluation(ev, setup.env.linear_tyre_limit_mps2);
   return 0;
 }
 
