@@ -36,6 +36,13 @@ std::vector<std::unique_ptr<sim::Env>> learner_envs(const EnvFactory& make, int 
   return envs;
 }
 
+/// An uninitialized policy sized for an environment's spec.
+agents::GaussianPolicy policy_for(const sim::Env& env, const agents::PolicyConfig& config) {
+  const sim::EnvSpec& spec = env.spec();
+  return agents::GaussianPolicy(static_cast<Eigen::Index>(spec.observation_dim()), spec.action_low,
+                                spec.action_high, config);
+}
+
 void check(const TrainerConfig& c) {
   auto require = [](bool ok, const char* what) {
     if (!ok) throw std::invalid_argument(std::string("train.") + what);
@@ -89,8 +96,7 @@ Trainer::Trainer(const TrainerConfig& config, const EnvFactory& make_env,
     : config_((check(config), config)),
       algorithm_(std::move(algorithm)),
       pool_(threads),
-      policy_(static_cast<Eigen::Index>(make_env(0, 1)->spec().observation_dim()),
-              make_env(0, 1)->spec().action_low, make_env(0, 1)->spec().action_high, config.policy),
+      policy_(policy_for(*make_env(0, 1), config.policy)),
       value_(policy_.observation_dim(), config.critic),
       risk_(policy_.observation_dim(), config.critic),
       value_adam_(value_.param_count(), critic_adam(config)),
@@ -185,6 +191,7 @@ void Trainer::evaluate(EpochStats& stats) {
   Eigen::VectorXd obs(static_cast<Eigen::Index>(spec.observation_dim()));
   Eigen::VectorXd risk(static_cast<Eigen::Index>(spec.risk_dim()));
   Eigen::MatrixXd state(obs.size(), 1);
+  Eigen::VectorXd action(static_cast<Eigen::Index>(spec.action_dim()));  // reused: the loop allocates nothing
   agents::PolicyWorkspace ws;
   std::vector<double> episode_risks;
   std::vector<double> info(spec.metric_names.size()), info_sum(spec.metric_names.size(), 0.0);
@@ -199,7 +206,7 @@ void Trainer::evaluate(EpochStats& stats) {
       } else {
         state.col(0) = obs;
       }
-      Eigen::VectorXd action = policy_.mean_action(state, ws).col(0);
+      action = policy_.mean_action(state, ws).col(0);
       const sim::StepResult r = eval_env_->step({action.data(), static_cast<std::size_t>(action.size())},
                                                 {obs.data(), static_cast<std::size_t>(obs.size())},
                                                 {risk.data(), static_cast<std::size_t>(risk.size())});
