@@ -18,6 +18,39 @@ target_compile_options(kerb_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow
 add_library(kerb_fastmath INTERFACE)
 target_compile_options(kerb_fastmath INTERFACE -fno-math-errno)
 
+# Instruction set. Eigen's matrix products, the bulk of a training update, run about 2.5x faster with
+# AVX2 + FMA than with the x86-64 baseline (SSE2). "auto" builds for x86-64-v3 when the building CPU
+# has it and for the baseline otherwise; the binary then runs on CPUs like the one that built it.
+# Results are bit-identical within one build; FMA changes the last bits between builds.
+set(KERB_ARCH "auto" CACHE STRING "Target instruction set: auto, x86-64 (portable), x86-64-v3 (AVX2+FMA)")
+set_property(CACHE KERB_ARCH PROPERTY STRINGS auto x86-64 x86-64-v3)
+set(KERB_ARCH_RESOLVED "${KERB_ARCH}")
+if(KERB_ARCH STREQUAL "auto")
+  set(KERB_ARCH_RESOLVED "")
+  if(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64" AND NOT CMAKE_CROSSCOMPILING)
+    include(CheckCXXSourceRuns)
+    check_cxx_source_runs("int main() { __builtin_cpu_init(); return __builtin_cpu_supports(\"x86-64-v3\") ? 0 : 1; }"
+                          KERB_HOST_HAS_X86_64_V3)
+    if(KERB_HOST_HAS_X86_64_V3)
+      set(KERB_ARCH_RESOLVED "x86-64-v3")
+    endif()
+  endif()
+elseif(NOT KERB_ARCH MATCHES "^(x86-64|x86-64-v3)$")
+  message(FATAL_ERROR "KERB_ARCH must be auto, x86-64 or x86-64-v3, got '${KERB_ARCH}'")
+endif()
+if(KERB_ARCH_RESOLVED)
+  # Every target, Eigen's inlined kernels included, must agree on it.
+  add_compile_options(-march=${KERB_ARCH_RESOLVED})
+  set(KERB_ARCH_FLAG "-march=${KERB_ARCH_RESOLVED}")
+else()
+  set(KERB_ARCH_FLAG "")
+endif()
+if(KERB_ARCH_RESOLVED)
+  message(STATUS "kerb: instruction set ${KERB_ARCH_RESOLVED} (KERB_ARCH=${KERB_ARCH})")
+else()
+  message(STATUS "kerb: instruction set: the compiler's default (KERB_ARCH=${KERB_ARCH})")
+endif()
+
 # Every dependency comes from Debian's packages (see install-deps.sh, the one list).
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(fmt REQUIRED)

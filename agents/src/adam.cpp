@@ -54,13 +54,23 @@ bool Adam::step(Eigen::Ref<Eigen::VectorXd> params, const Eigen::Ref<const Eigen
       config_.max_grad_norm > 0.0 && norm > config_.max_grad_norm ? config_.max_grad_norm / norm : 1.0;
   ++t_;
   const double b1 = config_.beta1, b2 = config_.beta2;
-  m_ = b1 * m_ + ((1.0 - b1) * scale) * grad;
-  v_ = b2 * v_ + ((1.0 - b2) * scale * scale) * grad.cwiseAbs2();
   // theta -= alpha m_hat / (sqrt(v_hat) + eps), with the bias corrections m_hat = m / (1 - b1^t) and
-  // v_hat = v / (1 - b2^t) of Algorithm 1.
+  // v_hat = v / (1 - b2^t) of Algorithm 1, reordered as Kingma and Ba suggest in Sec. 2 (one division
+  // per entry; eps scaled so the result is the same): alpha_t = alpha sqrt(1 - b2^t) / (1 - b1^t),
+  // theta -= alpha_t m / (sqrt(v) + eps sqrt(1 - b2^t)). One fused pass over the four vectors.
   const double c1 = 1.0 - std::pow(b1, static_cast<double>(t_));
-  const double c2 = 1.0 - std::pow(b2, static_cast<double>(t_));
-  params.array() -= config_.learning_rate * (m_.array() / c1) / ((v_.array() / c2).sqrt() + config_.epsilon);
+  const double sqrt_c2 = std::sqrt(1.0 - std::pow(b2, static_cast<double>(t_)));
+  const double step = config_.learning_rate * sqrt_c2 / c1, eps = config_.epsilon * sqrt_c2;
+  const double g1 = (1.0 - b1) * scale, g2 = (1.0 - b2) * scale * scale;
+  double* m = m_.data();
+  double* v = v_.data();
+  double* p = params.data();
+  const double* g = grad.data();
+  for (Eigen::Index i = 0; i < size(); ++i) {
+    m[i] = b1 * m[i] + g1 * g[i];
+    v[i] = b2 * v[i] + g2 * (g[i] * g[i]);
+    p[i] -= step * m[i] / (std::sqrt(v[i]) + eps);
+  }
   return true;
 }
 

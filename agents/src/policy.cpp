@@ -214,10 +214,21 @@ double GaussianPolicy::log_prob_gradient(const Eigen::Ref<const Eigen::MatrixXd>
                                          PolicyWorkspace& ws, Eigen::Ref<Eigen::VectorXd> grad) const {
   if (weights.size() != states.cols())
     throw std::invalid_argument("GaussianPolicy::log_prob_gradient: B weights");
-  const double objective = log_prob(states, actions, ws).dot(weights);
+  log_prob(states, actions, ws);
+  return log_prob_gradient_after_log_prob(actions, weights, ws, grad);
+}
+
+double GaussianPolicy::log_prob_gradient_after_log_prob(const Eigen::Ref<const Eigen::MatrixXd>& actions,
+                                                        const Eigen::Ref<const Eigen::VectorXd>& weights,
+                                                        PolicyWorkspace& ws,
+                                                        Eigen::Ref<Eigen::VectorXd> grad) const {
+  if (weights.size() != ws.mean.cols() || actions.cols() != ws.mean.cols() ||
+      ws.per_sample.size() != ws.mean.cols())
+    throw std::invalid_argument("GaussianPolicy::log_prob_gradient_after_log_prob: B weights and actions");
+  const double objective = ws.per_sample.dot(weights);
   // d log N / dm = (a - m) / s^2, d log N / ds = (a - m)^2 / s^3 - 1 / s.
   const Index a = action_dim();
-  for (Index i = 0; i < states.cols(); ++i) {
+  for (Index i = 0; i < actions.cols(); ++i) {
     for (Index k = 0; k < a; ++k) {
       const double s = ws.stddev(k, i), diff = actions(k, i) - ws.mean(k, i);
       ws.d_out(k, i) = weights(i) * diff / (s * s);

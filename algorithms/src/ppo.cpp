@@ -50,7 +50,7 @@ double clipped_surrogate(const agents::GaussianPolicy& policy,
     weights(i) = clip_binds ? 0.0 : ratio * a / static_cast<double>(n);
     clipped += clip_binds ? 1.0 : 0.0;
   }
-  policy.log_prob_gradient(states, actions, weights, ws, grad);
+  policy.log_prob_gradient_after_log_prob(actions, weights, ws, grad);  // reuses log_prob's forward pass
   clip_fraction = n > 0 ? clipped / static_cast<double>(n) : 0.0;
   return n > 0 ? surrogate / static_cast<double>(n) : 0.0;
 }

@@ -109,6 +109,11 @@ class GaussianPolicy {
                            const Eigen::Ref<const Eigen::MatrixXd>& actions,
                            const Eigen::Ref<const Eigen::VectorXd>& weights, PolicyWorkspace& ws,
                            Eigen::Ref<Eigen::VectorXd> grad) const;
+  /// log_prob_gradient() for the states of the log_prob(states, actions, ws) call just made, reusing
+  /// its forward pass (ws must not have been used since). Returns sum_i w_i log pi(a_i | s_i).
+  double log_prob_gradient_after_log_prob(const Eigen::Ref<const Eigen::MatrixXd>& actions,
+                                          const Eigen::Ref<const Eigen::VectorXd>& weights,
+                                          PolicyWorkspace& ws, Eigen::Ref<Eigen::VectorXd> grad) const;
   /// ADDS d/dparams of the mean KL(old || this policy) into grad. Returns the mean KL.
   double kl_gradient(const Eigen::Ref<const Eigen::MatrixXd>& states,
                      const Eigen::Ref<const Eigen::MatrixXd>& old_mean,
