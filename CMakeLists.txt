@@ -41,6 +41,11 @@ endif()
 if(KERB_ARCH_RESOLVED)
   # Every target, Eigen's inlined kernels included, must agree on it.
   add_compile_options(-march=${KERB_ARCH_RESOLVED})
+  # GCC 12 misreads Eigen's 256-bit loads from fixed-size 2-vectors as out of bounds
+  # (-Warray-bounds false positives inside avxintrin.h); the warning stays on for other compilers.
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+    target_compile_options(kerb_warnings INTERFACE -Wno-array-bounds)
+  endif()
   set(KERB_ARCH_FLAG "-march=${KERB_ARCH_RESOLVED}")
 else()
   set(KERB_ARCH_FLAG "")

@@ -7,11 +7,21 @@
 
 #include "kerb/agents/critic.hpp"
 #include "kerb/agents/policy.hpp"
+#include "kerb/algorithms/cpo.hpp"
 #include "kerb/algorithms/ppo.hpp"
+#include "kerb/algorithms/registry.hpp"
 #include "kerb/algorithms/trainer.hpp"
 #include "kerb/sim/lane_keeping.hpp"
 
 namespace {
+
+// Entries uniform in [-1, 1) from kerb's own generator: every benchmark gets the same data whatever
+// ran before it (Eigen's Random() draws from the process-wide std::rand).
+Eigen::MatrixXd uniform(Eigen::Index rows, Eigen::Index cols, kerb::sim::Rng& rng) {
+  Eigen::MatrixXd m(rows, cols);
+  for (Eigen::Index i = 0; i < m.size(); ++i) m.data()[i] = 2.0 * rng.uniform() - 1.0;
+  return m;
+}
 
 void BM_PpoUpdateWithValueFit(benchmark::State& state) {
   using namespace kerb;
@@ -22,18 +32,18 @@ void BM_PpoUpdateWithValueFit(benchmark::State& state) {
   policy.init(rng);
   value.init(rng);
   agents::SampleSet set;
-  set.observations = Eigen::MatrixXd::Random(2, batch);
+  set.observations = uniform(2, batch, rng);
   agents::PolicyWorkspace ws;
   set.actions = policy.sample(set.observations, rng, ws);
   set.old_mean = ws.mean;
   set.old_std = ws.stddev;
   set.log_probs = policy.log_prob(set.observations, set.actions, ws);
-  set.rewards = Eigen::VectorXd::Random(batch);
+  set.rewards = uniform(batch, 1, rng);
   algorithms::LearnerBatch b;
   b.samples = &set;
-  b.advantages = Eigen::VectorXd::Random(batch);
+  b.advantages = uniform(batch, 1, rng);
   b.risk_advantages = Eigen::VectorXd::Zero(batch);
-  const Eigen::VectorXd targets = Eigen::VectorXd::Random(batch);
+  const Eigen::VectorXd targets = uniform(batch, 1, rng);
   const agents::GaussianPolicy start = policy;
   algorithms::Ppo ppo(policy.param_count(), algorithms::PpoConfig{});
   agents::Adam adam(value.param_count());
@@ -45,18 +55,76 @@ void BM_PpoUpdateWithValueFit(benchmark::State& state) {
 }
 BENCHMARK(BM_PpoUpdateWithValueFit)->Arg(64)->Arg(1024)->Unit(benchmark::kMillisecond);
 
+// CPO's update as the omnisafe-style PyTorch reference times it: the reward and risk gradients, two
+// conjugate-gradient solves of 15 iterations (no early stop) on the Fisher-vector product, the dual
+// step, the line search on the exact surrogates, then both critics fitted for 10 epochs of minibatches
+// of 64. One learner's set of `batch` samples; its risk estimate at the limit, so the dual runs. The
+// Fisher products and the line search share out chunks of 256 samples over `threads` threads.
+void BM_CpoUpdateWithCritics(benchmark::State& state) {
+  using namespace kerb;
+  const Eigen::Index batch = state.range(0);
+  agents::GaussianPolicy policy(2, {-0.785}, {0.785});
+  agents::Critic value(2), risk(2);
+  sim::Rng rng(1);
+  policy.init(rng);
+  value.init(rng);
+  risk.init(rng);
+  agents::SampleSet set;
+  set.observations = uniform(2, batch, rng);
+  agents::PolicyWorkspace ws;
+  set.actions = policy.sample(set.observations, rng, ws);
+  set.old_mean = ws.mean;
+  set.old_std = ws.stddev;
+  set.log_probs = policy.log_prob(set.observations, set.actions, ws);
+  set.rewards = uniform(batch, 1, rng);
+  algorithms::LearnerBatch b;
+  b.samples = &set;
+  b.advantages = uniform(batch, 1, rng);
+  b.risk_advantages = uniform(batch, 1, rng);
+  b.risk_estimate = 1.0;
+  const Eigen::VectorXd targets = uniform(batch, 1, rng);
+  const agents::GaussianPolicy start = policy;
+  algorithms::CpoConfig config;
+  config.cg_tolerance = 0.0;  // always 15 iterations, as the reference
+  algorithms::Cpo cpo(config, 1.0);
+  agents::ThreadPool pool(static_cast<int>(state.range(1)));
+  cpo.set_thread_pool(&pool);
+  agents::Adam value_adam(value.param_count()), risk_adam(risk.param_count());
+  int line_search_trials = 0;
+  for (auto _ : state) {
+    policy.params() = start.params();  // every update starts from the same policy
+    const algorithms::UpdateDiagnostics d = cpo.update({&b, 1}, policy, rng);
+    for (const auto& [name, v] : d.extra)
+      if (name == "line_search_trials") line_search_trials = static_cast<int>(v);
+    benchmark::DoNotOptimize(value.fit(set.observations, targets, value_adam, 10, 64, rng));
+    benchmark::DoNotOptimize(risk.fit(set.observations, targets, risk_adam, 10, 64, rng));
+  }
+  state.counters["line_search_trials"] = line_search_trials;
+}
+BENCHMARK(BM_CpoUpdateWithCritics)
+    ->ArgNames({"batch", "threads"})
+    ->Args({64, 1})
+    ->Args({1024, 1})
+    ->Args({1024, 2})
+    ->Args({16384, 1})
+    ->Args({16384, 2})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
 }  // namespace
 
 namespace {
 
-// One full iteration of training at the paper's settings: 4 learners x 16 lane-keeping steps with the
-// shared policy, GAE for reward and risk, both critics fitted (10 passes), one PPO update.
-void BM_PpoIteration(benchmark::State& state) {
+// One full iteration of training at the paper's settings (4 learners x 16 lane-keeping steps) or
+// larger: every learner steps its environment with the shared policy, GAE for reward and risk, both
+// critics fitted (10 passes), one update of the algorithm. Args: learners, steps per learner, threads.
+void BM_Iteration(benchmark::State& state, const char* algo) {
   using namespace kerb;
   sim::Config config = sim::Config::load(sim::assets_dir() + "/presets/lane_keeping.toml");
   const sim::LaneKeepingSetup lane = sim::load_lane_keeping(config);
   algorithms::TrainerConfig train = algorithms::load_trainer_config(config);
-  const algorithms::PpoConfig ppo = algorithms::load_ppo_config(config);
+  train.learners = static_cast<int>(state.range(0));
+  train.steps_per_iteration = state.range(1);
   train.iterations_per_epoch = 1;  // run_epoch() = one iteration
   train.eval_episodes = 0;
   auto make_env = [&lane](std::size_t i, std::size_t n) -> std::unique_ptr<sim::Env> {
@@ -68,14 +136,35 @@ void BM_PpoIteration(benchmark::State& state) {
     return std::make_unique<sim::LaneKeepingEnv>(lane.road, lane.vehicle, c);
   };
   const agents::GaussianPolicy sizes(2, {-0.785}, {0.785}, train.policy);
-  algorithms::Trainer trainer(train, make_env, std::make_unique<algorithms::Ppo>(sizes.param_count(), ppo),
-                              static_cast<int>(state.range(0)));
+  algorithms::Trainer trainer(train, make_env,
+                              algorithms::make_algorithm(algo, config, sizes.param_count(), train.risk_limit),
+                              static_cast<int>(state.range(2)));
   for (auto _ : state) benchmark::DoNotOptimize(trainer.run_epoch().kl);
   state.counters["env_steps_per_s"] =
       benchmark::Counter(static_cast<double>(state.iterations()) *
                              static_cast<double>(train.learners * train.steps_per_iteration),
                          benchmark::Counter::kIsRate);
 }
-BENCHMARK(BM_PpoIteration)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_Iteration, ppo, "ppo")
+    ->ArgNames({"learners", "steps", "threads"})
+    ->Args({4, 16, 1})
+    ->Args({4, 16, 2})
+    ->Args({16, 256, 2})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK_CAPTURE(BM_Iteration, cpo, "cpo")
+    ->ArgNames({"learners", "steps", "threads"})
+    ->Args({4, 16, 1})
+    ->Args({4, 16, 2})
+    ->Args({16, 256, 2})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK_CAPTURE(BM_Iteration, pcpo, "pcpo")
+    ->ArgNames({"learners", "steps", "threads"})
+    ->Args({4, 16, 1})
+    ->Args({4, 16, 2})
+    ->Args({16, 256, 2})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 }  // namespace

@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "commands.hpp"
-#include "kerb/algorithms/ppo.hpp"
+#include "kerb/algorithms/registry.hpp"
 #include "kerb/algorithms/trainer.hpp"
 #include "kerb/sim/config.hpp"
 #include "kerb/sim/lane_keeping.hpp"
@@ -37,7 +37,7 @@ int run_eval(const PresetOptions& preset, const std::string& controller, int epi
   config.get_int("schema_version", 1, 1, 1);
   // Training keys are part of every preset: read them so that each one is checked.
   kerb::algorithms::load_trainer_config(config);
-  kerb::algorithms::load_ppo_config(config);
+  kerb::algorithms::load_algorithm_configs(config);
   config.get_int("train.checkpoint_every", 10, 0, 1000000);
   config.check_all_used();
   (void)controller;  // "baseline" is the only controller until trained checkpoints exist (issue 3)
@@ -88,8 +88,8 @@ int main(int argc, char** argv) {
   CLI::App* train_cmd =
       app.add_subcommand("train", "Train a policy; writes a run folder (config, progress, checkpoints)");
   add_preset_options(*train_cmd, train.preset);
-  train_cmd->add_option("--algo", train.algo, "Algorithm")
-      ->check(CLI::IsMember({"ppo"}))
+  train_cmd->add_option("--algo", train.algo, "Algorithm: ppo, cpo or pcpo (Parallel CPO, the paper's)")
+      ->check(CLI::IsMember(kerb::algorithms::algorithm_names()))
       ->capture_default_str();
   train_cmd->add_option("--seed", train.seed, "Seed (default: the preset's train.seed)");
   train_cmd->add_option("--epochs", train.epochs, "Epochs (default: the preset's train.epochs)");
@@ -99,7 +99,13 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 1024));
   train_cmd->add_flag("--force", train.force, "Overwrite a run folder that already holds a run");
 
-  CLI11_PARSE(app, argc, argv);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    // --help and --version exit 0; every usage error exits 2, like every other bad input.
+    const int code = app.exit(e);
+    return code == 0 ? 0 : 2;
+  }
   try {
     if (eval->parsed() && !checkpoint.empty()) {
       return kerb::cli::run_checkpoint_eval({eval_preset, checkpoint, episodes, seed});

@@ -12,7 +12,7 @@
 #include "commands.hpp"
 #include "kerb/agents/checkpoint.hpp"
 #include "kerb/agents/thread_pool.hpp"
-#include "kerb/algorithms/ppo.hpp"
+#include "kerb/algorithms/registry.hpp"
 #include "kerb/algorithms/trainer.hpp"
 #include "kerb/sim/lane_keeping.hpp"
 
@@ -90,10 +90,14 @@ int run_train(const TrainOptions& o) {
   const sim::LaneKeepingSetup setup = sim::load_lane_keeping(config);
   sim::load_lane_keeping_baseline(config);  // the baseline's keys belong to the preset too
   const algorithms::TrainerConfig train = algorithms::load_trainer_config(config);
-  const algorithms::PpoConfig ppo = algorithms::load_ppo_config(config);
+  // The policy's size, for the algorithm's optimizer state, from one probe environment.
+  const auto probe = sim::LaneKeepingEnv(setup.road, setup.vehicle, setup.env);
+  const agents::GaussianPolicy sizes(static_cast<Eigen::Index>(probe.spec().observation_dim()),
+                                     probe.spec().action_low, probe.spec().action_high, train.policy);
+  std::unique_ptr<algorithms::Algorithm> algorithm =
+      algorithms::make_algorithm(o.algo, config, sizes.param_count(), train.risk_limit);
   const int checkpoint_every = static_cast<int>(config.get_int("train.checkpoint_every", 10, 0, 1000000));
   config.check_all_used();
-  if (o.algo != "ppo") throw sim::ConfigError(fmt::format("--algo {}: not available yet (ppo only)", o.algo));
 
   // The run folder: never overwrite a finished or running run unless asked to.
   const fs::path dir(o.out);
@@ -114,11 +118,7 @@ int run_train(const TrainOptions& o) {
     return std::make_unique<sim::LaneKeepingEnv>(setup.road, setup.vehicle, c);
   };
   const int threads = o.threads > 0 ? o.threads : agents::ThreadPool::hardware_threads();
-  const auto probe = make_env(0, 1);
-  const agents::GaussianPolicy sizes(static_cast<Eigen::Index>(probe->spec().observation_dim()),
-                                     probe->spec().action_low, probe->spec().action_high, train.policy);
-  algorithms::Trainer trainer(train, make_env, std::make_unique<algorithms::Ppo>(sizes.param_count(), ppo),
-                              threads);
+  algorithms::Trainer trainer(train, make_env, std::move(algorithm), threads);
 
   write_file(dir / "config.toml",
              fmt::format("# The fully resolved configuration of this run (defaults included).\n{}",
@@ -146,6 +146,23 @@ int run_train(const TrainOptions& o) {
       "| {}\n",
       o.algo, task, train.learners, train.steps_per_iteration, train.iterations_per_epoch, train.epochs,
       train.seed, threads, dir.string());
+  // One row per iteration with the algorithm's diagnostics (CPO's case, multipliers, line search...).
+  std::ofstream iterations(dir / "iterations.csv", std::ios::trunc);
+  if (!iterations)
+    throw std::runtime_error(fmt::format("cannot write '{}'", (dir / "iterations.csv").string()));
+  trainer.on_iteration([&](std::int64_t iteration, const algorithms::UpdateDiagnostics& d) {
+    if (iteration == 1) {
+      iterations << "iteration,kl,entropy,surrogate_after,policy_changed";
+      for (const auto& [name, value] : d.extra) iterations << "," << name;
+      iterations << ",note\n";
+    }
+    iterations << iteration << "," << format_number(d.kl) << "," << format_number(d.entropy) << ","
+               << format_number(d.surrogate_after) << "," << (d.policy_changed ? 1 : 0);
+    for (const auto& [name, value] : d.extra) iterations << "," << format_number(value);
+    std::string note = d.note;  // CSV-quoted
+    for (std::size_t k = 0; (k = note.find('"', k)) != std::string::npos; k += 2) note.insert(k, 1, '"');
+    iterations << ",\"" << note << "\"\n";
+  });
   trainer.run([&](const algorithms::EpochStats& s, const algorithms::Trainer& t) {
     progress << fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}", s.epoch, s.env_steps,
                             s.episodes, format_number(s.mean_return), format_number(s.risk_estimate),
@@ -157,6 +174,7 @@ int run_train(const TrainOptions& o) {
     for (const double v : s.eval_metrics) progress << "," << format_number(v);  // the task's own columns
     progress << "\n";
     progress.flush();
+    iterations.flush();
     fmt::print(
         "epoch {:4d}/{} | steps {:8d} | return {:9.2f} | risk {:7.3f} | violations {:3d} | eval return "
         "{:8.2f} "
@@ -185,7 +203,7 @@ int run_checkpoint_eval(const CheckpointEvalOptions& o) {
   // The rest of a preset or run configuration is read (so every key is checked), then unused here.
   sim::load_lane_keeping_baseline(config);
   algorithms::load_trainer_config(config);
-  algorithms::load_ppo_config(config);
+  algorithms::load_algorithm_configs(config);
   config.get_int("train.checkpoint_every", 10, 0, 1000000);
   config.check_all_used();
   const agents::Checkpoint checkpoint = agents::load_checkpoint(o.checkpoint);

@@ -201,6 +201,16 @@ const Eigen::MatrixXd& Mlp::jvp(const Eigen::Ref<const Eigen::MatrixXd>& x,
   if (v.size() != param_count())
     throw std::invalid_argument("Mlp::jvp: direction must be param_count() long");
   forward(x, ws);
+  return jvp_after_forward(v, ws);
+}
+
+const Eigen::MatrixXd& Mlp::jvp_after_forward(const Eigen::Ref<const Eigen::VectorXd>& v,
+                                              MlpWorkspace& ws) const {
+  if (v.size() != param_count())
+    throw std::invalid_argument("Mlp::jvp: direction must be param_count() long");
+  if (ws.input.rows() != in_dim() || ws.pre.size() != sizes_.size() - 1)
+    throw std::invalid_argument(
+        "Mlp::jvp_after_forward: the workspace holds no forward pass of this network");
   const Index batch = ws.batch_size();
   // Tangent sweep, dot denoting the derivative in direction v: dot pre_l = dot W_l a_{l-1} + W_l dot a_{l-1}
   // + dot b_l (dot a_{-1} = 0: the input does not depend on the parameters), dot a_l = ELU'(pre_l) .* dot

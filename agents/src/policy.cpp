@@ -279,13 +279,22 @@ void GaussianPolicy::fisher_vector_product(const Eigen::Ref<const Eigen::MatrixX
   require_samples(states.cols(), "fisher_vector_product");
   if (out.size() != param_count())
     throw std::invalid_argument("GaussianPolicy::fisher_vector_product: out size");
-  // J_z v by forward mode (z the network outputs); the forward pass it runs gives mean and std.
-  const Eigen::MatrixXd& jz_v = net_.jvp(states, v, ws.net);
-  distribution_from_outputs(ws);
+  forward(states, ws);
+  fisher_vector_product_after_forward(v, damping, ws, out);
+}
+
+void GaussianPolicy::fisher_vector_product_after_forward(const Eigen::Ref<const Eigen::VectorXd>& v,
+                                                         double damping, PolicyWorkspace& ws,
+                                                         Eigen::Ref<Eigen::VectorXd> out) const {
+  if (out.size() != param_count() || v.size() != param_count())
+    throw std::invalid_argument(
+        "GaussianPolicy::fisher_vector_product: v and out must have param_count() entries");
+  // J_z v by forward mode (z the network outputs), on the forward pass ws holds (mean, std, D).
+  const Eigen::MatrixXd& jz_v = net_.jvp_after_forward(v, ws.net);
   // J v = D J_z v with D = diag(dmean/dz_mu, dstd/dz_sigma); then M (J v) / B, and J^T of that is
   // J_z^T (D M D J_z v) / B: one reverse pass with seed D M D J_z v / B (backward_from_distribution
   // applies the last D).
-  const Index a = action_dim(), batch = states.cols();
+  const Index a = action_dim(), batch = jz_v.cols();
   const double inv_batch = 1.0 / static_cast<double>(batch);
   for (Index i = 0; i < batch; ++i) {
     for (Index k = 0; k < a; ++k) {

@@ -108,6 +108,7 @@ Trainer::Trainer(const TrainerConfig& config, const EnvFactory& make_env,
       algorithm_rng_(config.seed, kAlgorithmStream),
       eval_rng_(config.seed, kEvalStream) {
   if (!algorithm_) throw std::invalid_argument("Trainer: no algorithm");
+  algorithm_->set_thread_pool(&pool_);
   sim::Rng init(config.seed, kInitStream);
   policy_.init(init);
   value_.init(init);
@@ -174,6 +175,8 @@ Trainer::IterationStats Trainer::iteration() {
   stats.risk_loss = risk_.fit(pooled_states_, pooled_risk_targets_, risk_adam_, config_.critic_epochs,
                               config_.critic_minibatch, critic_rng_);
   const UpdateDiagnostics d = algorithm_->update(batches_, policy_, algorithm_rng_);
+  ++iterations_;
+  if (on_iteration_) on_iteration_(iterations_, d);
   stats.kl = d.kl;
   stats.entropy = d.entropy;
   // The normalizer learns from this iteration's raw observations, merged in learner order.

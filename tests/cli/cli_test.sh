@@ -49,6 +49,21 @@ expect 0 "mean \|d\|" -- eval --checkpoint "$run/r/checkpoints/final.kerbckpt" -
 expect 2 "unknown configuration key: --set train.epoch" -- train --epochs 1 --out "$run/s" --set train.epoch=3
 expect 2 "cannot open" -- eval --checkpoint "$run/none.kerbckpt"
 
+# CPO and Parallel CPO train through the same command and log one row per iteration.
+for algo in cpo pcpo; do
+  expect 0 "kerb train: $algo on lane_keeping" -- train --task lane_keeping --algo $algo --seed 2 --epochs 1 \
+    --out "$run/$algo" --set train.iterations_per_epoch=3
+  if [ "$(wc -l < "$run/$algo/iterations.csv")" != 4 ]; then
+    echo "FAIL: $algo: iterations.csv should hold a header and 3 iterations"; failures=$((failures + 1))
+  fi
+  if ! head -1 "$run/$algo/iterations.csv" | grep -q "feasible_learners,c,q,r,s,case,lambda,nu"; then
+    echo "FAIL: $algo: iterations.csv lacks CPO's columns"; failures=$((failures + 1))
+  fi
+  expect 0 "mean \|d\|" -- eval --checkpoint "$run/$algo/checkpoints/final.kerbckpt" --episodes 1
+done
+expect 2 "cpo.max_kl" -- train --algo cpo --epochs 1 --out "$run/bad" --set cpo.max_kl=-1
+expect 2 "algo" -- train --algo trpo --epochs 1 --out "$run/bad2"
+
 if [ "$failures" -gt 0 ]; then
   echo "$failures CLI check(s) failed"
   exit 1

@@ -85,6 +85,11 @@ class Mlp {
   const Eigen::MatrixXd& jvp(const Eigen::Ref<const Eigen::MatrixXd>& x,
                              const Eigen::Ref<const Eigen::VectorXd>& v, MlpWorkspace& ws) const;
 
+  /// jvp() for the input of the forward() (or jvp()) call ws holds, reusing its forward pass: only
+  /// the tangent sweep runs. The caller guarantees the parameters have not changed since.
+  const Eigen::MatrixXd& jvp_after_forward(const Eigen::Ref<const Eigen::VectorXd>& v,
+                                           MlpWorkspace& ws) const;
+
  private:
   // Samples per matrix-product call: keeps Eigen's packing buffers on the stack (see file comment).
   Eigen::Index chunk_columns(Eigen::Index l) const;

@@ -131,6 +131,10 @@ class GaussianPolicy {
   void fisher_vector_product(const Eigen::Ref<const Eigen::MatrixXd>& states,
                              const Eigen::Ref<const Eigen::VectorXd>& v, double damping, PolicyWorkspace& ws,
                              Eigen::Ref<Eigen::VectorXd> out) const;
+  /// fisher_vector_product() for the states of the forward() call ws holds (forward(states, ws) once,
+  /// then many products, as conjugate gradient does): skips the forward pass. Parameters unchanged since.
+  void fisher_vector_product_after_forward(const Eigen::Ref<const Eigen::VectorXd>& v, double damping,
+                                           PolicyWorkspace& ws, Eigen::Ref<Eigen::VectorXd> out) const;
 
  private:
   // Sizes ws's own buffers for batch B.

@@ -11,6 +11,7 @@
 
 #include "kerb/agents/learners.hpp"
 #include "kerb/agents/policy.hpp"
+#include "kerb/agents/thread_pool.hpp"
 #include "kerb/sim/rng.hpp"
 
 namespace kerb::algorithms {
@@ -35,6 +36,7 @@ struct UpdateDiagnostics {
   int gradient_steps = 0;        ///< optimizer steps (PPO) or accepted line-search steps (CPO)
   bool policy_changed = true;    ///< false when the update kept the old policy (e.g. a rejected step)
   std::vector<std::pair<std::string, double>> extra;  ///< algorithm-specific values, named
+  std::string note;  ///< why the update kept the old policy, or other news ("" when nothing to say)
 };
 
 /// A policy-update rule. The trainer owns the critics; an algorithm changes only the policy.
@@ -47,6 +49,13 @@ class Algorithm {
   /// own stream (minibatch shuffles).
   virtual UpdateDiagnostics update(std::span<const LearnerBatch> batches, agents::GaussianPolicy& policy,
                                    sim::Rng& rng) = 0;
+
+  /// Lends the algorithm a thread pool for its own parallel work (the trainer's; nullptr: serial).
+  /// Results never depend on the number of threads.
+  void set_thread_pool(agents::ThreadPool* pool) { pool_ = pool; }
+
+ protected:
+  agents::ThreadPool* pool_ = nullptr;  ///< the lent pool, or nullptr
 };
 
 }  // namespace kerb::algorithms

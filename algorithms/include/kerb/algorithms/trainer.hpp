@@ -85,6 +85,12 @@ class Trainer {
   /// Called after every epoch with its statistics (for logs, progress lines, checkpoints, videos).
   using EpochCallback = std::function<void(const EpochStats&, const Trainer&)>;
 
+  /// Called after every policy update with the 1-based iteration number and the algorithm's
+  /// diagnostics (for iterations.csv). Replaces an earlier callback.
+  using IterationCallback = std::function<void(std::int64_t iteration, const UpdateDiagnostics&)>;
+  /// Sets the per-iteration callback.
+  void on_iteration(IterationCallback callback) { on_iteration_ = std::move(callback); }
+
   /// Runs config().epochs epochs. Throws std::runtime_error when the policy produces a non-finite
   /// action or a critic a non-finite value (the run stops; what was written stays).
   void run(const EpochCallback& on_epoch);
@@ -128,8 +134,9 @@ class Trainer {
   std::unique_ptr<sim::Env> eval_env_;
   sim::Rng critic_rng_, algorithm_rng_, eval_rng_;
   std::vector<LearnerBatch> batches_;
-  std::int64_t env_steps_ = 0;
+  std::int64_t env_steps_ = 0, iterations_ = 0;
   int epoch_ = 0;
+  IterationCallback on_iteration_;
   // Per-iteration scratch: pooled critic inputs and targets.
   Eigen::MatrixXd pooled_states_;
   Eigen::VectorXd pooled_value_targets_, pooled_risk_targets_;

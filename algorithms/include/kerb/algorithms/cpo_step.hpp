@@ -1,0 +1,81 @@
+// CPO's linearized step (Achiam et al. 2017, Sec. 6.1 and Appendix 10.2), as a pure function of the
+// problem's scalars, independent of any network:
+//
+//   maximize g^T x  subject to  c + b^T x <= 0  and  1/2 x^T H x <= delta,
+//
+// g the gradient of the reward surrogate (ascent), b the gradient of the risk surrogate, c = J_risk -
+// d_limit, H the Fisher matrix (positive definite). With x_g = H^-1 g and p = H^-1 b, the solution is
+// x = coef_g x_g + coef_b p, and it depends only on q = g^T x_g, r = g^T p, s = b^T p, c, delta and
+// whether b is negligible. The dual is derived for this MAXIMIZATION form
+// (shared/docs/reference-notes.md, CPO section): nu*(lambda) = max(0, (lambda c + r) / s), with a
+// PLUS; the appendix's formulas are for the loss form and give wrong steps in cases 1 and 2 when fed
+// an ascent gradient.
+#pragma once
+
+#include <Eigen/Core>
+
+namespace kerb::algorithms {
+
+/// Which branch of CPO's case analysis produced a step (the reference implementations' numbering).
+enum class CpoCase : int {
+  kRecovery = 0,        ///< c >= 0 and B < 0: infeasible; recovery step -sqrt(2 delta / s) p
+  kInfeasibleDual = 1,  ///< c >= 0 and B >= 0: infeasible now, the trust region reaches feasibility
+  kPartlyFeasible = 2,  ///< c < 0 and B >= 0: the constraint cuts the trust region
+  kWhollyFeasible = 3,  ///< c < 0 and B < 0: the whole trust region is feasible; trust-region step
+  kNoConstraint = 4,    ///< b negligible and c <= 0: the constraint is irrelevant; trust-region step
+  kNoStep = 5,          ///< no step: b negligible with c > 0, or g negligible where only g could move
+  kInvalid = 6,         ///< a non-finite or out-of-range input: no step
+};
+
+/// Short lower-case name of a case ("recovery", "infeasible_dual", ...), for logs.
+const char* cpo_case_name(CpoCase c);
+
+/// The scalars of one linearized problem.
+struct LinearizedProblem {
+  double q = 0.0;          ///< g^T H^-1 g (>= 0)
+  double r = 0.0;          ///< g^T H^-1 b
+  double s = 0.0;          ///< b^T H^-1 b (>= 0)
+  double c = 0.0;          ///< constraint value at the current policy, J_risk - d_limit
+  double delta = 0.0;      ///< trust-region size: 1/2 x^T H x <= delta (> 0)
+  double b_norm_sq = 0.0;  ///< b^T b, to recognize a negligible risk gradient
+};
+
+/// Thresholds of the degenerate cases.
+struct LinearizedTolerances {
+  double b_negligible = 1e-8;   ///< b^T b at or below this: no direction moves the risk (omnisafe's value)
+  double q_negligible = 1e-16;  ///< q at or below this: the reward gradient is zero for the step
+  double relative = 1e-12;  ///< A = q - r^2 / s at or below relative * q: g is parallel to b in H's metric
+};
+
+/// The solution of one linearized problem: x = coef_g H^-1 g + coef_b H^-1 b.
+struct LinearizedStep {
+  CpoCase cpo_case = CpoCase::kInvalid;  ///< the branch taken
+  double coef_g = 0.0;                   ///< weight of x_g = H^-1 g
+  double coef_b = 0.0;                   ///< weight of p = H^-1 b
+  double lambda = 0.0;                   ///< the trust region's multiplier lambda* (0 where not defined)
+  double nu = 0.0;                       ///< the constraint's multiplier nu* (0 where not defined)
+  double predicted_gain = 0.0;           ///< g^T x, the linearized reward improvement
+  double predicted_risk_change = 0.0;    ///< b^T x, the linearized change of the risk surrogate
+  const char* reason = "";               ///< why there is no step (kNoStep, kInvalid); "" otherwise
+  /// True when the step moves the parameters.
+  bool moves() const { return coef_g != 0.0 || coef_b != 0.0; }
+};
+
+/// True unless the linearized problem is infeasible: infeasible iff c > 0 and c^2 / s > 2 delta (the
+/// risk c + b^T x can reach at best c - sqrt(2 delta s) inside the trust region). mission.md, erratum
+/// 1: the paper's sentence states this case inverted and drops the factor 2. With s = 0 (no direction
+/// moves the risk) only c <= 0 is feasible.
+bool linearized_feasible(double c, double s, double delta);
+
+/// Solves the linearized problem: the case analysis, the dual (lambda*, nu*) in cases 1 and 2, the
+/// recovery step in case 0, the trust-region step in cases 3 and 4, and the guards (negligible b with
+/// c > 0, negligible g, g parallel to b, B = 0, non-finite input: no division by zero, ever).
+LinearizedStep solve_linearized_step(const LinearizedProblem& problem, const LinearizedTolerances& tol = {});
+
+/// The same for an explicit problem with a dense positive definite H (tests and small problems):
+/// solves H x_g = g and H p = b by Cholesky, forms q, r, s and returns the step x itself.
+Eigen::VectorXd solve_linearized_step(const Eigen::MatrixXd& H, const Eigen::VectorXd& g,
+                                      const Eigen::VectorXd& b, double c, double delta,
+                                      LinearizedStep* info = nullptr, const LinearizedTolerances& tol = {});
+
+}  // namespace kerb::algorithms

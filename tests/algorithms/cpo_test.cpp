@@ -1,0 +1,319 @@
+// CPO and Parallel CPO: conjugate gradient against a direct solve, Parallel CPO's selection of
+// learners against CPO on hand-picked learners, the recovery direction, and learning on lane keeping.
+#include "kerb/algorithms/cpo.hpp"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Cholesky>
+#include <Eigen/QR>
+#include <cmath>
+#include <limits>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "kerb/algorithms/conjugate_gradient.hpp"
+#include "training_setup.hpp"
+
+namespace kerb::algorithms {
+namespace {
+
+double extra(const UpdateDiagnostics& d, const std::string& name) {
+  for (const auto& [n, v] : d.extra)
+    if (n == name) return v;
+  ADD_FAILURE() << "no diagnostic " << name;
+  return std::numeric_limits<double>::quiet_NaN();
+}
+
+Eigen::MatrixXd random_spd(int n, sim::Rng& rng, double condition) {
+  Eigen::MatrixXd m(n, n);
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) m(i, j) = rng.normal();
+  const Eigen::HouseholderQR<Eigen::MatrixXd> qr(m);
+  const Eigen::MatrixXd q = qr.householderQ();
+  Eigen::VectorXd eig(n);
+  for (int i = 0; i < n; ++i) eig(i) = std::pow(condition, static_cast<double>(i) / (n - 1));
+  return q * eig.asDiagonal() * q.transpose();
+}
+
+// With n iterations in exact arithmetic CG solves an n x n system; in floating point it matches a
+// Cholesky solve to near rounding for a well-conditioned matrix, and its early stop honours the tolerance.
+TEST(ConjugateGradient, MatchesADirectSolve) {
+  sim::Rng rng(3, 0);
+  for (const double condition : {1.0, 10.0, 1e3}) {
+    const Eigen::MatrixXd a = random_spd(30, rng, condition);
+    Eigen::VectorXd b(30);
+    for (int i = 0; i < 30; ++i) b(i) = rng.normal();
+    const Eigen::VectorXd direct = a.llt().solve(b);
+    CgWorkspace ws;
+    Eigen::VectorXd x;
+    auto apply = [&](const Eigen::VectorXd& v, Eigen::VectorXd& out) { out = a * v; };
+    const CgResult r = conjugate_gradient(apply, b, 200, 1e-13, x, ws);
+    EXPECT_TRUE(r.finite);
+    EXPECT_LT((x - direct).norm(), 1e-9 * direct.norm()) << "condition " << condition;
+    EXPECT_LE(r.residual_norm, 1e-13 * b.norm());
+    // A loose tolerance stops early, and the residual it reports is the true one.
+    const CgResult loose = conjugate_gradient(apply, b, 200, 1e-2, x, ws);
+    if (condition > 1.0) {
+      EXPECT_LT(loose.iterations, r.iterations);  // the identity takes one either way
+    }
+    EXPECT_NEAR(loose.residual_norm, (b - a * x).norm(), 1e-9 * b.norm());
+    EXPECT_LE(loose.residual_norm, 1e-2 * b.norm());
+  }
+}
+
+// The A-norm error of CG's iterates never grows (CG minimizes it over growing Krylov spaces).
+TEST(ConjugateGradient, ErrorInTheMatrixNormDecreasesWithIterations) {
+  sim::Rng rng(4, 0);
+  const Eigen::MatrixXd a = random_spd(40, rng, 1e4);
+  Eigen::VectorXd b(40);
+  for (int i = 0; i < 40; ++i) b(i) = rng.normal();
+  const Eigen::VectorXd direct = a.llt().solve(b);
+  CgWorkspace ws;
+  Eigen::VectorXd x;
+  auto apply = [&](const Eigen::VectorXd& v, Eigen::VectorXd& out) { out = a * v; };
+  double previous = std::numeric_limits<double>::infinity();
+  for (int k = 1; k <= 25; ++k) {
+    conjugate_gradient(apply, b, k, 0.0, x, ws);
+    const Eigen::VectorXd e = x - direct;
+    const double error = std::sqrt(e.dot(a * e));
+    EXPECT_LE(error, previous * (1 + 1e-12)) << "iteration " << k;
+    previous = error;
+  }
+}
+
+// A non-positive-definite operator is reported, not divided by.
+TEST(ConjugateGradient, StopsOnNonPositiveCurvature) {
+  Eigen::MatrixXd a = Eigen::MatrixXd::Identity(3, 3);
+  a(1, 1) = -1.0;
+  CgWorkspace ws;
+  Eigen::VectorXd x;
+  const CgResult r = conjugate_gradient([&](const Eigen::VectorXd& v, Eigen::VectorXd& out) { out = a * v; },
+                                        Eigen::Vector3d(0.0, 1.0, 0.0), 10, 0.0, x, ws);
+  EXPECT_TRUE(r.finite);
+  EXPECT_EQ(r.iterations, 1);
+  EXPECT_TRUE(x.isZero());
+}
+
+// Four learners' sample sets drawn from a small policy, with risk estimates chosen per test.
+struct Fixture {
+  agents::GaussianPolicy policy{2, {-0.8}, {0.8}, agents::PolicyConfig{{16, 16}, 0.2, 1e-3, 0.5}};
+  std::vector<agents::SampleSet> sets;
+  std::vector<LearnerBatch> batches;
+
+  explicit Fixture(const std::vector<double>& risk_estimates, Eigen::Index steps = 16) {
+    sim::Rng rng(11, 0);
+    policy.init(rng);
+    sets.resize(risk_estimates.size());
+    batches.resize(risk_estimates.size());
+    agents::PolicyWorkspace ws;
+    for (std::size_t i = 0; i < sets.size(); ++i) {
+      agents::SampleSet& s = sets[i];
+      s.observations.resize(2, steps);
+      for (Eigen::Index t = 0; t < steps; ++t) s.observations.col(t) << rng.normal(), rng.normal();
+      s.actions = policy.sample(s.observations, rng, ws);
+      s.log_probs = policy.log_prob(s.observations, s.actions, ws);
+      s.old_mean = ws.mean;
+      s.old_std = ws.stddev;
+      s.rewards.setZero(steps);
+      LearnerBatch& b = batches[i];
+      b.samples = &s;
+      b.advantages.resize(steps);
+      b.risk_advantages.resize(steps);
+      for (Eigen::Index t = 0; t < steps; ++t) {
+        // Reward prefers actions above the mean, risk actions below it: the two gradients conflict.
+        const double z = (s.actions(0, t) - s.old_mean(0, t)) / s.old_std(0, t);
+        b.advantages(t) = z + 0.3 * rng.normal();
+        b.risk_advantages(t) = -2.0 * z + 0.5 * rng.normal();
+      }
+      b.risk_estimate = risk_estimates[i];
+    }
+  }
+};
+
+constexpr double kLimit = 1.0;
+
+// With every learner feasible Parallel CPO takes exactly CPO's step on the pooled samples.
+TEST(Pcpo, WithEveryLearnerFeasibleTakesCposStep) {
+  Fixture f({0.2, 0.5, 0.9, 0.1});
+  agents::GaussianPolicy cpo_policy = f.policy, pcpo_policy = f.policy;
+  Cpo cpo(CpoConfig{}, kLimit);
+  Pcpo pcpo(CpoConfig{}, kLimit);
+  sim::Rng rng(1, 0);
+  const UpdateDiagnostics dc = cpo.update(f.batches, cpo_policy, rng);
+  const UpdateDiagnostics dp = pcpo.update(f.batches, pcpo_policy, rng);
+  EXPECT_EQ(extra(dp, "feasible_learners"), 4.0);
+  EXPECT_TRUE(dc.policy_changed);
+  EXPECT_EQ(cpo_policy.params(), pcpo_policy.params());
+  EXPECT_NE(cpo_policy.params(), f.policy.params());
+  for (int i = 0; i < 4; ++i) EXPECT_GT(extra(dp, "s_" + std::to_string(i)), 0.0);
+}
+
+// A learner whose own problem is infeasible (c_i > 0 and c_i^2 / s_i > 2 delta) is left out: Parallel
+// CPO's step is CPO's on the other three learners' samples.
+TEST(Pcpo, ExcludesAnInfeasibleLearner) {
+  Fixture f({0.2, 0.5, 1e4, 0.1});
+  agents::GaussianPolicy pcpo_policy = f.policy, cpo_policy = f.policy;
+  Pcpo pcpo(CpoConfig{}, kLimit);
+  sim::Rng rng(1, 0);
+  const UpdateDiagnostics dp = pcpo.update(f.batches, pcpo_policy, rng);
+  EXPECT_EQ(extra(dp, "feasible_learners"), 3.0);
+  const double c2 = extra(dp, "c_2"), s2 = extra(dp, "s_2");
+  EXPECT_GT(c2 * c2 / s2, 2.0 * CpoConfig{}.max_kl);
+  const std::vector<LearnerBatch> others{f.batches[0], f.batches[1], f.batches[3]};
+  Cpo cpo(CpoConfig{}, kLimit);
+  cpo.update(others, cpo_policy, rng);
+  EXPECT_EQ(pcpo_policy.params(), cpo_policy.params());
+  // Plain CPO on all four would have pooled the infeasible learner in: a different step.
+  agents::GaussianPolicy all = f.policy;
+  cpo.update(f.batches, all, rng);
+  EXPECT_NE(all.params(), pcpo_policy.params());
+}
+
+// With no learner feasible, the step is the recovery direction -(H^-1 b) on all samples, of length
+// sqrt(2 delta / s) times the accepted line-search fraction.
+TEST(Pcpo, WithNoLearnerFeasibleTakesTheRecoveryStep) {
+  Fixture f({1e4, 2e4, 3e4, 4e4});
+  agents::GaussianPolicy policy = f.policy;
+  const CpoConfig config;
+  Pcpo pcpo(config, kLimit);
+  sim::Rng rng(1, 0);
+  const UpdateDiagnostics d = pcpo.update(f.batches, policy, rng);
+  EXPECT_EQ(extra(d, "feasible_learners"), 0.0);
+  EXPECT_EQ(extra(d, "case"), static_cast<double>(CpoCase::kRecovery));
+  ASSERT_TRUE(d.policy_changed) << d.note;
+  // The recovery direction, computed here from the pooled samples with the test's own centring.
+  Eigen::MatrixXd states(2, 64), actions(1, 64);
+  Eigen::VectorXd risk_adv(64);
+  for (int i = 0; i < 4; ++i) {
+    states.middleCols(16 * i, 16) = f.sets[i].observations;
+    actions.middleCols(16 * i, 16) = f.sets[i].actions;
+    risk_adv.segment(16 * i, 16) = f.batches[i].risk_advantages;
+  }
+  risk_adv.array() -= risk_adv.mean();
+  agents::PolicyWorkspace ws;
+  Eigen::VectorXd b = Eigen::VectorXd::Zero(f.policy.param_count());
+  f.policy.log_prob_gradient(states, actions, risk_adv / 64.0, ws, b);
+  CgWorkspace cg;
+  Eigen::VectorXd p;
+  conjugate_gradient(
+      [&](const Eigen::VectorXd& v, Eigen::VectorXd& out) {
+        f.policy.fisher_vector_product(states, v, config.damping, ws, out);
+      },
+      b, config.cg_iterations, config.cg_tolerance, p, cg);
+  const double s = b.dot(p);
+  // The algorithm sums its Fisher-vector products in another order (by chunks of the pool); 15 CG
+  // iterations on a Fisher matrix of condition ~1e3 (damping 0.1) turn rounding into ~1e-7.
+  EXPECT_NEAR(extra(d, "s"), s, 1e-6 * s);
+  const Eigen::VectorXd expected = -extra(d, "line_search_fraction") * std::sqrt(2.0 * config.max_kl / s) * p;
+  const Eigen::VectorXd taken = policy.params() - f.policy.params();
+  EXPECT_LT((taken - expected).norm(), 1e-6 * expected.norm())
+      << "fraction " << extra(d, "line_search_fraction") << " |taken| " << taken.norm() << " |p| "
+      << p.norm();
+  EXPECT_LT(extra(d, "risk_surrogate_change"), 0.0);  // it lowers the risk surrogate
+}
+
+// CPO with a feasible pooled problem improves the reward surrogate within the trust region; the
+// line search's acceptance conditions hold for what it accepted.
+TEST(Cpo, AcceptedStepsRespectTheTrustRegionAndTheRiskBound) {
+  for (const double risk : {0.2, 0.99, 1.01, 1.5, 50.0}) {
+    Fixture f({risk, risk, risk, risk});
+    agents::GaussianPolicy policy = f.policy;
+    Cpo cpo(CpoConfig{}, kLimit);
+    sim::Rng rng(1, 0);
+    const UpdateDiagnostics d = cpo.update(f.batches, policy, rng);
+    SCOPED_TRACE("risk " + std::to_string(risk) + ", case " + std::to_string(extra(d, "case")) + ", " +
+                 d.note);
+    ASSERT_TRUE(d.policy_changed);
+    EXPECT_LE(d.kl, CpoConfig{}.max_kl);
+    EXPECT_GT(d.kl, 0.0);
+    const double c = risk - kLimit;
+    EXPECT_LE(extra(d, "risk_surrogate_change"), std::max(-c, 0.0));
+    if (c < 0) {
+      EXPECT_GE(extra(d, "reward_surrogate_change"), 0.0);
+    } else {
+      EXPECT_LT(extra(d, "risk_surrogate_change"), 0.0);
+    }
+  }
+}
+
+// The pool's Fisher products and line search run by chunks of samples over the threads: the step is
+// the same bit for bit with 1, 2 and 3 threads (4 learners x 300 samples: five chunks).
+TEST(Cpo, StepDoesNotDependOnTheNumberOfThreads) {
+  for (const bool parallel_learners : {false, true}) {
+    Fixture f({0.5, 1.2, 0.9, 1.1}, 300);
+    std::vector<Eigen::VectorXd> results;
+    std::vector<std::vector<std::pair<std::string, double>>> extras;
+    for (const int threads : {1, 2, 3}) {
+      agents::GaussianPolicy policy = f.policy;
+      agents::ThreadPool pool(threads);
+      std::unique_ptr<Cpo> algo = parallel_learners ? std::make_unique<Pcpo>(CpoConfig{}, kLimit)
+                                                    : std::make_unique<Cpo>(CpoConfig{}, kLimit);
+      algo->set_thread_pool(&pool);
+      sim::Rng rng(1, 0);
+      const UpdateDiagnostics d = algo->update(f.batches, policy, rng);
+      EXPECT_TRUE(d.policy_changed) << d.note;
+      results.push_back(policy.params());
+      extras.push_back(d.extra);
+    }
+    EXPECT_EQ(results[0], results[1]);
+    EXPECT_EQ(results[0], results[2]);
+    for (std::size_t k = 0; k < extras[0].size(); ++k) {
+      if (std::isnan(extras[0][k].second)) continue;
+      EXPECT_EQ(extras[0][k], extras[1][k]);
+      EXPECT_EQ(extras[0][k], extras[2][k]);
+    }
+  }
+}
+
+// A non-finite advantage aborts the step with a reason and keeps the old policy.
+TEST(Cpo, NonFiniteInputKeepsThePolicy) {
+  Fixture f({0.2, 0.5, 0.9, 0.1});
+  f.batches[1].risk_advantages(3) = std::numeric_limits<double>::quiet_NaN();
+  agents::GaussianPolicy policy = f.policy;
+  Cpo cpo(CpoConfig{}, kLimit);
+  sim::Rng rng(1, 0);
+  const UpdateDiagnostics d = cpo.update(f.batches, policy, rng);
+  EXPECT_FALSE(d.policy_changed);
+  EXPECT_FALSE(d.note.empty());
+  EXPECT_EQ(policy.params(), f.policy.params());
+}
+
+TEST(Cpo, RejectsSettingsOutOfRange) {
+  CpoConfig c;
+  c.max_kl = 0.0;
+  EXPECT_THROW(Cpo(c, 1.0), std::invalid_argument);
+  c = CpoConfig{};
+  c.line_search_ratio = 1.0;
+  EXPECT_THROW(Cpo(c, 1.0), std::invalid_argument);
+  EXPECT_THROW(Cpo(CpoConfig{}, std::numeric_limits<double>::infinity()), std::invalid_argument);
+}
+
+// CPO and Parallel CPO at the paper's settings on lane keeping (10 epochs, 16 000 steps, seconds):
+// after a one-epoch warm-up the mean action's risk estimate on the evaluation episodes stays at or
+// below the limit, and the evaluation return improves from a few hundred below zero to better than
+// -20 (README, "CPO and Parallel CPO", gives the figures of a 12-epoch run).
+TEST(Cpo, CpoAndPcpoLearnLaneKeepingWithinTheRiskLimit) {
+  for (const std::string algo : {"cpo", "pcpo"}) {
+    SCOPED_TRACE(algo);
+    test_support::TrainingSetup s = test_support::shipped();
+    s.train.epochs = 10;
+    s.train.eval_episodes = 4;
+    auto trainer = test_support::make_trainer(s, 2, algo);
+    std::vector<EpochStats> epochs;
+    trainer->run([&](const EpochStats& e, const Trainer&) { epochs.push_back(e); });
+    ASSERT_EQ(epochs.size(), 10u);
+    for (std::size_t e = 1; e < epochs.size(); ++e) {
+      EXPECT_LE(epochs[e].eval_risk_estimate, s.train.risk_limit) << "epoch " << e + 1;
+      EXPECT_EQ(epochs[e].eval_violations, 0.0) << "epoch " << e + 1;
+    }
+    EXPECT_GT(epochs.back().eval_return, -20.0);
+    EXPECT_GT(epochs.back().eval_return, epochs.front().eval_return + 20.0);
+    // The learners' own risk estimate ends below the limit too.
+    EXPECT_LE(epochs.back().risk_estimate, s.train.risk_limit);
+  }
+}
+
+}  // namespace
+}  // namespace kerb::algorithms
