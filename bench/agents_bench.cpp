@@ -27,10 +27,17 @@ kerb::agents::Mlp paper_net(Eigen::Index outputs) {
   return net;
 }
 
-// state.range(0): batch size; state.range(1): outputs (2 policy, 1 critic).
+// state.range(0): batch size; state.range(1): outputs (2 policy, 1 critic); state.range(2): 1 for
+// single precision.
+kerb::agents::Mlp paper_net(const benchmark::State& state) {
+  kerb::agents::Mlp net = paper_net(state.range(1));
+  if (state.range(2) != 0) net.set_precision(kerb::agents::Precision::kFloat);
+  return net;
+}
+
 void BM_MlpForward(benchmark::State& state) {
   const Eigen::Index batch = state.range(0);
-  const kerb::agents::Mlp net = paper_net(state.range(1));
+  const kerb::agents::Mlp net = paper_net(state);
   kerb::sim::Rng rng(2);
   const MatrixXd x = random_matrix(2, batch, rng);
   kerb::agents::MlpWorkspace ws;
@@ -41,11 +48,11 @@ void BM_MlpForward(benchmark::State& state) {
   }
   state.SetItemsProcessed(state.iterations() * batch);
 }
-BENCHMARK(BM_MlpForward)->ArgNames({"batch", "out"})->ArgsProduct({{1, 64, 4096}, {2, 1}});
+BENCHMARK(BM_MlpForward)->ArgNames({"batch", "out", "float"})->ArgsProduct({{1, 64, 4096}, {2, 1}, {0, 1}});
 
 void BM_MlpForwardBackward(benchmark::State& state) {
   const Eigen::Index batch = state.range(0);
-  const kerb::agents::Mlp net = paper_net(state.range(1));
+  const kerb::agents::Mlp net = paper_net(state);
   kerb::sim::Rng rng(3);
   const MatrixXd x = random_matrix(2, batch, rng);
   const MatrixXd d_out = random_matrix(net.out_dim(), batch, rng);
@@ -60,12 +67,16 @@ void BM_MlpForwardBackward(benchmark::State& state) {
   }
   state.SetItemsProcessed(state.iterations() * batch);
 }
-BENCHMARK(BM_MlpForwardBackward)->ArgNames({"batch", "out"})->ArgsProduct({{1, 64, 4096}, {2, 1}});
+BENCHMARK(BM_MlpForwardBackward)
+    ->ArgNames({"batch", "out", "float"})
+    ->ArgsProduct({{1, 64, 4096}, {2, 1}, {0, 1}});
 
 // One (F + 0.1 I) v of the paper's lane-keeping policy (2 x 100 ELU, 10 502 parameters).
 void BM_PolicyFisherVectorProduct(benchmark::State& state) {
   const Eigen::Index batch = state.range(0);
-  kerb::agents::GaussianPolicy policy(2, {-0.7853981633974483}, {0.7853981633974483});
+  kerb::agents::PolicyConfig config;
+  if (state.range(1) != 0) config.precision = kerb::agents::Precision::kFloat;
+  kerb::agents::GaussianPolicy policy(2, {-0.7853981633974483}, {0.7853981633974483}, config);
   kerb::sim::Rng rng(4);
   policy.init(rng);
   const MatrixXd states = random_matrix(2, batch, rng);
@@ -80,6 +91,6 @@ void BM_PolicyFisherVectorProduct(benchmark::State& state) {
   }
   state.SetItemsProcessed(state.iterations() * batch);
 }
-BENCHMARK(BM_PolicyFisherVectorProduct)->ArgName("batch")->Arg(64);
+BENCHMARK(BM_PolicyFisherVectorProduct)->ArgNames({"batch", "float"})->ArgsProduct({{64}, {0, 1}});
 
 }  // namespace

@@ -3,6 +3,7 @@
 // (lane-keeping sizes: 2 observations, 1 action).
 #include <benchmark/benchmark.h>
 
+#include <cstdint>
 #include <memory>
 
 #include "kerb/agents/critic.hpp"
@@ -23,11 +24,20 @@ Eigen::MatrixXd uniform(Eigen::Index rows, Eigen::Index cols, kerb::sim::Rng& rn
   return m;
 }
 
+// Precision of the networks from a benchmark argument (0: double, 1: float).
+kerb::agents::Precision precision_arg(std::int64_t arg) {
+  return arg != 0 ? kerb::agents::Precision::kFloat : kerb::agents::Precision::kDouble;
+}
+
 void BM_PpoUpdateWithValueFit(benchmark::State& state) {
   using namespace kerb;
   const Eigen::Index batch = state.range(0);
-  agents::GaussianPolicy policy(2, {-0.785}, {0.785});
-  agents::Critic value(2);
+  agents::PolicyConfig pc;
+  pc.precision = precision_arg(state.range(1));
+  agents::CriticConfig cc;
+  cc.precision = pc.precision;
+  agents::GaussianPolicy policy(2, {-0.785}, {0.785}, pc);
+  agents::Critic value(2, cc);
   sim::Rng rng(1);
   policy.init(rng);
   value.init(rng);
@@ -53,7 +63,10 @@ void BM_PpoUpdateWithValueFit(benchmark::State& state) {
     benchmark::DoNotOptimize(value.fit(set.observations, targets, adam, 10, 64, rng));
   }
 }
-BENCHMARK(BM_PpoUpdateWithValueFit)->Arg(64)->Arg(1024)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_PpoUpdateWithValueFit)
+    ->ArgNames({"batch", "float"})
+    ->ArgsProduct({{64, 1024}, {0, 1}})
+    ->Unit(benchmark::kMillisecond);
 
 // CPO's update as the omnisafe-style PyTorch reference times it: the reward and risk gradients, two
 // conjugate-gradient solves of 15 iterations (no early stop) on the Fisher-vector product, the dual
@@ -63,8 +76,12 @@ BENCHMARK(BM_PpoUpdateWithValueFit)->Arg(64)->Arg(1024)->Unit(benchmark::kMillis
 void BM_CpoUpdateWithCritics(benchmark::State& state) {
   using namespace kerb;
   const Eigen::Index batch = state.range(0);
-  agents::GaussianPolicy policy(2, {-0.785}, {0.785});
-  agents::Critic value(2), risk(2);
+  agents::PolicyConfig pc;
+  pc.precision = precision_arg(state.range(2));
+  agents::CriticConfig cc;
+  cc.precision = pc.precision;
+  agents::GaussianPolicy policy(2, {-0.785}, {0.785}, pc);
+  agents::Critic value(2, cc), risk(2, cc);
   sim::Rng rng(1);
   policy.init(rng);
   value.init(rng);
@@ -102,12 +119,15 @@ void BM_CpoUpdateWithCritics(benchmark::State& state) {
   state.counters["line_search_trials"] = line_search_trials;
 }
 BENCHMARK(BM_CpoUpdateWithCritics)
-    ->ArgNames({"batch", "threads"})
-    ->Args({64, 1})
-    ->Args({1024, 1})
-    ->Args({1024, 2})
-    ->Args({16384, 1})
-    ->Args({16384, 2})
+    ->ArgNames({"batch", "threads", "float"})
+    ->Args({64, 1, 0})
+    ->Args({64, 1, 1})
+    ->Args({1024, 1, 0})
+    ->Args({1024, 2, 0})
+    ->Args({1024, 2, 1})
+    ->Args({16384, 1, 0})
+    ->Args({16384, 2, 0})
+    ->Args({16384, 2, 1})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 

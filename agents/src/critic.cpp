@@ -21,7 +21,7 @@ std::vector<Eigen::Index> network_sizes(Eigen::Index state_dim, const CriticConf
 }  // namespace
 
 Critic::Critic(Eigen::Index state_dim, CriticConfig config)
-    : config_(std::move(config)), net_(network_sizes(state_dim, config_)) {}
+    : config_(std::move(config)), net_(network_sizes(state_dim, config_), config_.precision) {}
 
 void Critic::init(sim::Rng& rng) {
   net_.init(rng, config_.output_scale);

@@ -15,10 +15,10 @@ namespace {
 using Eigen::Index;
 
 // Eigen allocates each of a matrix product's two packing buffers on the stack up to
-// EIGEN_STACK_ALLOCATION_LIMIT (128 KiB: 16384 doubles) and on the heap above. They hold at most
-// rows x depth and depth x cols doubles, so with layers of at most 16384 weights, products over at
-// most 16384 / max(in, out) samples stay on the stack.
-constexpr Index kStackDoubles = 16384;
+// EIGEN_STACK_ALLOCATION_LIMIT (128 KiB: 16384 doubles, 32768 floats) and on the heap above. They
+// hold at most rows x depth and depth x cols scalars, so with layers of at most 16384 weights,
+// products over at most 16384 / max(in, out) samples stay on the stack.
+constexpr Index kStackBytes = 131072;
 
 // expm1(z) = e^z - 1 for z <= 0 (larger z are taken as 0), within 2 ulp of libm's expm1, as
 // straight-line code the compiler vectorizes (libm's expm1 is a call per entry, and glibc picks its
@@ -57,24 +57,176 @@ inline double expm1_nonpositive(double z) {
   return scale * expm1_r + (scale - 1.0);
 }
 
+// The same in single precision: the reduction in float (ln2 split so n ln2_hi is exact for |n| <=
+// 128), the Taylor series of expm1(r) to r^8 (remainder < 3e-10, below float's 6e-8 rounding).
+inline float expm1_nonpositive(float z) {
+  z = std::max(std::min(z, 0.0f), -20.0f);  // below -20, e^z < 3e-9: expm1 rounds to -1 already
+  constexpr float kInvLn2 = 1.44269504f;
+  constexpr float kLn2Hi = 0.693145751953125f;  // 16 significant bits
+  constexpr float kLn2Lo = 1.428606765330187e-06f;
+  constexpr float kRoundShift = 0x1.8p23f;
+  const float shifted = z * kInvLn2 + kRoundShift;
+  const float n = shifted - kRoundShift;  // round(z / ln2), in [-29, 0]
+  const float r = (z - n * kLn2Hi) - n * kLn2Lo;
+  float poly = 1.0f / 40320.0f;  // 1/8!
+  poly = poly * r + 1.0f / 5040.0f;
+  poly = poly * r + 1.0f / 720.0f;
+  poly = poly * r + 1.0f / 120.0f;
+  poly = poly * r + 1.0f / 24.0f;
+  poly = poly * r + 1.0f / 6.0f;
+  poly = poly * r + 0.5f;
+  const float expm1_r = r + r * r * poly;
+  const std::uint32_t biased =
+      std::bit_cast<std::uint32_t>(shifted) - std::bit_cast<std::uint32_t>(kRoundShift) + 127u;
+  const float scale = std::bit_cast<float>(biased << 23);
+  return scale * expm1_r + (scale - 1.0f);
+}
+
 // ELU with alpha = 1: z for z > 0, e^z - 1 otherwise, as max(z, 0) + expm1(min(z, 0)): no branch
 // and no select (Eigen's select() is not vectorized), so the loop vectorizes.
-void elu(const Eigen::MatrixXd& pre, Eigen::MatrixXd& act) {
-  const double* z = pre.data();
-  double* a = act.data();
-  for (Index i = 0; i < pre.size(); ++i) a[i] = std::max(z[i], 0.0) + expm1_nonpositive(z[i]);
+template <typename M>
+void elu(const M& pre, M& act) {
+  using S = typename M::Scalar;
+  const S* z = pre.data();
+  S* a = act.data();
+  for (Index i = 0; i < pre.size(); ++i) a[i] = std::max(z[i], S(0)) + expm1_nonpositive(z[i]);
 }
 
 // ELU'(z) = 1 for z > 0, exp(z) = ELU(z) + 1 otherwise; both are ELU(z) - max(z, 0) + 1, a form
 // without a select (for z > 0, ELU(z) - z is exactly 0).
 template <typename Pre, typename Act>
 auto elu_derivative(const Pre& pre, const Act& act) {
-  return act.array() - pre.array().max(0.0) + 1.0;
+  using S = typename Pre::Scalar;
+  return act.array() - pre.array().max(S(0)) + S(1);
 }
 
 }  // namespace
 
-Mlp::Mlp(std::vector<Index> sizes) : sizes_(std::move(sizes)) {
+const char* precision_name(Precision p) {
+  return p == Precision::kDouble ? "double" : "float";
+}
+
+// The passes, for one scalar type S. `params` points at the parameters in S (params_ itself for
+// double, the workspace's converted copy for float).
+template <typename S>
+struct MlpPasses {
+  using Matrix = typename MlpBuffers<S>::Matrix;
+  using Vector = typename MlpBuffers<S>::Vector;
+  using ConstMap = Eigen::Map<const Matrix>;
+  using ConstVectorMap = Eigen::Map<const Vector>;
+
+  // Samples per matrix-product call: keeps Eigen's packing buffers on the stack (see the top).
+  static Index chunk_columns(const Mlp& net, Index l) {
+    const auto u = static_cast<std::size_t>(l);
+    const Index chunk =
+        kStackBytes / static_cast<Index>(sizeof(S)) / std::max(net.sizes_[u], net.sizes_[u + 1]);
+    return chunk >= 8 ? chunk / 8 * 8 : std::max<Index>(chunk, 1);  // multiples of 8 suit the kernels
+  }
+
+  static ConstMap weights(const Mlp& net, const S* params, Index l) {
+    const auto u = static_cast<std::size_t>(l);
+    return {params + net.offsets_[u], net.sizes_[u + 1], net.sizes_[u]};
+  }
+  static ConstVectorMap bias(const Mlp& net, const S* params, Index l) {
+    const auto u = static_cast<std::size_t>(l);
+    return {params + net.offsets_[u] + net.sizes_[u + 1] * net.sizes_[u], net.sizes_[u + 1]};
+  }
+
+  static void prepare(const Mlp& net, MlpBuffers<S>& b, Index batch) {
+    const std::size_t layers = net.sizes_.size() - 1;
+    bool sized = b.input.rows() == net.in_dim() && b.input.cols() == batch && b.pre.size() == layers;
+    for (std::size_t l = 0; sized && l < layers; ++l) sized = b.pre[l].rows() == net.sizes_[l + 1];
+    if (sized) return;
+    b.input.resize(net.in_dim(), batch);
+    b.pre.resize(layers);
+    b.tangent.resize(layers);
+    b.act.resize(layers - 1);
+    b.delta.resize(layers - 1);
+    for (std::size_t l = 0; l < layers; ++l) {
+      b.pre[l].resize(net.sizes_[l + 1], batch);
+      b.tangent[l].resize(net.sizes_[l + 1], batch);
+      if (l + 1 < layers) {
+        b.act[l].resize(net.sizes_[l + 1], batch);
+        b.delta[l].resize(net.sizes_[l + 1], batch);
+      }
+    }
+  }
+
+  // With b.input filled.
+  static void forward(const Mlp& net, const S* params, MlpBuffers<S>& b) {
+    const Index batch = b.input.cols();
+    const Index layers = net.layer_count();
+    for (Index l = 0; l < layers; ++l) {
+      const auto u = static_cast<std::size_t>(l);
+      const Matrix& in = l == 0 ? b.input : b.act[u - 1];
+      const auto w = weights(net, params, l);
+      const Index chunk = chunk_columns(net, l);
+      for (Index c = 0; c < batch; c += chunk) {
+        const Index n = std::min(chunk, batch - c);
+        b.pre[u].middleCols(c, n).noalias() = w * in.middleCols(c, n);
+      }
+      b.pre[u].colwise() += bias(net, params, l);
+      if (l + 1 < layers) elu(b.pre[u], b.act[u]);
+    }
+  }
+
+  // Reverse sweep: with D_l = dL/dpre_l, dL/dW_l = D_l a_{l-1}^T, dL/db_l = D_l 1, and
+  // D_{l-1} = ELU'(pre_{l-1}) .* (W_l^T D_l). The output layer is linear, so D_{L-1} = d_out.
+  static void backward(const Mlp& net, const S* params, const Eigen::Ref<const Matrix>& d_out,
+                       MlpBuffers<S>& b, S* grad, Matrix* d_input) {
+    const Index batch = b.input.cols();
+    for (Index l = net.layer_count() - 1; l >= 0; --l) {
+      const auto u = static_cast<std::size_t>(l);
+      const Index rows = net.sizes_[u + 1], cols = net.sizes_[u];
+      using ConstRef = Eigen::Ref<const Matrix>;
+      const ConstRef delta = l == net.layer_count() - 1 ? ConstRef(d_out) : ConstRef(b.delta[u]);
+      const Matrix& in = l == 0 ? b.input : b.act[u - 1];
+      Eigen::Map<Matrix> grad_w(grad + net.offsets_[u], rows, cols);
+      Eigen::Map<Vector> grad_b(grad + net.offsets_[u] + rows * cols, rows);
+      const auto w = weights(net, params, l);
+      const Index chunk = chunk_columns(net, l);
+      for (Index c = 0; c < batch; c += chunk) {
+        const Index n = std::min(chunk, batch - c);
+        grad_w.noalias() += delta.middleCols(c, n) * in.middleCols(c, n).transpose();
+      }
+      grad_b.noalias() += delta.rowwise().sum();
+      Matrix* below = l > 0 ? &b.delta[u - 1] : d_input;
+      if (below == nullptr) continue;
+      if (l == 0) below->resize(cols, batch);  // no-op when already sized
+      for (Index c = 0; c < batch; c += chunk) {
+        const Index n = std::min(chunk, batch - c);
+        below->middleCols(c, n).noalias() = w.transpose() * delta.middleCols(c, n);
+      }
+      if (l > 0) below->array() *= elu_derivative(b.pre[u - 1], b.act[u - 1]);
+    }
+  }
+
+  // Tangent sweep, dot denoting the derivative in direction v: dot pre_l = dot W_l a_{l-1} + W_l dot
+  // a_{l-1} + dot b_l (dot a_{-1} = 0: the input does not depend on the parameters), dot a_l =
+  // ELU'(pre_l) .* dot pre_l.
+  static void jvp(const Mlp& net, const S* params, const S* v, MlpBuffers<S>& b) {
+    const Index batch = b.input.cols();
+    for (Index l = 0; l < net.layer_count(); ++l) {
+      const auto u = static_cast<std::size_t>(l);
+      const Index rows = net.sizes_[u + 1], cols = net.sizes_[u];
+      const Matrix& in = l == 0 ? b.input : b.act[u - 1];
+      const ConstMap dot_w(v + net.offsets_[u], rows, cols);
+      const ConstVectorMap dot_b(v + net.offsets_[u] + rows * cols, rows);
+      Matrix& t = b.tangent[u];
+      const auto w = weights(net, params, l);
+      const Index chunk = chunk_columns(net, l);
+      for (Index c = 0; c < batch; c += chunk) {
+        const Index n = std::min(chunk, batch - c);
+        t.middleCols(c, n).noalias() = dot_w * in.middleCols(c, n);
+        if (l > 0) t.middleCols(c, n).noalias() += w * b.tangent[u - 1].middleCols(c, n);
+      }
+      t.colwise() += dot_b;
+      if (l + 1 < net.layer_count()) t.array() *= elu_derivative(b.pre[u], b.act[u]);
+    }
+  }
+};
+
+Mlp::Mlp(std::vector<Index> sizes, Precision precision) : sizes_(std::move(sizes)), precision_(precision) {
   if (sizes_.size() < 2) throw std::invalid_argument("Mlp: needs at least an input and an output size");
   for (const Index n : sizes_) {
     if (n < 1) throw std::invalid_argument("Mlp: every layer width must be >= 1, got " + std::to_string(n));
@@ -101,38 +253,18 @@ void Mlp::init(sim::Rng& rng, double output_scale) {
 }
 
 Eigen::Map<const Eigen::MatrixXd> Mlp::weights(Index l) const {
-  const auto u = static_cast<std::size_t>(l);
-  return {params_.data() + offsets_[u], sizes_[u + 1], sizes_[u]};
+  return MlpPasses<double>::weights(*this, params_.data(), l);
 }
 
 Eigen::Map<const Eigen::VectorXd> Mlp::bias(Index l) const {
-  const auto u = static_cast<std::size_t>(l);
-  return {params_.data() + offsets_[u] + sizes_[u + 1] * sizes_[u], sizes_[u + 1]};
-}
-
-Index Mlp::chunk_columns(Index l) const {
-  const auto u = static_cast<std::size_t>(l);
-  const Index chunk = kStackDoubles / std::max(sizes_[u], sizes_[u + 1]);
-  return chunk >= 8 ? chunk / 8 * 8 : std::max<Index>(chunk, 1);  // multiples of 8 suit the kernels
+  return MlpPasses<double>::bias(*this, params_.data(), l);
 }
 
 void Mlp::prepare(MlpWorkspace& ws, Index batch) const {
-  const std::size_t layers = sizes_.size() - 1;
-  bool sized = ws.input.rows() == in_dim() && ws.input.cols() == batch && ws.pre.size() == layers;
-  for (std::size_t l = 0; sized && l < layers; ++l) sized = ws.pre[l].rows() == sizes_[l + 1];
-  if (sized) return;
-  ws.input.resize(in_dim(), batch);
-  ws.pre.resize(layers);
-  ws.tangent.resize(layers);
-  ws.act.resize(layers - 1);
-  ws.delta.resize(layers - 1);
-  for (std::size_t l = 0; l < layers; ++l) {
-    ws.pre[l].resize(sizes_[l + 1], batch);
-    ws.tangent[l].resize(sizes_[l + 1], batch);
-    if (l + 1 < layers) {
-      ws.act[l].resize(sizes_[l + 1], batch);
-      ws.delta[l].resize(sizes_[l + 1], batch);
-    }
+  if (precision_ == Precision::kDouble) {
+    MlpPasses<double>::prepare(*this, ws.f64, batch);
+  } else {
+    MlpPasses<float>::prepare(*this, ws.f32, batch);
   }
 }
 
@@ -141,59 +273,40 @@ const Eigen::MatrixXd& Mlp::forward(const Eigen::Ref<const Eigen::MatrixXd>& x, 
     throw std::invalid_argument("Mlp::forward: input has " + std::to_string(x.rows()) +
                                 " rows, the network takes " + std::to_string(in_dim()));
   }
-  const Index batch = x.cols();
-  prepare(ws, batch);
-  ws.input = x;
-  const Index layers = layer_count();
-  for (Index l = 0; l < layers; ++l) {
-    const auto u = static_cast<std::size_t>(l);
-    const Eigen::MatrixXd& in = l == 0 ? ws.input : ws.act[u - 1];
-    const auto w = weights(l);
-    const Index chunk = chunk_columns(l);
-    for (Index c = 0; c < batch; c += chunk) {
-      const Index n = std::min(chunk, batch - c);
-      ws.pre[u].middleCols(c, n).noalias() = w * in.middleCols(c, n);
-    }
-    ws.pre[u].colwise() += bias(l);
-    if (l + 1 < layers) elu(ws.pre[u], ws.act[u]);
+  ws.precision = precision_;
+  prepare(ws, x.cols());
+  if (precision_ == Precision::kDouble) {
+    ws.f64.input = x;
+    MlpPasses<double>::forward(*this, params_.data(), ws.f64);
+    return ws.f64.pre.back();
   }
-  return ws.pre.back();
+  ws.f32.params = params_.cast<float>();  // the parameters may have changed since the last call
+  ws.f32.input = x.cast<float>();
+  MlpPasses<float>::forward(*this, ws.f32.params.data(), ws.f32);
+  ws.output_f32 = ws.f32.pre.back().cast<double>();
+  return ws.output_f32;
 }
 
 void Mlp::backward(const Eigen::Ref<const Eigen::MatrixXd>& d_out, MlpWorkspace& ws,
                    Eigen::Ref<Eigen::VectorXd> grad_params, Eigen::MatrixXd* d_input) const {
   const Index batch = ws.batch_size();
-  if (d_out.rows() != out_dim() || d_out.cols() != batch || grad_params.size() != param_count()) {
+  if (d_out.rows() != out_dim() || d_out.cols() != batch || grad_params.size() != param_count() ||
+      ws.precision != precision_) {
     throw std::invalid_argument(
         "Mlp::backward: d_out must be out_dim x B of the last forward() and grad_params "
         "param_count() long");
   }
-  // Reverse sweep: with D_l = dL/dpre_l, dL/dW_l = D_l a_{l-1}^T, dL/db_l = D_l 1, and
-  // D_{l-1} = ELU'(pre_{l-1}) .* (W_l^T D_l). The output layer is linear, so D_{L-1} = d_out.
-  for (Index l = layer_count() - 1; l >= 0; --l) {
-    const auto u = static_cast<std::size_t>(l);
-    const Index rows = sizes_[u + 1], cols = sizes_[u];
-    using ConstRef = Eigen::Ref<const Eigen::MatrixXd>;
-    const ConstRef delta = l == layer_count() - 1 ? ConstRef(d_out) : ConstRef(ws.delta[u]);
-    const Eigen::MatrixXd& in = l == 0 ? ws.input : ws.act[u - 1];
-    Eigen::Map<Eigen::MatrixXd> grad_w(grad_params.data() + offsets_[u], rows, cols);
-    Eigen::Map<Eigen::VectorXd> grad_b(grad_params.data() + offsets_[u] + rows * cols, rows);
-    const auto w = weights(l);
-    const Index chunk = chunk_columns(l);
-    for (Index c = 0; c < batch; c += chunk) {
-      const Index n = std::min(chunk, batch - c);
-      grad_w.noalias() += delta.middleCols(c, n) * in.middleCols(c, n).transpose();
-    }
-    grad_b.noalias() += delta.rowwise().sum();
-    Eigen::MatrixXd* below = l > 0 ? &ws.delta[u - 1] : d_input;
-    if (below == nullptr) continue;
-    if (l == 0) below->resize(cols, batch);  // no-op when the caller sized it
-    for (Index c = 0; c < batch; c += chunk) {
-      const Index n = std::min(chunk, batch - c);
-      below->middleCols(c, n).noalias() = w.transpose() * delta.middleCols(c, n);
-    }
-    if (l > 0) below->array() *= elu_derivative(ws.pre[u - 1], ws.act[u - 1]);
+  if (precision_ == Precision::kDouble) {
+    MlpPasses<double>::backward(*this, params_.data(), d_out, ws.f64, grad_params.data(), d_input);
+    return;
   }
+  MlpBuffers<float>& b = ws.f32;
+  b.d_out = d_out.cast<float>();
+  b.grad.setZero(param_count());
+  MlpPasses<float>::backward(*this, b.params.data(), b.d_out, b, b.grad.data(),
+                             d_input != nullptr ? &b.d_input : nullptr);
+  grad_params += b.grad.cast<double>();
+  if (d_input != nullptr) *d_input = b.d_input.cast<double>();
 }
 
 const Eigen::MatrixXd& Mlp::jvp(const Eigen::Ref<const Eigen::MatrixXd>& x,
@@ -208,31 +321,22 @@ const Eigen::MatrixXd& Mlp::jvp_after_forward(const Eigen::Ref<const Eigen::Vect
                                               MlpWorkspace& ws) const {
   if (v.size() != param_count())
     throw std::invalid_argument("Mlp::jvp: direction must be param_count() long");
-  if (ws.input.rows() != in_dim() || ws.pre.size() != sizes_.size() - 1)
+  const bool has_forward = ws.precision == precision_ &&
+                           (precision_ == Precision::kDouble
+                                ? ws.f64.input.rows() == in_dim() && ws.f64.pre.size() == sizes_.size() - 1
+                                : ws.f32.input.rows() == in_dim() && ws.f32.pre.size() == sizes_.size() - 1);
+  if (!has_forward)
     throw std::invalid_argument(
         "Mlp::jvp_after_forward: the workspace holds no forward pass of this network");
-  const Index batch = ws.batch_size();
-  // Tangent sweep, dot denoting the derivative in direction v: dot pre_l = dot W_l a_{l-1} + W_l dot a_{l-1}
-  // + dot b_l (dot a_{-1} = 0: the input does not depend on the parameters), dot a_l = ELU'(pre_l) .* dot
-  // pre_l.
-  for (Index l = 0; l < layer_count(); ++l) {
-    const auto u = static_cast<std::size_t>(l);
-    const Index rows = sizes_[u + 1], cols = sizes_[u];
-    const Eigen::MatrixXd& in = l == 0 ? ws.input : ws.act[u - 1];
-    const Eigen::Map<const Eigen::MatrixXd> dot_w(v.data() + offsets_[u], rows, cols);
-    const Eigen::Map<const Eigen::VectorXd> dot_b(v.data() + offsets_[u] + rows * cols, rows);
-    Eigen::MatrixXd& t = ws.tangent[u];
-    const auto w = weights(l);
-    const Index chunk = chunk_columns(l);
-    for (Index c = 0; c < batch; c += chunk) {
-      const Index n = std::min(chunk, batch - c);
-      t.middleCols(c, n).noalias() = dot_w * in.middleCols(c, n);
-      if (l > 0) t.middleCols(c, n).noalias() += w * ws.tangent[u - 1].middleCols(c, n);
-    }
-    t.colwise() += dot_b;
-    if (l + 1 < layer_count()) t.array() *= elu_derivative(ws.pre[u], ws.act[u]);
+  if (precision_ == Precision::kDouble) {
+    MlpPasses<double>::jvp(*this, params_.data(), v.data(), ws.f64);
+    return ws.f64.tangent.back();
   }
-  return ws.tangent.back();
+  MlpBuffers<float>& b = ws.f32;
+  b.direction = v.cast<float>();
+  MlpPasses<float>::jvp(*this, b.params.data(), b.direction.data(), b);
+  ws.tangent_f32 = b.tangent.back().cast<double>();
+  return ws.tangent_f32;
 }
 
 }  // namespace kerb::agents

@@ -71,7 +71,7 @@ PolicyConfig validated(Index obs_dim, const std::vector<double>& low, const std:
 GaussianPolicy::GaussianPolicy(Index obs_dim, const std::vector<double>& action_low,
                                const std::vector<double>& action_high, PolicyConfig config)
     : config_(validated(obs_dim, action_low, action_high, std::move(config))),
-      net_(network_sizes(obs_dim, config_, action_low.size())),
+      net_(network_sizes(obs_dim, config_, action_low.size()), config_.precision),
       low_(Eigen::Map<const Eigen::VectorXd>(action_low.data(), static_cast<Index>(action_low.size()))),
       high_(Eigen::Map<const Eigen::VectorXd>(action_high.data(), static_cast<Index>(action_high.size()))),
       centre_(0.5 * (low_ + high_)),

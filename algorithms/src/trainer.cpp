@@ -85,6 +85,12 @@ TrainerConfig load_trainer_config(sim::Config& cfg) {
   c.policy.std_floor = cfg.get_double("policy.std_floor", c.policy.std_floor, 1e-9, 1e6);
   c.policy.output_scale = cfg.get_double("policy.output_scale", c.policy.output_scale, 0.0, 1e3);
   c.critic.output_scale = cfg.get_double("critic.output_scale", c.critic.output_scale, 0.0, 1e3);
+  auto precision = [&](const std::string& key) {
+    return cfg.get_string(key, "double", {"double", "float"}) == "float" ? agents::Precision::kFloat
+                                                                          : agents::Precision::kDouble;
+  };
+  c.policy.precision = precision("policy.precision");
+  c.critic.precision = precision("critic.precision");
   if (!(c.policy.std_floor < c.policy.init_std)) {
     throw sim::ConfigError("policy.std_floor: must be below policy.init_std");
   }

@@ -289,3 +289,55 @@ TEST(Mlp, ForwardBackwardAndJvpDoNotAllocateOnceTheWorkspaceIsSized) {
 
 }  // namespace
 }  // namespace kerb::agents
+
+namespace kerb::agents {
+namespace {
+
+// Single precision computes the same network: outputs, parameter gradients, input gradients and
+// the JVP agree with double precision to float's rounding (relative 1e-5 of each result's scale).
+TEST(Mlp, FloatPrecisionAgreesWithDouble) {
+  Mlp net({3, 100, 100, 2});
+  sim::Rng rng(5, 0);
+  net.init(rng, 1.0);
+  Mlp single = net;
+  single.set_precision(Precision::kFloat);
+  Eigen::MatrixXd x(3, 37), d_out(2, 37);
+  for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = rng.normal();
+  for (Eigen::Index i = 0; i < d_out.size(); ++i) d_out.data()[i] = rng.normal();
+  Eigen::VectorXd v(net.param_count());
+  for (Eigen::Index i = 0; i < v.size(); ++i) v(i) = rng.normal();
+  MlpWorkspace wd, wf;
+  const Eigen::MatrixXd yd = net.forward(x, wd), yf = single.forward(x, wf);
+  EXPECT_LT((yd - yf).norm(), 1e-5 * yd.norm());
+  Eigen::VectorXd gd = Eigen::VectorXd::Zero(net.param_count()), gf = gd;
+  Eigen::MatrixXd xd, xf;
+  net.backward(d_out, wd, gd, &xd);
+  single.backward(d_out, wf, gf, &xf);
+  EXPECT_LT((gd - gf).norm(), 1e-5 * gd.norm());
+  EXPECT_LT((xd - xf).norm(), 1e-5 * xd.norm());
+  const Eigen::MatrixXd jd = net.jvp(x, v, wd), jf = single.jvp(x, v, wf);
+  EXPECT_LT((jd - jf).norm(), 1e-5 * jd.norm());
+  // backward() adds into its gradient in both precisions.
+  Eigen::VectorXd twice = gf;
+  single.forward(x, wf);
+  single.backward(d_out, wf, twice);
+  EXPECT_LT((twice - 2.0 * gf).norm(), 1e-6 * gf.norm());
+}
+
+// The float ELU's exponential is accurate to float rounding over the whole negative range.
+TEST(Mlp, FloatEluMatchesLibm) {
+  Mlp net({1, 1, 1}, Precision::kFloat);
+  net.params() << 1.0, 0.0, 1.0, 0.0;  // output = ELU(x)
+  MlpWorkspace ws;
+  Eigen::MatrixXd x(1, 2001);
+  for (Eigen::Index i = 0; i < x.cols(); ++i) x(0, i) = -30.0 + 0.016 * static_cast<double>(i);
+  const Eigen::MatrixXd y = net.forward(x, ws);
+  for (Eigen::Index i = 0; i < x.cols(); ++i) {
+    const double z = static_cast<double>(static_cast<float>(x(0, i)));
+    const double expected = z > 0 ? z : std::expm1(z);
+    EXPECT_NEAR(y(0, i), expected, 2e-7 * std::max(1.0, std::abs(expected))) << "z = " << z;
+  }
+}
+
+}  // namespace
+}  // namespace kerb::agents

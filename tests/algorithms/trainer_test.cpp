@@ -53,27 +53,33 @@ TEST(Trainer, RejectsSettingsOutOfRange) {
 // PPO at the paper's settings learns lane keeping within 12 epochs (19 200 steps, seconds): its mean
 // action, on 20 evaluation episodes, never leaves the lane and tracks about as well as the baseline
 // controller (the figures of the run are in the README).
+// The same with single-precision networks (policy.precision = critic.precision = "float").
 TEST(Trainer, PpoLearnsLaneKeepingAboutAsWellAsTheBaseline) {
-  TrainingSetup s = shipped();
-  s.train.epochs = 12;
-  auto trainer = make_trainer(s, 2);
-  trainer->run(nullptr);
-  const agents::GaussianPolicy& policy = trainer->policy();
-  agents::PolicyWorkspace ws;
-  Eigen::MatrixXd state(2, 1);
-  const auto ppo = sim::evaluate_lane_keeping(
-      s.lane,
-      [&](double d, double e) {
-        state << d, e;
-        return policy.mean_action(state, ws)(0, 0);
-      },
-      20, 7);
-  const sim::LaneKeepingBaseline baseline;
-  const auto reference = sim::evaluate_lane_keeping(
-      s.lane, [&](double d, double e) { return baseline.steer_rad(d, e); }, 20, 7);
-  EXPECT_EQ(ppo.departures, 0);
-  EXPECT_LT(ppo.mean_abs_lateral_m, 1.5 * reference.mean_abs_lateral_m);
-  EXPECT_GT(ppo.mean_return, reference.mean_return - 1.0);
+  for (const agents::Precision precision : {agents::Precision::kDouble, agents::Precision::kFloat}) {
+    SCOPED_TRACE(agents::precision_name(precision));
+    TrainingSetup s = shipped();
+    s.train.epochs = 12;
+    s.train.policy.precision = precision;
+    s.train.critic.precision = precision;
+    auto trainer = make_trainer(s, 2);
+    trainer->run(nullptr);
+    const agents::GaussianPolicy& policy = trainer->policy();
+    agents::PolicyWorkspace ws;
+    Eigen::MatrixXd state(2, 1);
+    const auto ppo = sim::evaluate_lane_keeping(
+        s.lane,
+        [&](double d, double e) {
+          state << d, e;
+          return policy.mean_action(state, ws)(0, 0);
+        },
+        20, 7);
+    const sim::LaneKeepingBaseline baseline;
+    const auto reference = sim::evaluate_lane_keeping(
+        s.lane, [&](double d, double e) { return baseline.steer_rad(d, e); }, 20, 7);
+    EXPECT_EQ(ppo.departures, 0);
+    EXPECT_LT(ppo.mean_abs_lateral_m, 1.5 * reference.mean_abs_lateral_m);
+    EXPECT_GT(ppo.mean_return, reference.mean_return - 1.0);
+  }
 }
 
 }  // namespace

@@ -16,6 +16,7 @@ namespace kerb::agents {
 struct CriticConfig {
   std::vector<Eigen::Index> hidden{100, 100};  ///< hidden layer widths (paper: 2 x 100 ELU)
   double output_scale = 1.0;                   ///< output-layer init gain (Mlp::init)
+  Precision precision = Precision::kDouble;    ///< arithmetic of the network's passes
 };
 
 /// V(s): states (state_dim x B) -> one scalar per state (1 x B).

@@ -15,20 +15,48 @@
 
 namespace kerb::agents {
 
+/// The arithmetic of an Mlp's passes. Parameters, inputs, outputs and gradients are double in
+/// both; kFloat runs the matrix products and activations in single precision (twice the SIMD
+/// width: about twice as fast on AVX2), on a float copy of the parameters taken at every forward().
+enum class Precision { kDouble, kFloat };
+
+/// "double" or "float".
+const char* precision_name(Precision p);
+
+/// The buffers of one precision (see MlpWorkspace).
+template <typename S>
+struct MlpBuffers {
+  using Matrix = Eigen::Matrix<S, Eigen::Dynamic, Eigen::Dynamic>;
+  using Vector = Eigen::Matrix<S, Eigen::Dynamic, 1>;
+  Matrix input;                 ///< copy of the last forward input, in_dim x B
+  std::vector<Matrix> pre;      ///< pre[l] = W_l a_{l-1} + b_l, sizes[l+1] x B (last: the output)
+  std::vector<Matrix> act;      ///< act[l] = ELU(pre[l]) for hidden layers l < L-1, sizes[l+1] x B
+  std::vector<Matrix> delta;    ///< backward: dL/dpre[l] for hidden layers, sizes[l+1] x B
+  std::vector<Matrix> tangent;  ///< jvp: directional derivative of act[l] (last: of the output)
+  Vector params;                ///< float: the parameters of the last forward(), converted
+  Vector grad, direction;       ///< float: backward's gradient and jvp's direction, converted
+  Matrix d_out, d_input;        ///< float: backward's seed and input gradient, converted
+};
+
 /// Per-call scratch of an Mlp: the last input, per-layer pre-activations and activations, and the
-/// buffers of backward() and jvp(). One workspace per thread; sized on first use for a batch size
-/// and reused (resized only when the batch size or the network's sizes change).
+/// buffers of backward() and jvp(), in the network's precision. One workspace per thread; sized on
+/// first use for a batch size and reused (resized only when the batch size or the network's sizes
+/// change).
 struct MlpWorkspace {
-  Eigen::MatrixXd input;                 ///< copy of the last forward input, in_dim x B
-  std::vector<Eigen::MatrixXd> pre;      ///< pre[l] = W_l a_{l-1} + b_l, sizes[l+1] x B (last: the output)
-  std::vector<Eigen::MatrixXd> act;      ///< act[l] = ELU(pre[l]) for hidden layers l < L-1, sizes[l+1] x B
-  std::vector<Eigen::MatrixXd> delta;    ///< backward: dL/dpre[l] for hidden layers, sizes[l+1] x B
-  std::vector<Eigen::MatrixXd> tangent;  ///< jvp: directional derivative of act[l] (last: of the output)
+  MlpBuffers<double> f64;                    ///< the buffers of Precision::kDouble
+  MlpBuffers<float> f32;                     ///< the buffers of Precision::kFloat
+  Eigen::MatrixXd output_f32;                ///< kFloat: the last output, converted to double
+  Eigen::MatrixXd tangent_f32;               ///< kFloat: the last jvp result, converted to double
+  Precision precision = Precision::kDouble;  ///< of the last forward()
 
   /// Batch size the workspace is sized for (0 before the first use).
-  Eigen::Index batch_size() const { return input.cols(); }
+  Eigen::Index batch_size() const {
+    return precision == Precision::kDouble ? f64.input.cols() : f32.input.cols();
+  }
   /// The output of the last forward() or jvp() call, out_dim x B.
-  const Eigen::MatrixXd& output() const { return pre.back(); }
+  const Eigen::MatrixXd& output() const {
+    return precision == Precision::kDouble ? f64.pre.back() : output_f32;
+  }
 };
 
 /// A fully connected network sizes[0] -> sizes[1] -> ... -> sizes[L]: ELU (alpha = 1) after every
@@ -38,7 +66,12 @@ class Mlp {
  public:
   /// A network with layer widths `sizes` = {in, h1, ..., out} (at least {in, out}, all >= 1);
   /// parameters zero until init(). Throws std::invalid_argument on bad sizes.
-  explicit Mlp(std::vector<Eigen::Index> sizes);
+  explicit Mlp(std::vector<Eigen::Index> sizes, Precision precision = Precision::kDouble);
+
+  /// The arithmetic of the passes.
+  Precision precision() const { return precision_; }
+  /// Changes the arithmetic of the passes (the parameters stay double).
+  void set_precision(Precision p) { precision_ = p; }
 
   /// Draws W_l ~ N(0, gain^2 / fan_in) with gain sqrt(2) (He et al. 2015, the usual choice for the
   /// ReLU family ELU belongs to) for hidden layers and gain output_scale for the output layer;
@@ -67,7 +100,8 @@ class Mlp {
   /// Offset of layer l's weights in params(); its biases follow them.
   Eigen::Index layer_offset(Eigen::Index l) const { return offsets_[static_cast<std::size_t>(l)]; }
 
-  /// Sizes `ws` for batch size `batch` (no-op if it already is). forward() does this itself.
+  /// Sizes `ws` for batch size `batch` in this network's precision (no-op if it already is).
+  /// forward() does this itself.
   void prepare(MlpWorkspace& ws, Eigen::Index batch) const;
 
   /// Evaluates the network on x (in_dim x B), keeping what backward() needs in ws; returns the
@@ -91,10 +125,11 @@ class Mlp {
                                            MlpWorkspace& ws) const;
 
  private:
-  // Samples per matrix-product call: keeps Eigen's packing buffers on the stack (see file comment).
-  Eigen::Index chunk_columns(Eigen::Index l) const;
+  template <typename S>
+  friend struct MlpPasses;
 
   std::vector<Eigen::Index> sizes_;
+  Precision precision_ = Precision::kDouble;
   std::vector<Eigen::Index> offsets_;  // offsets_[l]: start of W_l in params_
   Eigen::VectorXd params_;
 };

@@ -20,6 +20,8 @@ struct PolicyConfig {
   double init_std = 0.2;                       ///< std of every action entry at z_sigma = 0, action units
   double std_floor = 1e-3;                     ///< lower bound of the std, action units (< init_std)
   double output_scale = 0.01;  ///< output-layer init gain: the first policy is near (centre, init_std)
+  Precision precision =
+      Precision::kDouble;  ///< arithmetic of the network's passes (not saved in checkpoints)
 };
 
 /// Scratch of a GaussianPolicy for one batch size (see MlpWorkspace); one per thread.
@@ -65,6 +67,11 @@ class GaussianPolicy {
   const Mlp& net() const { return net_; }
   /// Number of parameters.
   Eigen::Index param_count() const { return net_.param_count(); }
+  /// Changes the arithmetic of the network's passes (config().precision follows).
+  void set_precision(Precision p) {
+    net_.set_precision(p);
+    config_.precision = p;
+  }
   /// Flat parameters (get and set, e.g. for CPO's line search).
   Eigen::VectorXd& params() { return net_.params(); }
   /// Flat parameters.

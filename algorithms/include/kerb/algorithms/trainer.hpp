@@ -46,7 +46,8 @@ struct TrainerConfig {
 };
 
 /// Reads [train], [policy] and [critic] keys (train.learners, train.steps_per_iteration, ...,
-/// policy.init_std, policy.std_floor, policy.output_scale, critic.output_scale). Throws
+/// policy.init_std, policy.std_floor, policy.output_scale, policy.precision, critic.output_scale,
+/// critic.precision). Throws
 /// sim::ConfigError naming the key on a bad value.
 TrainerConfig load_trainer_config(sim::Config& config);
 
