@@ -71,7 +71,7 @@ BENCHMARK(BM_PpoUpdateWithValueFit)
 // CPO's update as the omnisafe-style PyTorch reference times it: the reward and risk gradients, two
 // conjugate-gradient solves of 15 iterations (no early stop) on the Fisher-vector product, the dual
 // step, the line search on the exact surrogates, then both critics fitted for 10 epochs of minibatches
-// of 64. One learner's set of `batch` samples; its risk estimate at the limit, so the dual runs. The
+// of 64. One learner's set of `batch` samples; its risk estimate just below the limit, so the dual runs. The
 // Fisher products and the line search share out chunks of 256 samples over `threads` threads.
 void BM_CpoUpdateWithCritics(benchmark::State& state) {
   using namespace kerb;
@@ -98,7 +98,7 @@ void BM_CpoUpdateWithCritics(benchmark::State& state) {
   b.samples = &set;
   b.advantages = uniform(batch, 1, rng);
   b.risk_advantages = uniform(batch, 1, rng);
-  b.risk_estimate = 1.0;
+  b.risk_estimate = 0.9;
   const Eigen::VectorXd targets = uniform(batch, 1, rng);
   const agents::GaussianPolicy start = policy;
   algorithms::CpoConfig config;
