@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <string>
 
 #include "kerb/agents/critic.hpp"
 #include "kerb/agents/policy.hpp"
@@ -165,26 +166,18 @@ void BM_Iteration(benchmark::State& state, const char* algo) {
                              static_cast<double>(train.learners * train.steps_per_iteration),
                          benchmark::Counter::kIsRate);
 }
-BENCHMARK_CAPTURE(BM_Iteration, ppo, "ppo")
-    ->ArgNames({"learners", "steps", "threads"})
-    ->Args({4, 16, 1})
-    ->Args({4, 16, 2})
-    ->Args({16, 256, 2})
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
-BENCHMARK_CAPTURE(BM_Iteration, cpo, "cpo")
-    ->ArgNames({"learners", "steps", "threads"})
-    ->Args({4, 16, 1})
-    ->Args({4, 16, 2})
-    ->Args({16, 256, 2})
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
-BENCHMARK_CAPTURE(BM_Iteration, pcpo, "pcpo")
-    ->ArgNames({"learners", "steps", "threads"})
-    ->Args({4, 16, 1})
-    ->Args({4, 16, 2})
-    ->Args({16, 256, 2})
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
+// Every algorithm at the paper's size (1 and 2 threads) and at 16 learners x 256 steps.
+const bool kIterationsRegistered = [] {
+  for (const char* algo : {"ppo", "cpo", "pcpo"}) {
+    benchmark::RegisterBenchmark((std::string("BM_Iteration/") + algo).c_str(), BM_Iteration, algo)
+        ->ArgNames({"learners", "steps", "threads"})
+        ->Args({4, 16, 1})
+        ->Args({4, 16, 2})
+        ->Args({16, 256, 2})
+        ->Unit(benchmark::kMillisecond)
+        ->UseRealTime();
+  }
+  return true;
+}();
 
 }  // namespace

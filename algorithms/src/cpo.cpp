@@ -78,7 +78,7 @@ double Cpo::learner_s(std::size_t i, const LearnerBatch& batch, const agents::Ga
 void Cpo::prepare_chunks(const agents::GaussianPolicy& policy) {
   // 256 samples per chunk: wide enough for efficient matrix products, many enough to share out.
   constexpr Eigen::Index kChunk = 256;
-  const Eigen::Index total = states_.cols();
+  const Eigen::Index total = samples_.states.cols();
   const auto count = static_cast<std::size_t>((total + kChunk - 1) / kChunk);
   chunks_.resize(count);
   for (std::size_t k = 0; k < count; ++k) {
@@ -88,7 +88,7 @@ void Cpo::prepare_chunks(const agents::GaussianPolicy& policy) {
   }
   for_each_index(count, [&](std::size_t k) {
     Chunk& c = chunks_[k];
-    policy.forward(states_.middleCols(c.begin, c.size), c.ws);
+    policy.forward(samples_.states.middleCols(c.begin, c.size), c.ws);
   });
 }
 
@@ -98,66 +98,37 @@ void Cpo::pooled_fisher(const agents::GaussianPolicy& policy, const Eigen::Vecto
     policy.fisher_vector_product_after_forward(v, 0.0, chunks_[k].ws, chunks_[k].product);
   });
   // Each chunk's product is the mean over its samples: weight by its share of the pool.
-  const auto total = static_cast<double>(states_.cols());
+  const auto total = static_cast<double>(samples_.states.cols());
   out = config_.damping * v;
   for (const Chunk& c : chunks_) out.noalias() += (static_cast<double>(c.size) / total) * c.product;
 }
 
 double Cpo::pool(std::span<const LearnerBatch> batches, const std::vector<char>& selected) {
-  Eigen::Index total = 0;
-  for (std::size_t i = 0; i < batches.size(); ++i)
-    if (selected[i]) total += batches[i].samples->size();
-  const Eigen::Index obs_dim = batches.front().samples->observations.rows();
-  const Eigen::Index act_dim = batches.front().samples->actions.rows();
-  states_.resize(obs_dim, total);
-  actions_.resize(act_dim, total);
-  old_mean_.resize(act_dim, total);
-  old_std_.resize(act_dim, total);
-  old_log_probs_.resize(total);
-  advantages_.resize(total);
-  risk_advantages_.resize(total);
-  Eigen::Index at = 0;
-  double risk_sum = 0.0;
-  for (std::size_t i = 0; i < batches.size(); ++i) {  // learner order: a fixed reduction order
-    if (!selected[i]) continue;
-    const agents::SampleSet& s = *batches[i].samples;
-    const Eigen::Index n = s.size();
-    states_.middleCols(at, n) = s.observations;
-    actions_.middleCols(at, n) = s.actions;
-    old_mean_.middleCols(at, n) = s.old_mean;
-    old_std_.middleCols(at, n) = s.old_std;
-    old_log_probs_.segment(at, n) = s.log_probs;
-    advantages_.segment(at, n) = batches[i].advantages;
-    risk_advantages_.segment(at, n) = batches[i].risk_advantages;
-    risk_sum += batches[i].risk_estimate * static_cast<double>(n);
-    at += n;
-  }
-  if (total == 0) return 0.0;
+  samples_.gather(batches, &selected);
   // Reward advantages standardized, risk advantages only centred (their scale is the constraint's).
-  const double mean = advantages_.mean();
-  const double sd = std::sqrt((advantages_.array() - mean).square().mean());
-  advantages_ = (advantages_.array() - mean) / (sd + 1e-8);
-  risk_advantages_.array() -= risk_advantages_.mean();
-  return risk_sum / static_cast<double>(total);  // the pooled J_risk: the mean over its samples
+  samples_.standardize_advantages();
+  if (samples_.size() > 0) samples_.risk_advantages.array() -= samples_.risk_advantages.mean();
+  return samples_.risk_estimate;  // the pooled J_risk: the mean over its samples
 }
 
 void Cpo::evaluate(const agents::GaussianPolicy& policy, double& reward_change, double& risk_change,
                    double& kl) {
   for_each_index(chunks_.size(), [&](std::size_t k) {
     Chunk& c = chunks_[k];
-    const Eigen::VectorXd& log_probs =
-        policy.log_prob(states_.middleCols(c.begin, c.size), actions_.middleCols(c.begin, c.size), c.ws);
+    const Eigen::VectorXd& log_probs = policy.log_prob(samples_.states.middleCols(c.begin, c.size),
+                                                       samples_.actions.middleCols(c.begin, c.size), c.ws);
     c.reward = 0.0;
     c.risk = 0.0;
     for (Eigen::Index i = 0; i < c.size; ++i) {
       const Eigen::Index j = c.begin + i;
-      const double ratio = std::exp(log_probs(i) - old_log_probs_(j));
-      c.reward += (ratio - 1.0) * advantages_(j);
-      c.risk += (ratio - 1.0) * risk_advantages_(j);
+      const double ratio = std::exp(log_probs(i) - samples_.old_log_probs(j));
+      c.reward += (ratio - 1.0) * samples_.advantages(j);
+      c.risk += (ratio - 1.0) * samples_.risk_advantages(j);
     }
-    c.kl = static_cast<double>(c.size) * agents::GaussianPolicy::kl(old_mean_.middleCols(c.begin, c.size),
-                                                                    old_std_.middleCols(c.begin, c.size),
-                                                                    c.ws.mean, c.ws.stddev, c.kl_per_sample);
+    c.kl = static_cast<double>(c.size) *
+           agents::GaussianPolicy::kl(samples_.old_mean.middleCols(c.begin, c.size),
+                                      samples_.old_std.middleCols(c.begin, c.size), c.ws.mean, c.ws.stddev,
+                                      c.kl_per_sample);
   });
   // The surrogates mean(rho A) minus their values at the old policy, mean(A); sums in chunk order.
   double reward = 0.0, risk = 0.0, kl_sum = 0.0;
@@ -166,7 +137,7 @@ void Cpo::evaluate(const agents::GaussianPolicy& policy, double& reward_change, 
     risk += c.risk;
     kl_sum += c.kl;
   }
-  const auto n = static_cast<double>(states_.cols());
+  const auto n = static_cast<double>(samples_.states.cols());
   reward_change = reward / n;
   risk_change = risk / n;
   kl = kl_sum / n;
@@ -188,7 +159,7 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
   if (!any_selected) selected_.assign(learners, 1);  // recovery from every learner's samples
   const double j_risk = pool(batches, selected_);
   const double c = j_risk - risk_limit_;
-  const Eigen::Index total = states_.cols();
+  const Eigen::Index total = samples_.states.cols();
 
   LinearizedProblem problem;
   problem.c = c;
@@ -203,13 +174,13 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
   } else {
     // g and b at the old policy: one forward pass, two reverse passes (rho = 1, d rho = d log pi).
     const Eigen::Index params = policy.param_count();
-    policy.log_prob(states_, actions_, ws_);
-    weights_ = advantages_ / static_cast<double>(total);
+    policy.log_prob(samples_.states, samples_.actions, ws_);
+    weights_ = samples_.advantages / static_cast<double>(total);
     g_.setZero(params);
-    policy.log_prob_gradient_after_log_prob(actions_, weights_, ws_, g_);
-    weights_ = risk_advantages_ / static_cast<double>(total);
+    policy.log_prob_gradient_after_log_prob(samples_.actions, weights_, ws_, g_);
+    weights_ = samples_.risk_advantages / static_cast<double>(total);
     b_.setZero(params);
-    policy.log_prob_gradient_after_log_prob(actions_, weights_, ws_, b_);
+    policy.log_prob_gradient_after_log_prob(samples_.actions, weights_, ws_, b_);
     problem.b_norm_sq = b_.squaredNorm();
 
     // The Fisher-vector products of both solves reuse one forward pass per chunk of the pool.
@@ -276,7 +247,7 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
     } else {
       out.note = std::string("no step: ") + step.reason;
     }
-    out.entropy = policy.entropy(states_, ws_).mean();
+    out.entropy = policy.entropy(samples_.states, ws_).mean();
   }
   if (out.note.empty() && step.reason[0] != '\0') out.note = step.reason;
   out.kl = kl;

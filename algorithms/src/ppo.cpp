@@ -66,33 +66,12 @@ Ppo::Ppo(Eigen::Index param_count, const PpoConfig& config)
 
 UpdateDiagnostics Ppo::update(std::span<const LearnerBatch> batches, agents::GaussianPolicy& policy,
                               sim::Rng& rng) {
-  // Pool the learners' samples in learner order.
-  Eigen::Index total = 0;
-  for (const LearnerBatch& b : batches) total += b.samples->size();
+  // Pool the learners' samples in learner order, advantages standardized over the pool.
+  samples_.gather(batches);
+  const Eigen::Index total = samples_.size();
   if (total == 0) return UpdateDiagnostics{};
+  samples_.standardize_advantages();
   const Eigen::Index obs_dim = policy.observation_dim(), act_dim = policy.action_dim();
-  states_.resize(obs_dim, total);
-  actions_.resize(act_dim, total);
-  old_mean_.resize(act_dim, total);
-  old_std_.resize(act_dim, total);
-  old_log_probs_.resize(total);
-  advantages_.resize(total);
-  Eigen::Index at = 0;
-  for (const LearnerBatch& b : batches) {
-    const agents::SampleSet& s = *b.samples;
-    const Eigen::Index n = s.size();
-    states_.middleCols(at, n) = s.observations;
-    actions_.middleCols(at, n) = s.actions;
-    old_mean_.middleCols(at, n) = s.old_mean;
-    old_std_.middleCols(at, n) = s.old_std;
-    old_log_probs_.segment(at, n) = s.log_probs;
-    advantages_.segment(at, n) = b.advantages;
-    at += n;
-  }
-  // Standardized advantages (mean 0, std 1) over the pool.
-  const double mean = advantages_.mean();
-  const double sd = std::sqrt((advantages_.array() - mean).square().mean());
-  advantages_ = (advantages_.array() - mean) / (sd + 1e-8);
 
   UpdateDiagnostics out;
   grad_.resize(policy.param_count());
@@ -113,10 +92,10 @@ UpdateDiagnostics Ppo::update(std::span<const LearnerBatch> batches, agents::Gau
       mb_advantages_.resize(n);
       for (Eigen::Index c = 0; c < n; ++c) {
         const Eigen::Index i = order_[static_cast<std::size_t>(start + c)];
-        mb_states_.col(c) = states_.col(i);
-        mb_actions_.col(c) = actions_.col(i);
-        mb_old_log_probs_(c) = old_log_probs_(i);
-        mb_advantages_(c) = advantages_(i);
+        mb_states_.col(c) = samples_.states.col(i);
+        mb_actions_.col(c) = samples_.actions.col(i);
+        mb_old_log_probs_(c) = samples_.old_log_probs(i);
+        mb_advantages_(c) = samples_.advantages(i);
       }
       double fraction = 0.0;
       grad_.setZero();
@@ -133,16 +112,18 @@ UpdateDiagnostics Ppo::update(std::span<const LearnerBatch> batches, agents::Gau
       if (adam_.step(policy.params(), grad_)) ++out.gradient_steps;
     }
     if (config_.target_kl > 0.0 &&
-        policy.mean_kl(states_, old_mean_, old_std_, ws_) > 1.5 * config_.target_kl)
+        policy.mean_kl(samples_.states, samples_.old_mean, samples_.old_std, ws_) > 1.5 * config_.target_kl)
       break;
   }
-  out.kl = policy.mean_kl(states_, old_mean_, old_std_, ws_);
-  out.entropy = policy.entropy(states_, ws_).mean();
+  out.kl = policy.mean_kl(samples_.states, samples_.old_mean, samples_.old_std, ws_);
+  out.entropy = policy.entropy(samples_.states, ws_).mean();
   double unused_fraction = 0.0;
   entropy_grad_.setZero(policy.param_count());  // scratch: the gradient is not needed here
-  const double surrogate = clipped_surrogate(policy, states_, actions_, old_log_probs_, advantages_,
-                                             config_.clip, ws_, weights_, entropy_grad_, unused_fraction);
-  out.surrogate_before = advantages_.mean();  // ratio 1 everywhere: the mean standardized advantage, ~0
+  const double surrogate =
+      clipped_surrogate(policy, samples_.states, samples_.actions, samples_.old_log_probs,
+                        samples_.advantages, config_.clip, ws_, weights_, entropy_grad_, unused_fraction);
+  out.surrogate_before =
+      samples_.advantages.mean();  // ratio 1 everywhere: the mean standardized advantage, ~0
   out.surrogate_after = surrogate;
   out.policy_changed = out.gradient_steps > 0;
   out.extra.emplace_back("clip_fraction", seen > 0.0 ? clipped / seen : 0.0);

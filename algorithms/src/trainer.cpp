@@ -87,7 +87,7 @@ TrainerConfig load_trainer_config(sim::Config& cfg) {
   c.critic.output_scale = cfg.get_double("critic.output_scale", c.critic.output_scale, 0.0, 1e3);
   auto precision = [&](const std::string& key) {
     return cfg.get_string(key, "double", {"double", "float"}) == "float" ? agents::Precision::kFloat
-                                                                          : agents::Precision::kDouble;
+                                                                         : agents::Precision::kDouble;
   };
   c.policy.precision = precision("policy.precision");
   c.critic.precision = precision("critic.precision");

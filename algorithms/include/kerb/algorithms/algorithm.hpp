@@ -26,6 +26,21 @@ struct LearnerBatch {
       0.0;  ///< J_risk of the set: the mean of its discounted risk-to-go targets (mission.md)
 };
 
+/// Several learners' samples pooled in learner order (a fixed order: the same pool whatever the
+/// threads), as PPO and CPO update from them.
+struct PooledSamples {
+  Eigen::MatrixXd states, actions, old_mean, old_std;          ///< obs_dim x N and act_dim x N
+  Eigen::VectorXd old_log_probs, advantages, risk_advantages;  ///< N each
+  double risk_estimate = 0.0;  ///< J_risk of the pool: the learners' J_risk weighted by their sample counts
+
+  /// Pools batches[i] for every i with selected[i] != 0 (every batch when selected is nullptr).
+  void gather(std::span<const LearnerBatch> batches, const std::vector<char>* selected = nullptr);
+  /// Standardizes the reward advantages to mean 0 and std 1 over the pool.
+  void standardize_advantages();
+  /// Samples in the pool.
+  Eigen::Index size() const { return states.cols(); }
+};
+
 /// What a policy update reports. Common fields first; algorithm-specific ones in `extra`.
 struct UpdateDiagnostics {
   double surrogate_before =

@@ -98,8 +98,8 @@ class Cpo : public Algorithm {
   // (F + damping I) v on the pool, chunk by chunk, summed in chunk order.
   void pooled_fisher(const agents::GaussianPolicy& policy, const Eigen::VectorXd& v, Eigen::VectorXd& out);
 
-  // Pools the selected learners' samples into the members below (advantages standardized, risk
-  // advantages centred over the pool); returns the pooled J_risk.
+  // Pools the selected learners' samples into samples_ (advantages standardized, risk advantages
+  // centred over the pool); returns the pooled J_risk.
   double pool(std::span<const LearnerBatch> batches, const std::vector<char>& selected);
   // Evaluates the surrogates and the KL at the policy's current parameters on the pool.
   void evaluate(const agents::GaussianPolicy& policy, double& reward_change, double& risk_change, double& kl);
@@ -113,8 +113,8 @@ class Cpo : public Algorithm {
   std::vector<char> selected_;
   std::vector<double> s_per_learner_;
   // The pooled samples of the step and their scratch.
-  Eigen::MatrixXd states_, actions_, old_mean_, old_std_;
-  Eigen::VectorXd old_log_probs_, advantages_, risk_advantages_, weights_, g_, b_, x_g_, p_, step_, theta_;
+  PooledSamples samples_;
+  Eigen::VectorXd weights_, g_, b_, x_g_, p_, step_, theta_;
 };
 
 /// Parallel CPO (Wen et al., Algorithm 1): learner i's linearized problem, from its own samples

@@ -52,9 +52,9 @@ class Ppo final : public Algorithm {
   agents::Adam adam_;
   agents::PolicyWorkspace ws_;
   // Pooled samples of the current update and minibatch scratch, kept to avoid reallocation.
-  Eigen::MatrixXd states_, actions_, old_mean_, old_std_, mb_states_, mb_actions_;
-  Eigen::VectorXd old_log_probs_, advantages_, mb_old_log_probs_, mb_advantages_, weights_, grad_,
-      entropy_grad_;
+  PooledSamples samples_;
+  Eigen::MatrixXd mb_states_, mb_actions_;
+  Eigen::VectorXd mb_old_log_probs_, mb_advantages_, weights_, grad_, entropy_grad_;
   std::vector<Eigen::Index> order_;
 };
 

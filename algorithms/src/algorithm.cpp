@@ -1,0 +1,51 @@
+#include "kerb/algorithms/algorithm.hpp"
+
+#include <cmath>
+
+namespace kerb::algorithms {
+
+void PooledSamples::gather(std::span<const LearnerBatch> batches, const std::vector<char>* selected) {
+  auto taken = [&](std::size_t i) { return selected == nullptr || (*selected)[i] != 0; };
+  Eigen::Index total = 0;
+  for (std::size_t i = 0; i < batches.size(); ++i)
+    if (taken(i)) total += batches[i].samples->size();
+  risk_estimate = 0.0;
+  if (batches.empty()) {
+    states.resize(0, 0);
+    return;
+  }
+  const agents::SampleSet& first = *batches.front().samples;
+  states.resize(first.observations.rows(), total);
+  actions.resize(first.actions.rows(), total);
+  old_mean.resize(first.actions.rows(), total);
+  old_std.resize(first.actions.rows(), total);
+  old_log_probs.resize(total);
+  advantages.resize(total);
+  risk_advantages.resize(total);
+  Eigen::Index at = 0;
+  double risk_sum = 0.0;
+  for (std::size_t i = 0; i < batches.size(); ++i) {
+    if (!taken(i)) continue;
+    const agents::SampleSet& s = *batches[i].samples;
+    const Eigen::Index n = s.size();
+    states.middleCols(at, n) = s.observations;
+    actions.middleCols(at, n) = s.actions;
+    old_mean.middleCols(at, n) = s.old_mean;
+    old_std.middleCols(at, n) = s.old_std;
+    old_log_probs.segment(at, n) = s.log_probs;
+    advantages.segment(at, n) = batches[i].advantages;
+    risk_advantages.segment(at, n) = batches[i].risk_advantages;
+    risk_sum += batches[i].risk_estimate * static_cast<double>(n);
+    at += n;
+  }
+  if (total > 0) risk_estimate = risk_sum / static_cast<double>(total);
+}
+
+void PooledSamples::standardize_advantages() {
+  if (advantages.size() == 0) return;
+  const double mean = advantages.mean();
+  const double sd = std::sqrt((advantages.array() - mean).square().mean());
+  advantages = (advantages.array() - mean) / (sd + 1e-8);
+}
+
+}  // namespace kerb::algorithms
