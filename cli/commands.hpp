@@ -6,7 +6,6 @@
 #include <vector>
 
 #include "kerb/sim/config.hpp"
-#include "kerb/sim/lane_keeping.hpp"
 
 namespace kerb::cli {
 
@@ -19,9 +18,6 @@ struct PresetOptions {
 
 /// Loads the preset named by --config/--task (default: lane keeping) and applies the overrides.
 sim::Config load_preset(const PresetOptions& options, const std::string& default_path = "");
-
-/// Prints a lane-keeping evaluation's metrics, one per line (the main job's output).
-void print_evaluation(const sim::LaneKeepingEvaluation& evaluation, double linear_tyre_limit_mps2);
 
 /// Options of `kerb train`.
 struct TrainOptions {

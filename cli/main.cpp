@@ -14,6 +14,7 @@
 #include "kerb/sim/config.hpp"
 #include "kerb/sim/lane_keeping.hpp"
 #include "kerb/sim/road.hpp"
+#include "tasks.hpp"
 
 namespace {
 
@@ -24,39 +25,22 @@ void add_preset_options(CLI::App& cmd, PresetOptions& o) {
   cmd.add_option("--config", o.config_path,
                  "Preset TOML file (default: the task's preset under assets/presets)");
   cmd.add_option("--task", o.task, "Task name; shorthand for --config <assets>/presets/<task>.toml")
-      ->check(CLI::IsMember({"lane_keeping"}));
+      ->check(CLI::IsMember(kerb::cli::task_names()));
   cmd.add_option("--set", o.overrides, "Override a preset key, e.g. --set env.speed_kmh=60 (repeatable)")
       ->type_name("KEY=VALUE");
 }
 
 int run_eval(const PresetOptions& preset, const std::string& controller, int episodes, std::uint64_t seed) {
   Config config = kerb::cli::load_preset(preset);
-  const std::string task = config.get_string("task", "lane_keeping", {"lane_keeping"});
-  const kerb::sim::LaneKeepingSetup setup = kerb::sim::load_lane_keeping(config);
-  const kerb::sim::LaneKeepingBaseline baseline = kerb::sim::load_lane_keeping_baseline(config);
+  const std::unique_ptr<kerb::cli::Task> task = kerb::cli::load_task(config);
   config.get_int("schema_version", 1, 1, 1);
   // Training keys are part of every preset: read them so that each one is checked.
   kerb::algorithms::load_trainer_config(config);
   kerb::algorithms::load_algorithm_configs(config);
   config.get_int("train.checkpoint_every", 10, 0, 1000000);
   config.check_all_used();
-  (void)controller;  // "baseline" is the only controller until trained checkpoints exist (issue 3)
-
-  const auto policy = [&](double d, double e) { return baseline.steer_rad(d, e); };
-  const kerb::sim::LaneKeepingEvaluation ev = kerb::sim::evaluate_lane_keeping(setup, policy, episodes, seed);
-
-  const auto& env = setup.env;
-  fmt::print(
-      "kerb eval: task {} | controller {} (steer = clip(-({:g} d + {:g} e), +-{:g} rad)) | {} episodes, seed "
-      "{}\n",
-      task, controller, baseline.lateral_gain_rad_per_m, baseline.heading_gain, baseline.max_steer_rad,
-      episodes, seed);
-  fmt::print(
-      "  road {:.1f} m loop, lane {:.1f} m, {:.0f} km/h, {} steps of {:g} s per episode, on departure: {}\n",
-      setup.road->length_m(), setup.road->lane_width_m(), env.speed_kmh, env.max_episode_steps,
-      env.control_period_s,
-      env.after_departure == kerb::sim::AfterDeparture::kRecover ? "recover" : "terminate");
-  kerb::cli::print_evaluation(ev, env.linear_tyre_limit_mps2);
+  (void)controller;  // "baseline" is the only rule-based controller of each task
+  task->print_baseline(episodes, seed);
   return 0;
 }
 

@@ -15,6 +15,7 @@
 #include "kerb/algorithms/registry.hpp"
 #include "kerb/algorithms/trainer.hpp"
 #include "kerb/sim/lane_keeping.hpp"
+#include "tasks.hpp"
 
 namespace kerb::cli {
 namespace {
@@ -58,18 +59,6 @@ agents::Checkpoint make_checkpoint(const algorithms::Trainer& trainer) {
 
 }  // namespace
 
-void print_evaluation(const sim::LaneKeepingEvaluation& ev, double linear_tyre_limit_mps2) {
-  fmt::print("  mean return           {:10.3f}  (std {:.3f})\n", ev.mean_return, ev.std_return);
-  fmt::print("  mean |d|              {:10.4f} m  (max {:.4f} m)\n", ev.mean_abs_lateral_m,
-             ev.max_abs_lateral_m);
-  fmt::print("  mean |heading error|  {:10.4f} rad\n", ev.mean_abs_heading_error_rad);
-  fmt::print("  lane departures       {:10d}  (risk per episode {:.2f})\n", ev.departures,
-             ev.mean_risk_per_episode);
-  fmt::print("  beyond linear tyres   {:10.4f} of steps (|a_y| > {:.2f} g; max |a_y| {:.2f} m/s^2)\n",
-             ev.beyond_linear_tyres_fraction, linear_tyre_limit_mps2 / sim::kGravity_mps2,
-             ev.max_abs_lateral_accel_mps2);
-}
-
 sim::Config load_preset(const PresetOptions& o, const std::string& default_path) {
   std::string path = o.config_path;
   if (!path.empty() && !o.task.empty()) throw sim::ConfigError("give either --config or --task, not both");
@@ -86,14 +75,13 @@ int run_train(const TrainOptions& o) {
   if (o.seed >= 0) config.set_override(fmt::format("train.seed={}", o.seed));
   if (o.epochs >= 0) config.set_override(fmt::format("train.epochs={}", o.epochs));
   check_schema(config);
-  const std::string task = config.get_string("task", "lane_keeping", {"lane_keeping"});
-  const sim::LaneKeepingSetup setup = sim::load_lane_keeping(config);
-  sim::load_lane_keeping_baseline(config);  // the baseline's keys belong to the preset too
+  const std::unique_ptr<Task> task_runtime = load_task(config);  // its env and controller keys
+  const std::string& task = task_runtime->name();
   const algorithms::TrainerConfig train = algorithms::load_trainer_config(config);
   // The policy's size, for the algorithm's optimizer state, from one probe environment.
-  const auto probe = sim::LaneKeepingEnv(setup.road, setup.vehicle, setup.env);
-  const agents::GaussianPolicy sizes(static_cast<Eigen::Index>(probe.spec().observation_dim()),
-                                     probe.spec().action_low, probe.spec().action_high, train.policy);
+  const auto probe = task_runtime->make_env(0, 1);
+  const agents::GaussianPolicy sizes(static_cast<Eigen::Index>(probe->spec().observation_dim()),
+                                     probe->spec().action_low, probe->spec().action_high, train.policy);
   std::unique_ptr<algorithms::Algorithm> algorithm =
       algorithms::make_algorithm(o.algo, config, sizes.param_count(), train.risk_limit);
   const int checkpoint_every = static_cast<int>(config.get_int("train.checkpoint_every", 10, 0, 1000000));
@@ -109,14 +97,7 @@ int run_train(const TrainOptions& o) {
   }
   fs::create_directories(dir / "checkpoints");
 
-  auto make_env = [&](std::size_t i, std::size_t n) -> std::unique_ptr<sim::Env> {
-    sim::LaneKeepingConfig c = setup.env;
-    if (i < n) {  // learner i starts on its own stretch of the loop; evaluation anywhere
-      c.start_stretch_count = static_cast<int>(n);
-      c.start_stretch_index = static_cast<int>(i);
-    }
-    return std::make_unique<sim::LaneKeepingEnv>(setup.road, setup.vehicle, c);
-  };
+  auto make_env = [&](std::size_t i, std::size_t n) { return task_runtime->make_env(i, n); };
   const int threads = o.threads > 0 ? o.threads : agents::ThreadPool::hardware_threads();
   algorithms::Trainer trainer(train, make_env, std::move(algorithm), threads);
 
@@ -136,7 +117,8 @@ int run_train(const TrainOptions& o) {
 
   std::ofstream progress(dir / "progress.csv", std::ios::trunc);
   if (!progress) throw std::runtime_error(fmt::format("cannot write '{}'", (dir / "progress.csv").string()));
-  progress << "epoch,env_steps,episodes,mean_return,risk_estimate,violations,risk_per_episode,eval_return,"
+  progress << "epoch,env_steps,episodes,mean_return,risk_estimate,violations,risk_per_episode,successes,eval_"
+              "return,"
               "eval_risk_estimate,eval_violations,kl,entropy,value_loss,risk_loss,seconds,steps_per_s";
   for (const auto& name : trainer.metric_names()) progress << ",eval_" << name;  // task-specific columns
   progress << "\n";
@@ -164,12 +146,12 @@ int run_train(const TrainOptions& o) {
     iterations << ",\"" << note << "\"\n";
   });
   trainer.run([&](const algorithms::EpochStats& s, const algorithms::Trainer& t) {
-    progress << fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}", s.epoch, s.env_steps,
+    progress << fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}", s.epoch, s.env_steps,
                             s.episodes, format_number(s.mean_return), format_number(s.risk_estimate),
-                            s.violations, format_number(s.risk_per_episode), format_number(s.eval_return),
-                            format_number(s.eval_risk_estimate), format_number(s.eval_violations),
-                            format_number(s.kl), format_number(s.entropy), format_number(s.value_loss),
-                            format_number(s.risk_loss), format_number(s.seconds),
+                            s.violations, format_number(s.risk_per_episode), s.successes,
+                            format_number(s.eval_return), format_number(s.eval_risk_estimate),
+                            format_number(s.eval_violations), format_number(s.kl), format_number(s.entropy),
+                            format_number(s.value_loss), format_number(s.risk_loss), format_number(s.seconds),
                             format_number(s.steps_per_second));
     for (const double v : s.eval_metrics) progress << "," << format_number(v);  // the task's own columns
     progress << "\n";
@@ -198,37 +180,34 @@ int run_checkpoint_eval(const CheckpointEvalOptions& o) {
   const fs::path run_config = fs::path(o.checkpoint).parent_path().parent_path() / "config.toml";
   sim::Config config = load_preset(o.preset, fs::exists(run_config) ? run_config.string() : "");
   check_schema(config);
-  config.get_string("task", "lane_keeping", {"lane_keeping"});
-  const sim::LaneKeepingSetup setup = sim::load_lane_keeping(config);
+  const std::unique_ptr<Task> task = load_task(config);
   // The rest of a preset or run configuration is read (so every key is checked), then unused here.
-  sim::load_lane_keeping_baseline(config);
   algorithms::load_trainer_config(config);
   algorithms::load_algorithm_configs(config);
   config.get_int("train.checkpoint_every", 10, 0, 1000000);
   config.check_all_used();
   const agents::Checkpoint checkpoint = agents::load_checkpoint(o.checkpoint);
-  const sim::LaneKeepingEnv probe(setup);
+  const auto probe = task->make_env(0, 1);
   const auto& policy = checkpoint.policy;
-  if (policy.observation_dim() != static_cast<Eigen::Index>(probe.spec().observation_dim()) ||
-      policy.action_dim() != static_cast<Eigen::Index>(probe.spec().action_dim())) {
+  if (policy.observation_dim() != static_cast<Eigen::Index>(probe->spec().observation_dim()) ||
+      policy.action_dim() != static_cast<Eigen::Index>(probe->spec().action_dim())) {
     throw std::runtime_error(
         fmt::format("checkpoint '{}': its policy has {} observations and {} actions, the task {} "
                     "and {}",
                     o.checkpoint, policy.observation_dim(), policy.action_dim(),
-                    probe.spec().observation_dim(), probe.spec().action_dim()));
+                    probe->spec().observation_dim(), probe->spec().action_dim()));
   }
   agents::PolicyWorkspace ws;
-  Eigen::MatrixXd state(2, 1);
-  const auto act = [&](double d, double e) {
-    state(0, 0) = d;
-    state(1, 0) = e;
+  Eigen::MatrixXd state(policy.observation_dim(), 1);
+  const auto act = [&](std::span<const double> observation, std::span<double> action) {
+    for (Eigen::Index k = 0; k < state.rows(); ++k) state(k, 0) = observation[static_cast<std::size_t>(k)];
     if (checkpoint.normalizer) checkpoint.normalizer->normalize(state, state);
-    return policy.mean_action(state, ws)(0, 0);
+    const Eigen::MatrixXd& mean = policy.mean_action(state, ws);
+    for (Eigen::Index k = 0; k < mean.rows(); ++k) action[static_cast<std::size_t>(k)] = mean(k, 0);
   };
-  const sim::LaneKeepingEvaluation ev = sim::evaluate_lane_keeping(setup, act, o.episodes, o.seed);
-  fmt::print("kerb eval: checkpoint {} (mean action) | {} episodes, seed {}\n", o.checkpoint, o.episodes,
-             o.seed);
-  print_evaluation(ev, setup.env.linear_tyre_limit_mps2);
+  task->print_policy(
+      fmt::format("kerb eval: task {} | checkpoint {} (mean action)", task->name(), o.checkpoint), act,
+      o.episodes, o.seed);
   return 0;
 }
 

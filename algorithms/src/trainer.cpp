@@ -270,6 +270,7 @@ EpochStats Trainer::run_epoch() {
       for (Eigen::Index t = 0; t < set.size(); ++t) stats.violations += set.risks(0, t) > 0.0 ? 1 : 0;
       for (const agents::EpisodeStats& e : set.finished) {
         ++stats.episodes;
+        if (!e.truncated && e.violations == 0) ++stats.successes;
         return_sum += e.episode_return;
         risk_sum += e.risk;
       }

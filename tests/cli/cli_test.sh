@@ -61,6 +61,15 @@ for algo in cpo pcpo; do
   fi
   expect 0 "mean \|d\|" -- eval --checkpoint "$run/$algo/checkpoints/final.kerbckpt" --episodes 1
 done
+# The intersection task: its baseline, training and a checkpoint's evaluation through the same verbs.
+expect 0 "collisions" -- eval --task intersection --episodes 5
+expect 0 "kerb train: pcpo on intersection" -- train --task intersection --algo pcpo --seed 2 --epochs 1 \
+  --out "$run/ix" --set train.iterations_per_epoch=2
+if ! head -1 "$run/ix/progress.csv" | grep -q "successes"; then
+  echo "FAIL: intersection progress.csv lacks the successes column"; failures=$((failures + 1))
+fi
+expect 0 "successes" -- eval --checkpoint "$run/ix/checkpoints/final.kerbckpt" --episodes 3
+expect 2 "env.speed_min_mps" -- eval --task intersection --set env.speed_min_mps=-1
 expect 2 "cpo.max_kl" -- train --algo cpo --epochs 1 --out "$run/bad" --set cpo.max_kl=-1
 expect 2 "algo" -- train --algo trpo --epochs 1 --out "$run/bad2"
 

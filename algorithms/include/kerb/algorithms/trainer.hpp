@@ -53,14 +53,16 @@ TrainerConfig load_trainer_config(sim::Config& config);
 
 /// What one epoch measured (one row of progress.csv).
 struct EpochStats {
-  int epoch = 0;                     ///< 1-based
-  std::int64_t env_steps = 0;        ///< environment steps so far, all learners
-  int episodes = 0;                  ///< episodes the learners finished in this epoch
-  double mean_return = 0.0;          ///< mean undiscounted return of those episodes (NaN if none)
-  double risk_estimate = 0.0;        ///< J_risk: mean discounted risk-to-go target over the epoch's samples
-  std::int64_t violations = 0;       ///< steps with positive risk in the epoch (lane departures, collisions)
-  double risk_per_episode = 0.0;     ///< undiscounted risk per finished episode (NaN if none)
-  double eval_return = 0.0;          ///< mean return of the mean-action evaluation episodes
+  int epoch = 0;                  ///< 1-based
+  std::int64_t env_steps = 0;     ///< environment steps so far, all learners
+  int episodes = 0;               ///< episodes the learners finished in this epoch
+  double mean_return = 0.0;       ///< mean undiscounted return of those episodes (NaN if none)
+  double risk_estimate = 0.0;     ///< J_risk: mean discounted risk-to-go target over the epoch's samples
+  std::int64_t violations = 0;    ///< steps with positive risk in the epoch (lane departures, collisions)
+  double risk_per_episode = 0.0;  ///< undiscounted risk per finished episode (NaN if none)
+  int successes = 0;         ///< finished episodes that terminated without a violation: the task's success
+                             ///< (intersection: all three passed; lane keeping never terminates so)
+  double eval_return = 0.0;  ///< mean return of the mean-action evaluation episodes
   double eval_risk_estimate = 0.0;   ///< J_risk of the evaluation episodes (mean discounted risk-to-go)
   double eval_violations = 0.0;      ///< violations per evaluation episode
   std::vector<double> eval_metrics;  ///< mean over evaluation steps of each task metric (metric_names())

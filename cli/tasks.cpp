@@ -1,0 +1,144 @@
+// Lane keeping and the intersection crossing as CLI tasks (see tasks.hpp).
+#include "tasks.hpp"
+
+#include <fmt/format.h>
+
+#include <array>
+#include <vector>
+
+#include "kerb/sim/intersection.hpp"
+#include "kerb/sim/lane_keeping.hpp"
+#include "kerb/sim/vehicle.hpp"
+
+namespace kerb::cli {
+namespace {
+
+class LaneKeepingTask final : public Task {
+ public:
+  explicit LaneKeepingTask(sim::Config& config)
+      : setup_(sim::load_lane_keeping(config)), baseline_(sim::load_lane_keeping_baseline(config)) {}
+
+  const std::string& name() const override { return name_; }
+
+  std::unique_ptr<sim::Env> make_env(std::size_t index, std::size_t count) const override {
+    sim::LaneKeepingConfig c = setup_.env;
+    if (index < count) {  // learner i starts on its own stretch of the loop; evaluation anywhere
+      c.start_stretch_count = static_cast<int>(count);
+      c.start_stretch_index = static_cast<int>(index);
+    }
+    return std::make_unique<sim::LaneKeepingEnv>(setup_.road, setup_.vehicle, c);
+  }
+
+  void print_baseline(int episodes, std::uint64_t seed) const override {
+    const auto policy = [&](double d, double e) { return baseline_.steer_rad(d, e); };
+    const sim::LaneKeepingEvaluation ev = sim::evaluate_lane_keeping(setup_, policy, episodes, seed);
+    const auto& env = setup_.env;
+    fmt::print(
+        "kerb eval: task {} | controller baseline (steer = clip(-({:g} d + {:g} e), +-{:g} rad)) | {} "
+        "episodes, seed {}\n",
+        name_, baseline_.lateral_gain_rad_per_m, baseline_.heading_gain, baseline_.max_steer_rad, episodes,
+        seed);
+    fmt::print(
+        "  road {:.1f} m loop, lane {:.1f} m, {:.0f} km/h, {} steps of {:g} s per episode, on departure: "
+        "{}\n",
+        setup_.road->length_m(), setup_.road->lane_width_m(), env.speed_kmh, env.max_episode_steps,
+        env.control_period_s, env.after_departure == sim::AfterDeparture::kRecover ? "recover" : "terminate");
+    print(ev);
+  }
+
+  void print_policy(const std::string& header, const ObservationPolicy& policy, int episodes,
+                    std::uint64_t seed) const override {
+    std::array<double, 2> observation{};
+    std::array<double, 1> action{};
+    const auto steer = [&](double d, double e) {
+      observation = {d, e};  // the environment's observation: lateral offset, heading error
+      policy(observation, action);
+      return action[0];
+    };
+    const sim::LaneKeepingEvaluation ev = sim::evaluate_lane_keeping(setup_, steer, episodes, seed);
+    fmt::print("{} | {} episodes, seed {}\n", header, episodes, seed);
+    print(ev);
+  }
+
+ private:
+  void print(const sim::LaneKeepingEvaluation& ev) const {
+    fmt::print("  mean return           {:10.3f}  (std {:.3f})\n", ev.mean_return, ev.std_return);
+    fmt::print("  mean |d|              {:10.4f} m  (max {:.4f} m)\n", ev.mean_abs_lateral_m,
+               ev.max_abs_lateral_m);
+    fmt::print("  mean |heading error|  {:10.4f} rad\n", ev.mean_abs_heading_error_rad);
+    fmt::print("  lane departures       {:10d}  (risk per episode {:.2f})\n", ev.departures,
+               ev.mean_risk_per_episode);
+    fmt::print("  beyond linear tyres   {:10.4f} of steps (|a_y| > {:.2f} g; max |a_y| {:.2f} m/s^2)\n",
+               ev.beyond_linear_tyres_fraction, setup_.env.linear_tyre_limit_mps2 / sim::kGravity_mps2,
+               ev.max_abs_lateral_accel_mps2);
+  }
+
+  std::string name_ = "lane_keeping";
+  sim::LaneKeepingSetup setup_;
+  sim::LaneKeepingBaseline baseline_;
+};
+
+class IntersectionTask final : public Task {
+ public:
+  explicit IntersectionTask(sim::Config& config)
+      : setup_(sim::load_intersection(config)), baseline_params_(sim::load_intersection_baseline(config)) {}
+
+  const std::string& name() const override { return name_; }
+
+  std::unique_ptr<sim::Env> make_env(std::size_t, std::size_t) const override {
+    return std::make_unique<sim::IntersectionEnv>(setup_);
+  }
+
+  void print_baseline(int episodes, std::uint64_t seed) const override {
+    const sim::IntersectionBaseline baseline(setup_, baseline_params_);
+    const auto policy = [&](std::span<const double>, const sim::IntersectionState& state) {
+      return baseline.accelerations(state);
+    };
+    fmt::print(
+        "kerb eval: task {} | controller baseline (reservation of the conflict zones, time gap {:g} s) | {} "
+        "episodes, seed {}\n",
+        name_, baseline_params_.time_gap_s, episodes, seed);
+    print(sim::evaluate_intersection(setup_, policy, episodes, seed));
+  }
+
+  void print_policy(const std::string& header, const ObservationPolicy& policy, int episodes,
+                    std::uint64_t seed) const override {
+    std::array<double, sim::kIntersectionVehicles> action{};
+    const auto accelerate = [&](std::span<const double> observation, const sim::IntersectionState&) {
+      policy(observation, action);
+      return action;
+    };
+    fmt::print("{} | {} episodes, seed {}\n", header, episodes, seed);
+    print(sim::evaluate_intersection(setup_, accelerate, episodes, seed));
+  }
+
+ private:
+  static void print(const sim::IntersectionEvaluation& ev) {
+    fmt::print("  mean return           {:10.3f}  (std {:.3f})\n", ev.mean_return, ev.std_return);
+    fmt::print("  collisions            {:10d}  (risk per episode {:.2f})\n", ev.collisions,
+               ev.mean_risk_per_episode);
+    fmt::print("  successes             {:10d}  (all three vehicles passed)\n", ev.successes);
+    fmt::print("  time-outs             {:10d}\n", ev.timeouts);
+    fmt::print("  mean episode length   {:10.1f} steps  ({:.2f} vehicles passed per episode)\n",
+               ev.mean_episode_steps, ev.mean_vehicles_passed);
+  }
+
+  std::string name_ = "intersection";
+  sim::IntersectionSetup setup_;
+  sim::IntersectionBaselineParams baseline_params_;
+};
+
+}  // namespace
+
+const std::vector<std::string>& task_names() {
+  static const std::vector<std::string> names{"lane_keeping", "intersection"};
+  return names;
+}
+
+std::unique_ptr<Task> load_task(sim::Config& config) {
+  const std::string task = config.get_string("task", "lane_keeping", task_names());
+  if (task == "intersection") return std::make_unique<IntersectionTask>(config);
+  return std::make_unique<LaneKeepingTask>(config);
+}
+
+}  // namespace kerb::cli

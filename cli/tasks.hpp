@@ -1,0 +1,41 @@
+// The tasks as the CLI drives them: lane keeping and the intersection crossing behind one small
+// interface (their environments for the learners, and their evaluation printouts).
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <span>
+#include <string>
+
+#include "kerb/sim/config.hpp"
+#include "kerb/sim/env.hpp"
+
+namespace kerb::cli {
+
+/// A controller from an observation (as the environment gives it) to an action.
+using ObservationPolicy = std::function<void(std::span<const double> observation, std::span<double> action)>;
+
+/// One task, loaded from a preset.
+class Task {
+ public:
+  virtual ~Task() = default;
+  /// The preset's `task` value ("lane_keeping", "intersection").
+  virtual const std::string& name() const = 0;
+  /// The environment of learner `index` of `count` (index == count: the evaluation environment).
+  virtual std::unique_ptr<sim::Env> make_env(std::size_t index, std::size_t count) const = 0;
+  /// Evaluates the task's rule-based baseline controller and prints the metrics.
+  virtual void print_baseline(int episodes, std::uint64_t seed) const = 0;
+  /// Evaluates `policy` and prints the metrics under `header`.
+  virtual void print_policy(const std::string& header, const ObservationPolicy& policy, int episodes,
+                            std::uint64_t seed) const = 0;
+};
+
+/// Names load_task() knows.
+const std::vector<std::string>& task_names();
+
+/// Reads the preset's `task` key and that task's [env] and [controller] sections. Throws
+/// sim::ConfigError naming the key (or the layout's / road's file and field).
+std::unique_ptr<Task> load_task(sim::Config& config);
+
+}  // namespace kerb::cli
