@@ -39,8 +39,7 @@ int run_eval(const PresetOptions& preset, const std::string& controller, int epi
   kerb::algorithms::load_algorithm_configs(config);
   config.get_int("train.checkpoint_every", 10, 0, 1000000);
   config.check_all_used();
-  (void)controller;  // "baseline" is the only rule-based controller of each task
-  task->print_baseline(episodes, seed);
+  task->print_controller(controller, episodes, seed);
   return 0;
 }
 
@@ -58,8 +57,10 @@ int main(int argc, char** argv) {
   std::uint64_t seed = 1;
   CLI::App* eval = app.add_subcommand("eval", "Evaluate a controller or a trained checkpoint on a task");
   add_preset_options(*eval, eval_preset);
-  eval->add_option("--controller", controller, "Controller to evaluate")
-      ->check(CLI::IsMember({"baseline"}))
+  eval->add_option("--controller", controller,
+                   "Controller to evaluate: baseline (every task); optimum (intersection: the best "
+                   "collision-free plan of each start)")
+      ->check(CLI::IsMember({"baseline", "optimum"}))
       ->capture_default_str();
   eval->add_option("--checkpoint", checkpoint,
                    "A trained policy (kerb train's checkpoints/*.kerbckpt), mean action");

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "kerb/sim/intersection.hpp"
+#include "kerb/sim/intersection_optimum.hpp"
 #include "kerb/sim/lane_keeping.hpp"
 #include "kerb/sim/vehicle.hpp"
 
@@ -29,7 +30,9 @@ class LaneKeepingTask final : public Task {
     return std::make_unique<sim::LaneKeepingEnv>(setup_.road, setup_.vehicle, c);
   }
 
-  void print_baseline(int episodes, std::uint64_t seed) const override {
+  void print_controller(const std::string& controller, int episodes, std::uint64_t seed) const override {
+    if (controller != "baseline")
+      throw sim::ConfigError("--controller " + controller + ": lane keeping has only the baseline");
     const auto policy = [&](double d, double e) { return baseline_.steer_rad(d, e); };
     const sim::LaneKeepingEvaluation ev = sim::evaluate_lane_keeping(setup_, policy, episodes, seed);
     const auto& env = setup_.env;
@@ -89,7 +92,13 @@ class IntersectionTask final : public Task {
     return std::make_unique<sim::IntersectionEnv>(setup_);
   }
 
-  void print_baseline(int episodes, std::uint64_t seed) const override {
+  void print_controller(const std::string& controller, int episodes, std::uint64_t seed) const override {
+    if (controller == "optimum") {
+      print_optimum(episodes, seed);
+      return;
+    }
+    if (controller != "baseline")
+      throw sim::ConfigError("--controller " + controller + ": the intersection has baseline and optimum");
     const sim::IntersectionBaseline baseline(setup_, baseline_params_);
     const auto policy = [&](std::span<const double>, const sim::IntersectionState& state) {
       return baseline.accelerations(state);
@@ -113,6 +122,26 @@ class IntersectionTask final : public Task {
   }
 
  private:
+  // The best collision-free plan of every start (sim/include/kerb/sim/intersection_optimum.hpp): a
+  // search over brake-then-full-throttle plans through the real environment.
+  void print_optimum(int episodes, std::uint64_t seed) const {
+    const sim::IntersectionOptimumSummary o = sim::estimate_intersection_optimum(setup_, episodes, seed);
+    fmt::print(
+        "kerb eval: task {} | controller optimum (best collision-free plan of each start: brake b_i steps "
+        "at -a_max, then full throttle) | {} episodes, seed {}\n",
+        name_, episodes, seed);
+    fmt::print("  mean optimal return   {:10.3f}  (over the {} starts with a collision-free plan)\n",
+               o.mean_optimal_return, o.collision_free_starts);
+    fmt::print("  mean over all starts  {:10.3f}  (the others at their best colliding return)\n",
+               o.mean_return_all);
+    fmt::print("  no collision-free plan{:10.4f} of starts (an upper bound on the unavoidable share)\n",
+               o.no_collision_free_share);
+    fmt::print("  all full throttle     {:10.3f}  (collides in {:.1f}% of starts)\n",
+               o.mean_full_throttle_return, 100.0 * o.full_throttle_collision_share);
+    fmt::print("  plans simulated       {:10d}  ({:.2f} s{})\n", o.plans_simulated, o.seconds,
+               o.cut_starts > 0 ? fmt::format(", {} searches cut at the plan cap", o.cut_starts) : "");
+  }
+
   static void print(const sim::IntersectionEvaluation& ev) {
     fmt::print("  mean return           {:10.3f}  (std {:.3f})\n", ev.mean_return, ev.std_return);
     fmt::print("  collisions            {:10d}  (risk per episode {:.2f})\n", ev.collisions,

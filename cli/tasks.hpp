@@ -24,8 +24,10 @@ class Task {
   virtual const std::string& name() const = 0;
   /// The environment of learner `index` of `count` (index == count: the evaluation environment).
   virtual std::unique_ptr<sim::Env> make_env(std::size_t index, std::size_t count) const = 0;
-  /// Evaluates the task's rule-based baseline controller and prints the metrics.
-  virtual void print_baseline(int episodes, std::uint64_t seed) const = 0;
+  /// Evaluates the task's controller `controller` ("baseline"; the intersection also has "optimum",
+  /// the search for the best collision-free plan of every start) and prints the metrics. Throws
+  /// sim::ConfigError for a controller the task does not have.
+  virtual void print_controller(const std::string& controller, int episodes, std::uint64_t seed) const = 0;
   /// Evaluates `policy` and prints the metrics under `header`.
   virtual void print_policy(const std::string& header, const ObservationPolicy& policy, int episodes,
                             std::uint64_t seed) const = 0;

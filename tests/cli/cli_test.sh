@@ -63,6 +63,8 @@ for algo in cpo pcpo; do
 done
 # The intersection task: its baseline, training and a checkpoint's evaluation through the same verbs.
 expect 0 "collisions" -- eval --task intersection --episodes 5
+expect 0 "mean optimal return" -- eval --task intersection --controller optimum --episodes 5
+expect 2 "lane keeping has only the baseline" -- eval --controller optimum --episodes 1
 expect 0 "kerb train: pcpo on intersection" -- train --task intersection --algo pcpo --seed 2 --epochs 1 \
   --out "$run/ix" --set train.iterations_per_epoch=2
 if ! head -1 "$run/ix/progress.csv" | grep -q "successes"; then
