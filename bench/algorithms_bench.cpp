@@ -30,6 +30,31 @@ kerb::agents::Precision precision_arg(std::int64_t arg) {
   return arg != 0 ? kerb::agents::Precision::kFloat : kerb::agents::Precision::kDouble;
 }
 
+// One learner's synthetic sample set of `batch` steps drawn from `policy`, with uniform rewards,
+// advantages (and risk advantages when asked, else zero) and critic targets.
+struct SyntheticSamples {
+  kerb::agents::SampleSet set;
+  kerb::algorithms::LearnerBatch batch;
+  Eigen::VectorXd targets;
+
+  SyntheticSamples(const kerb::agents::GaussianPolicy& policy, Eigen::Index n, kerb::sim::Rng& rng,
+                   bool random_risk) {
+    set.observations = uniform(2, n, rng);
+    kerb::agents::PolicyWorkspace ws;
+    set.actions = policy.sample(set.observations, rng, ws);
+    set.old_mean = ws.mean;
+    set.old_std = ws.stddev;
+    set.log_probs = policy.log_prob(set.observations, set.actions, ws);
+    set.rewards = uniform(n, 1, rng);
+    batch.samples = &set;
+    batch.advantages = uniform(n, 1, rng);
+    batch.risk_advantages = random_risk ? Eigen::VectorXd(uniform(n, 1, rng)) : Eigen::VectorXd::Zero(n);
+    targets = uniform(n, 1, rng);
+  }
+  SyntheticSamples(const SyntheticSamples&) = delete;  // batch points into set
+  SyntheticSamples& operator=(const SyntheticSamples&) = delete;
+};
+
 void BM_PpoUpdateWithValueFit(benchmark::State& state) {
   using namespace kerb;
   const Eigen::Index batch = state.range(0);
@@ -42,19 +67,10 @@ void BM_PpoUpdateWithValueFit(benchmark::State& state) {
   sim::Rng rng(1);
   policy.init(rng);
   value.init(rng);
-  agents::SampleSet set;
-  set.observations = uniform(2, batch, rng);
-  agents::PolicyWorkspace ws;
-  set.actions = policy.sample(set.observations, rng, ws);
-  set.old_mean = ws.mean;
-  set.old_std = ws.stddev;
-  set.log_probs = policy.log_prob(set.observations, set.actions, ws);
-  set.rewards = uniform(batch, 1, rng);
-  algorithms::LearnerBatch b;
-  b.samples = &set;
-  b.advantages = uniform(batch, 1, rng);
-  b.risk_advantages = Eigen::VectorXd::Zero(batch);
-  const Eigen::VectorXd targets = uniform(batch, 1, rng);
+  const SyntheticSamples data(policy, batch, rng, false);
+  const agents::SampleSet& set = data.set;
+  const algorithms::LearnerBatch& b = data.batch;
+  const Eigen::VectorXd& targets = data.targets;
   const agents::GaussianPolicy start = policy;
   algorithms::Ppo ppo(policy.param_count(), algorithms::PpoConfig{});
   agents::Adam adam(value.param_count());
@@ -87,20 +103,11 @@ void BM_CpoUpdateWithCritics(benchmark::State& state) {
   policy.init(rng);
   value.init(rng);
   risk.init(rng);
-  agents::SampleSet set;
-  set.observations = uniform(2, batch, rng);
-  agents::PolicyWorkspace ws;
-  set.actions = policy.sample(set.observations, rng, ws);
-  set.old_mean = ws.mean;
-  set.old_std = ws.stddev;
-  set.log_probs = policy.log_prob(set.observations, set.actions, ws);
-  set.rewards = uniform(batch, 1, rng);
-  algorithms::LearnerBatch b;
-  b.samples = &set;
-  b.advantages = uniform(batch, 1, rng);
-  b.risk_advantages = uniform(batch, 1, rng);
-  b.risk_estimate = 0.9;
-  const Eigen::VectorXd targets = uniform(batch, 1, rng);
+  SyntheticSamples data(policy, batch, rng, true);
+  data.batch.risk_estimate = 0.9;
+  const agents::SampleSet& set = data.set;
+  const algorithms::LearnerBatch& b = data.batch;
+  const Eigen::VectorXd& targets = data.targets;
   const agents::GaussianPolicy start = policy;
   algorithms::CpoConfig config;
   config.cg_tolerance = 0.0;  // always 15 iterations, as the reference
