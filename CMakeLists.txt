@@ -61,6 +61,9 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(fmt REQUIRED)
 find_package(tomlplusplus REQUIRED)
 find_package(CLI11 REQUIRED)
+find_package(PkgConfig REQUIRED)
+# Debian's libbullet-dev is the single-precision build (bullet.pc); never mix it with bullet-float64.
+pkg_check_modules(BULLET REQUIRED IMPORTED_TARGET bullet)
 
 # Where the shipped data lives; the KERB_ASSETS environment variable overrides it at run time.
 set(KERB_ASSETS_DIR "${PROJECT_SOURCE_DIR}/assets" CACHE PATH "Directory of kerb's shipped assets")

@@ -65,7 +65,8 @@ void check_start_inside_lane(const LaneKeepingConfig& c, const VehicleParams& ve
 LaneKeepingSetup load_lane_keeping(Config& cfg) {
   LaneKeepingSetup setup;
   LaneKeepingConfig& e = setup.env;
-  cfg.get_string("env.dynamics", "bicycle", {"bicycle"});
+  e.dynamics = cfg.get_string("env.dynamics", "bicycle", {"bicycle", "bullet"}) == "bullet" ? Dynamics::kBullet
+                                                                                           : Dynamics::kBicycle;
   e.speed_kmh = cfg.get_double("env.speed_kmh", e.speed_kmh, 1.0, 200.0);
   e.control_period_s = cfg.get_double("env.control_period_s", e.control_period_s, 1e-3, 1.0);
   e.max_episode_steps =
@@ -106,6 +107,21 @@ LaneKeepingSetup load_lane_keeping(Config& cfg) {
   v.body_length_m = cfg.get_double("vehicle.body_length_m", v.body_length_m, 0.1, 100.0);
   v.body_width_m = cfg.get_double("vehicle.body_width_m", v.body_width_m, 0.1, 100.0);
   validate(v);
+  if (e.dynamics == Dynamics::kBullet) {  // read only for Bullet: set for the bicycle, they are errors
+    BulletOptions& b = e.bullet;
+    b.tyres = cfg.get_string("env.bullet_tyres", "slip", {"slip", "stock"}) == "stock" ? TyreModel::kStock
+                                                                                    : TyreModel::kSlip;
+    b.physics_hz = static_cast<int>(cfg.get_int("env.physics_hz", b.physics_hz, 30, 10000));
+    b.friction_coefficient = cfg.get_double("vehicle.friction_coefficient", b.friction_coefficient, 0.05, 3.0);
+    b.ride_frequency_hz = cfg.get_double("vehicle.ride_frequency_hz", b.ride_frequency_hz, 0.3, 10.0);
+    b.damping_ratio = cfg.get_double("vehicle.damping_ratio", b.damping_ratio, 0.01, 2.0);
+    b.suspension_travel_m = cfg.get_double("vehicle.suspension_travel_m", b.suspension_travel_m, 0.01, 1.0);
+    b.roll_centre_height_m = cfg.get_double("vehicle.roll_centre_height_m", b.roll_centre_height_m, 0.0, 10.0);
+    b.roll_inertia_kgm2 = cfg.get_double("vehicle.roll_inertia_kgm2", b.roll_inertia_kgm2, 1e-3, kBig);
+    b.pitch_inertia_kgm2 = cfg.get_double("vehicle.pitch_inertia_kgm2", b.pitch_inertia_kgm2, 1e-3, kBig);
+    validate(b);
+    physics_steps_per_period(b, e.control_period_s);
+  }
 
   RoadOptions road_options;
   road_options.lane_width_m = cfg.get_double("env.lane_width_m", road_options.lane_width_m, 0.5, 100.0);
@@ -125,6 +141,9 @@ LaneKeepingEnv::LaneKeepingEnv(std::shared_ptr<const Road> road, const VehiclePa
       config_((validate(config), config)),
       model_(vehicle, kmh_to_mps(config.speed_kmh), config.control_period_s) {
   if (!road_) throw ConfigError("lane keeping: no road");
+  if (config_.dynamics == Dynamics::kBullet) {
+    bullet_ = std::make_unique<BulletVehicle>(vehicle_, config_.bullet, config_.control_period_s);
+  }
   check_start_inside_lane(config_, vehicle_, road_->lane_width_m());
   inv_spacing_m_ = 1.0 / road_->sample_spacing_m();
   spec_.name = "lane_keeping";
@@ -165,7 +184,9 @@ void LaneKeepingEnv::reset_to(double s_m, double lateral_m, double heading_error
   state_.y_m = c.y_m + lateral_m * c.cos_heading;
   state_.yaw_rad = wrap_angle(c.heading_rad + heading_error_rad);
   settle_on_curve(c.curvature_1pm);
+  if (bullet_) bullet_->reset(state_, model_.speed_mps());
   info_ = LaneKeepingInfo{};
+  info_.speed_mps = model_.speed_mps();
   const double length = road_->length_m();
   const double s_wrapped = s_m - length * std::floor(s_m / length);
   const auto hint = static_cast<std::size_t>(s_wrapped / road_->sample_spacing_m()) % road_->sample_count();
@@ -241,7 +262,14 @@ StepResult LaneKeepingEnv::step(std::span<const double> action, std::span<double
   }
   const double steer = std::clamp(action[0], -config_.steer_limit_rad, config_.steer_limit_rad);
   const double previous_s = info_.projection.s_m;
-  const double lateral_accel = model_.step(state_, steer);
+  double lateral_accel = 0.0;
+  if (bullet_) {
+    lateral_accel = bullet_->step(steer);
+    state_ = bullet_->planar_state();
+    info_.speed_mps = bullet_->forward_speed_mps();
+  } else {
+    lateral_accel = model_.step(state_, steer);
+  }
   // The road projection starts where the distance driven puts the car (predicted at the end of
   // the last step) and refines: O(1) per step.
   locate(next_hint_);
@@ -271,6 +299,7 @@ StepResult LaneKeepingEnv::step(std::span<const double> action, std::span<double
       state_.y_m = c.y_m;
       state_.yaw_rad = c.heading_rad;
       settle_on_curve(c.curvature_1pm);
+      if (bullet_) bullet_->reset(state_, model_.speed_mps());
       const LaneKeepingInfo departed = info_;
       locate(info_.projection.index);
       observe(observation);

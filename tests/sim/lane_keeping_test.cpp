@@ -275,6 +275,73 @@ TEST(LaneKeepingEnv, StepDoesNotAllocate) {
   EXPECT_EQ(guard.count(), 0u);
 }
 
+LaneKeepingSetup shipped_bullet(TyreModel tyres) {
+  LaneKeepingSetup setup = shipped();
+  setup.env.dynamics = Dynamics::kBullet;
+  setup.env.bullet.tyres = tyres;
+  return setup;
+}
+
+TEST(LaneKeepingEnv, BulletDynamicsKeepTheInterfaceAndTheBaselineKeepsTheLane) {
+  for (const TyreModel tyres : {TyreModel::kSlip, TyreModel::kStock}) {
+    const LaneKeepingSetup setup = shipped_bullet(tyres);
+    const LaneKeepingEnv env(setup);
+    ASSERT_NE(env.bullet(), nullptr);
+    EXPECT_EQ(env.spec().observation_names, LaneKeepingEnv(shipped()).spec().observation_names);
+    EXPECT_EQ(env.spec().action_high, LaneKeepingEnv(shipped()).spec().action_high);
+    const LaneKeepingBaseline baseline;
+    const auto ev = evaluate_lane_keeping(
+        setup, [&](double d, double e) { return baseline.steer_rad(d, e); }, 4, 1);
+    EXPECT_EQ(ev.departures, 0) << static_cast<int>(tyres);
+    EXPECT_LT(ev.mean_abs_lateral_m, 0.04) << static_cast<int>(tyres);
+  }
+  EXPECT_EQ(LaneKeepingEnv(shipped()).bullet(), nullptr);
+}
+
+TEST(LaneKeepingEnv, BulletStartsWhereTheBicycleStartsAndReplaysExactly) {
+  const LaneKeepingSetup setup = shipped_bullet(TyreModel::kSlip);
+  LaneKeepingEnv bullet(setup), bicycle(shipped());
+  double obs_bullet[2], obs_bicycle[2], risk[1];
+  bullet.reset(7, obs_bullet);
+  bicycle.reset(7, obs_bicycle);
+  EXPECT_NEAR(obs_bullet[0], obs_bicycle[0], 1e-4);
+  EXPECT_NEAR(obs_bullet[1], obs_bicycle[1], 1e-6);
+  const auto run = [&](LaneKeepingEnv& env) {
+    double obs[2];
+    env.reset(11, obs);
+    std::vector<double> trace;
+    for (int k = 0; k < 60; ++k) {
+      const double a = -0.4 * obs[0] - 3.0 * obs[1];
+      const StepResult r = env.step({&a, 1}, obs, risk);
+      trace.insert(trace.end(), {obs[0], obs[1], r.reward, env.info().lateral_accel_mps2, env.info().speed_mps});
+    }
+    return trace;
+  };
+  const std::vector<double> first = run(bullet);
+  EXPECT_EQ(run(bullet), first);
+  LaneKeepingEnv other(setup);
+  EXPECT_EQ(run(other), first);
+  EXPECT_NEAR(bullet.info().speed_mps, 50.0 / 3.6, 0.05);
+}
+
+TEST(LaneKeepingEnv, BulletStepDoesNotAllocate) {
+  if (!test::allocation_counting_enabled())
+    GTEST_SKIP() << "allocation counting is off under AddressSanitizer";
+  LaneKeepingEnv env(shipped_bullet(TyreModel::kSlip));
+  double obs[2], risk[1];
+  env.reset(1, obs);
+  const double zero = 0.0;
+  env.step({&zero, 1}, obs, risk);  // Bullet sizes its work arrays on the first step
+  Rng rng(3);
+  const test::AllocationGuard guard;
+  for (int i = 0; i < 500; ++i) {  // includes departures, recoveries and resets
+    const double a = rng.uniform(-0.3, 0.3);
+    const StepResult r = env.step({&a, 1}, obs, risk);
+    if (r.truncated || r.terminated) env.reset(static_cast<std::uint64_t>(i), obs);
+  }
+  EXPECT_EQ(guard.count(), 0u);
+}
+
 TEST(VectorEnv, ResetsEndedEpisodesAndKeepsTheFinalObservation) {
   const auto setup = shipped();
   auto make = [&] {
@@ -416,6 +483,30 @@ TEST(LaneKeepingConfig, PresetLoadsAndBadValuesNameTheKey) {
   expect_error("env.road=/nonexistent/road.csv", "/nonexistent/road.csv");
   expect_error("vehicle.mass_kg=0", "vehicle.mass_kg");
   expect_error("env.start_stretch_index=3", "env.start_stretch_index");
+  expect_error("env.dynamics=unicycle", "'unicycle' is not one of: bicycle, bullet");
+}
+
+TEST(LaneKeepingConfig, BulletKeysAreReadForBulletDynamicsOnly) {
+  const auto load = [](const std::vector<std::string>& overrides) {
+    Config config = Config::load(assets_dir() + "/presets/lane_keeping.toml");
+    for (const auto& o : overrides) config.set_override(o);
+    LaneKeepingSetup setup = load_lane_keeping(config);
+    return std::make_pair(setup, config.has("vehicle.friction_coefficient"));
+  };
+  const auto [bullet, given] = load({"env.dynamics=bullet", "env.bullet_tyres=stock", "vehicle.friction_coefficient=0.5"});
+  EXPECT_EQ(bullet.env.dynamics, Dynamics::kBullet);
+  EXPECT_EQ(bullet.env.bullet.tyres, TyreModel::kStock);
+  EXPECT_DOUBLE_EQ(bullet.env.bullet.friction_coefficient, 0.5);
+  EXPECT_TRUE(given);
+  // With the bicycle the Bullet keys stay unread, so the CLI's unused-key check names them.
+  Config config = Config::load(assets_dir() + "/presets/lane_keeping.toml");
+  config.set_override("vehicle.friction_coefficient=0.5");
+  load_lane_keeping(config);
+  load_lane_keeping_baseline(config);
+  EXPECT_THAT([&] { config.check_all_used(); },
+              testing::ThrowsMessage<ConfigError>(testing::HasSubstr("vehicle.friction_coefficient")));
+  EXPECT_THAT([&] { load({"env.dynamics=bullet", "env.physics_hz=75"}); },
+              testing::ThrowsMessage<ConfigError>(testing::HasSubstr("env.physics_hz")));
 }
 
 }  // namespace

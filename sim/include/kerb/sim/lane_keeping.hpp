@@ -9,6 +9,7 @@
 #include <string>
 
 #include "kerb/sim/bicycle.hpp"
+#include "kerb/sim/bullet_vehicle.hpp"
 #include "kerb/sim/config.hpp"
 #include "kerb/sim/env.hpp"
 #include "kerb/sim/road.hpp"
@@ -29,6 +30,12 @@ enum class AfterDeparture {
   kTerminate,  ///< the episode ends (terminated: no bootstrap)
 };
 
+/// Which vehicle model drives the car.
+enum class Dynamics {
+  kBicycle,  ///< the 2-DOF dynamic bicycle model with linear tyres (the paper's)
+  kBullet,   ///< the Bullet physics world (suspension, load transfer, slip or stock tyres)
+};
+
 /// Settings of the lane-keeping task (config section [env]); defaults are the paper preset's.
 struct LaneKeepingConfig {
   double speed_kmh = 50.0;                          ///< constant longitudinal speed (paper: 50 km/h)
@@ -46,6 +53,8 @@ struct LaneKeepingConfig {
   bool steady_cornering_start = true;  ///< starts/recoveries corner steadily with the road (else r = v_y = 0)
   int start_stretch_index = 0;         ///< starts are drawn from stretch `index` of `count`
   int start_stretch_count = 1;         ///< equal stretches of the loop (learner i: its own)
+  Dynamics dynamics = Dynamics::kBicycle;  ///< vehicle model (env.dynamics)
+  BulletOptions bullet;                    ///< the Bullet world's settings, when dynamics is kBullet
 };
 
 /// Throws ConfigError naming the field that is out of range.
@@ -73,7 +82,8 @@ struct LaneKeepingInfo {
   double lateral_m = 0.0;            ///< d, m
   double heading_error_rad = 0.0;    ///< car yaw minus road heading, wrapped, rad
   double steer_rad = 0.0;            ///< applied (clipped) front-wheel angle, rad
-  double lateral_accel_mps2 = 0.0;   ///< a_y at the end of the step, m/s^2
+  double lateral_accel_mps2 = 0.0;   ///< the step's peak a_y, m/s^2
+  double speed_mps = 0.0;            ///< forward speed at the end of the step, m/s (constant for the bicycle)
   bool departed = false;             ///< the car left the lane in this step
   bool beyond_linear_tyres = false;  ///< |a_y| exceeded the linear-tyre limit in this step
   int episode_step = 0;              ///< steps taken in this episode
@@ -81,7 +91,9 @@ struct LaneKeepingInfo {
 };
 
 /// The lane-keeping environment. Observation {d [m], heading error [rad]}; action {front-wheel
-/// angle [rad]}; reward -(100/9) d^2 - e^2; risk {100 on a lane departure, else 0}.
+/// angle [rad]}; reward -(100/9) d^2 - e^2; risk {100 on a lane departure, else 0}. The car is
+/// the bicycle model or, with `dynamics = kBullet`, a Bullet physics car (same interface; starts and
+/// recoveries place the Bullet car at the state the bicycle model would start from).
 class LaneKeepingEnv final : public Env {
  public:
   /// Builds the environment on a shared road; throws ConfigError on invalid parameters.
@@ -105,8 +117,10 @@ class LaneKeepingEnv final : public Env {
   /// start or an observation buffer of the wrong size.
   void reset_to(double s_m, double lateral_m, double heading_error_rad, std::span<double> observation);
 
-  /// The vehicle state.
+  /// The vehicle's planar state.
   const BicycleState& state() const { return state_; }
+  /// The Bullet car, or nullptr with the bicycle model (for drawing and diagnostics).
+  const BulletVehicle* bullet() const { return bullet_.get(); }
   /// Facts about the last step (or the reset).
   const LaneKeepingInfo& info() const { return info_; }
   /// The road.
@@ -126,7 +140,8 @@ class LaneKeepingEnv final : public Env {
   std::shared_ptr<const Road> road_;
   VehicleParams vehicle_;
   LaneKeepingConfig config_;
-  BicycleModel model_;
+  BicycleModel model_;                     // also the start states' steady cornering
+  std::unique_ptr<BulletVehicle> bullet_;  // the physics car, when dynamics is kBullet
   EnvSpec spec_;
   BicycleState state_;
   LaneKeepingInfo info_;
