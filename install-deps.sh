@@ -12,6 +12,8 @@ packages=(
   libcli11-dev libtomlplusplus-dev libfmt-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev
+  # figures (kerb validate's plots)
+  python3 python3-matplotlib
 )
 
 missing=()

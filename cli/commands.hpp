@@ -2,10 +2,13 @@
 #pragma once
 
 #include <cstdint>
+#include <filesystem>
 #include <string>
 #include <vector>
 
+#include "kerb/agents/checkpoint.hpp"
 #include "kerb/sim/config.hpp"
+#include "tasks.hpp"
 
 namespace kerb::cli {
 
@@ -18,6 +21,18 @@ struct PresetOptions {
 
 /// Loads the preset named by --config/--task (default: lane keeping) and applies the overrides.
 sim::Config load_preset(const PresetOptions& options, const std::string& default_path = "");
+
+/// Throws ConfigError unless the config's schema_version is the one this build reads.
+void check_schema(sim::Config& config);
+
+/// Writes `text` to `path` through a temporary file and a rename (never a half-written file).
+void write_file(const std::filesystem::path& path, const std::string& text);
+
+/// A number for a CSV cell: 6 significant digits, "nan" when not finite.
+std::string format_number(double value);
+
+/// The checkpoint's mean action as a policy (the checkpoint must outlive it).
+ObservationPolicy mean_action_policy(const agents::Checkpoint& checkpoint);
 
 /// Options of `kerb train`.
 struct TrainOptions {
@@ -43,5 +58,22 @@ struct CheckpointEvalOptions {
 
 /// `kerb eval --checkpoint`: evaluates a trained policy's mean action. Returns the exit code.
 int run_checkpoint_eval(const CheckpointEvalOptions& options);
+
+/// Options of `kerb validate`.
+struct ValidateOptions {
+  PresetOptions preset;
+  std::string out;
+  std::vector<double> speeds_kmh;  ///< empty: 30, 50, 70, 90
+  double tolerance = 0.05;
+  bool fit = false;
+  std::string checkpoint;  ///< a trained policy for the transfer study (optional)
+  int episodes = 20;
+  std::uint64_t seed = 1;
+  bool plots = true;
+  bool force = false;
+};
+
+/// `kerb validate`: the fidelity study and the transfer study. Returns the exit code.
+int run_validate(const ValidateOptions& options);
 
 }  // namespace kerb::cli

@@ -1,5 +1,5 @@
-// kerb: the command-line entry point. Verbs: eval (more arrive with later issues: train, compare,
-// render, validate).
+// kerb: the command-line entry point. Verbs: eval, train, validate (compare and render arrive with
+// later issues).
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
@@ -84,6 +84,31 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 1024));
   train_cmd->add_flag("--force", train.force, "Overwrite a run folder that already holds a run");
 
+  kerb::cli::ValidateOptions validate;
+  CLI::App* validate_cmd = app.add_subcommand(
+      "validate",
+      "Fidelity study: the bicycle model against the Bullet car (slip and stock tyres) over step steer, sine "
+      "steer, constant radius and the ISO 3888-1 double lane change; tables, time series and plots");
+  add_preset_options(*validate_cmd, validate.preset);
+  validate_cmd->add_option("--out", validate.out, "Folder to write")->required();
+  validate_cmd->add_option("--speeds", validate.speeds_kmh, "Speeds, km/h (default 30,50,70,90)")
+      ->delimiter(',')
+      ->check(CLI::Range(5.0, 250.0));
+  validate_cmd->add_option("--tolerance", validate.tolerance, "Stated error of the steady yaw-rate gain (share)")
+      ->check(CLI::Range(1e-4, 1.0))
+      ->capture_default_str();
+  validate_cmd->add_flag("--fit", validate.fit,
+                         "Fit the bicycle's cornering stiffnesses to the slip-tyre runs and report the fit's error");
+  validate_cmd->add_option("--checkpoint", validate.checkpoint,
+                           "Transfer study: evaluate this trained policy in the bicycle and both Bullet worlds");
+  validate_cmd->add_option("--episodes", validate.episodes, "Episodes per world in the transfer study")
+      ->check(CLI::Range(1, 1000000))
+      ->capture_default_str();
+  validate_cmd->add_option("--seed", validate.seed, "Seed of the transfer study's starts")->capture_default_str();
+  bool no_plots = false;
+  validate_cmd->add_flag("--no-plots", no_plots, "Write the tables only (no matplotlib)");
+  validate_cmd->add_flag("--force", validate.force, "Overwrite a folder that already holds a validation");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -97,6 +122,10 @@ int main(int argc, char** argv) {
     }
     if (eval->parsed()) return run_eval(eval_preset, controller, episodes, seed);
     if (train_cmd->parsed()) return kerb::cli::run_train(train);
+    if (validate_cmd->parsed()) {
+      validate.plots = !no_plots;
+      return kerb::cli::run_validate(validate);
+    }
   } catch (const std::exception& e) {
     fmt::print(stderr, "kerb: error: {}\n", e.what());
     return 2;

@@ -25,6 +25,15 @@ namespace fs = std::filesystem;
 /// The preset schema this build reads.
 constexpr std::int64_t kSchemaVersion = 1;
 
+agents::Checkpoint make_checkpoint(const algorithms::Trainer& trainer) {
+  agents::Checkpoint c{trainer.policy(), trainer.normalizer(), {}};
+  c.critics.push_back({"value", trainer.value_critic()});
+  c.critics.push_back({"risk", trainer.risk_critic()});
+  return c;
+}
+
+}  // namespace
+
 void check_schema(sim::Config& config) {
   const std::int64_t version = config.get_int("schema_version", kSchemaVersion, 0, 1000000);
   if (version != kSchemaVersion) {
@@ -38,7 +47,6 @@ std::string format_number(double v) {
   return std::isfinite(v) ? fmt::format("{:.6g}", v) : std::string("nan");
 }
 
-/// Writes text to path via a temporary file and a rename (never a half-written file).
 void write_file(const fs::path& path, const std::string& text) {
   const fs::path tmp = path.string() + ".tmp";
   {
@@ -50,14 +58,6 @@ void write_file(const fs::path& path, const std::string& text) {
   fs::rename(tmp, path);
 }
 
-agents::Checkpoint make_checkpoint(const algorithms::Trainer& trainer) {
-  agents::Checkpoint c{trainer.policy(), trainer.normalizer(), {}};
-  c.critics.push_back({"value", trainer.value_critic()});
-  c.critics.push_back({"risk", trainer.risk_critic()});
-  return c;
-}
-
-}  // namespace
 
 sim::Config load_preset(const PresetOptions& o, const std::string& default_path) {
   std::string path = o.config_path;
@@ -175,6 +175,17 @@ int run_train(const TrainOptions& o) {
   return 0;
 }
 
+ObservationPolicy mean_action_policy(const agents::Checkpoint& checkpoint) {
+  auto ws = std::make_shared<agents::PolicyWorkspace>();
+  auto state = std::make_shared<Eigen::MatrixXd>(checkpoint.policy.observation_dim(), 1);
+  return [&checkpoint, ws, state](std::span<const double> observation, std::span<double> action) {
+    for (Eigen::Index k = 0; k < state->rows(); ++k) (*state)(k, 0) = observation[static_cast<std::size_t>(k)];
+    if (checkpoint.normalizer) checkpoint.normalizer->normalize(*state, *state);
+    const Eigen::MatrixXd& mean = checkpoint.policy.mean_action(*state, *ws);
+    for (Eigen::Index k = 0; k < mean.rows(); ++k) action[static_cast<std::size_t>(k)] = mean(k, 0);
+  };
+}
+
 int run_checkpoint_eval(const CheckpointEvalOptions& o) {
   // A checkpoint inside a run folder evaluates on that run's configuration unless told otherwise.
   const fs::path run_config = fs::path(o.checkpoint).parent_path().parent_path() / "config.toml";
@@ -197,14 +208,7 @@ int run_checkpoint_eval(const CheckpointEvalOptions& o) {
                     o.checkpoint, policy.observation_dim(), policy.action_dim(),
                     probe->spec().observation_dim(), probe->spec().action_dim()));
   }
-  agents::PolicyWorkspace ws;
-  Eigen::MatrixXd state(policy.observation_dim(), 1);
-  const auto act = [&](std::span<const double> observation, std::span<double> action) {
-    for (Eigen::Index k = 0; k < state.rows(); ++k) state(k, 0) = observation[static_cast<std::size_t>(k)];
-    if (checkpoint.normalizer) checkpoint.normalizer->normalize(state, state);
-    const Eigen::MatrixXd& mean = policy.mean_action(state, ws);
-    for (Eigen::Index k = 0; k < mean.rows(); ++k) action[static_cast<std::size_t>(k)] = mean(k, 0);
-  };
+  const ObservationPolicy act = mean_action_policy(checkpoint);
   task->print_policy(
       fmt::format("kerb eval: task {} | checkpoint {} (mean action)", task->name(), o.checkpoint), act,
       o.episodes, o.seed);

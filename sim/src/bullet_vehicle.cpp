@@ -81,7 +81,12 @@ class SlipTyreVehicle final : public btRaycastVehicle {
       heading.normalize();
       const btVector3 axle = heading.cross(n);
       const btVector3 rel = w.m_raycastInfo.m_contactPointWS - body->getCenterOfMassPosition();
-      const btVector3 v = body->getVelocityInLocalPoint(rel);
+      // The roll-centre point above the contact: lateral forces act there (Bullet's rollInfluence,
+      // with its up-axis fix), and the tyre slips with its velocity. The ray-cast wheel is rigid to the
+      // body, so the contact point itself would swing sideways with every roll of the body, a scrub
+      // that a suspension rolling about its roll axis does not have.
+      const btVector3 rel_side = rel - up * (up.dot(rel) * to_bt(1.0 - tyre.roll_influence));
+      const btVector3 v = body->getVelocityInLocalPoint(rel_side);
       const double v_forward = heading.dot(v), v_left = -axle.dot(v);
       const double z = v_left / std::max(std::abs(v_forward), tyre.min_slip_speed_mps);
 
@@ -93,8 +98,6 @@ class SlipTyreVehicle final : public btRaycastVehicle {
       d.longitudinal_force_n = fx;
 
       if (fx != 0.0) body->applyImpulse(heading * to_bt(fx * time_step), rel);
-      // Lateral forces act at the roll centre (Bullet's rollInfluence, with its up-axis fix).
-      btVector3 rel_side = rel - up * (up.dot(rel) * to_bt(1.0 - tyre.roll_influence));
       if (fy != 0.0) body->applyImpulse(axle * to_bt(-fy * time_step), rel_side);
     }
   }
@@ -253,6 +256,7 @@ void BulletVehicle::reset(const BicycleState& s, double speed_mps) {
   }
   World& w = *world_;
   set_speed_mps_ = speed_mps;
+  last_lateral_accel_mps2_ = 0.0;
   origin_x_m_ = s.x_m;
   origin_y_m_ = s.y_m;
   w.speed_integral_m = 0.0;
@@ -310,6 +314,7 @@ double BulletVehicle::step(double steer_rad) {
     const double fx = forward.x(), fy = forward.y(), norm = std::hypot(fx, fy);
     const double a_y = ((-fy / norm) * (v1.x() - v0.x()) + (fx / norm) * (v1.y() - v0.y())) / dt;
     if (std::abs(a_y) > std::abs(peak)) peak = a_y;
+    last_lateral_accel_mps2_ = a_y;
   }
   return peak;
 }

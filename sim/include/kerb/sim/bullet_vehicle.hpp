@@ -99,6 +99,8 @@ class BulletVehicle {
 
   /// The planar state: CG position, yaw of the body's forward axis, lateral velocity and yaw rate.
   BicycleState planar_state() const;
+  /// Lateral acceleration of the centre of mass over the last physics step, m/s^2.
+  double lateral_accel_mps2() const { return last_lateral_accel_mps2_; }
   /// Forward speed of the centre of mass along the body's horizontal heading, m/s.
   double forward_speed_mps() const;
   /// Roll angle of the body, rad (positive: left side up, the body leaning right).
@@ -125,6 +127,7 @@ class BulletVehicle {
   int substeps_ = 0;
   double physics_step_s_ = 0.0;
   double set_speed_mps_ = 0.0;
+  double last_lateral_accel_mps2_ = 0.0;
   double origin_x_m_ = 0.0;  // the world's origin in road coordinates (Bullet is single precision:
   double origin_y_m_ = 0.0;  // positions stay small by re-centring at every reset)
   std::unique_ptr<World> world_;
