@@ -75,6 +75,29 @@ expect 2 "env.speed_min_mps" -- eval --task intersection --set env.speed_min_mps
 expect 2 "cpo.max_kl" -- train --algo cpo --epochs 1 --out "$run/bad" --set cpo.max_kl=-1
 expect 2 "algo" -- train --algo trpo --epochs 1 --out "$run/bad2"
 
+# The Bullet world behind the same verbs, and kerb validate's fidelity and transfer studies.
+expect 0 "lane departures +0" -- eval --episodes 2 --set env.dynamics=bullet
+expect 0 "lane departures" -- eval --episodes 1 --set env.dynamics=bullet --set env.bullet_tyres=stock
+expect 0 "mean \|d\|" -- eval --checkpoint "$run/pcpo/checkpoints/final.kerbckpt" --episodes 1 --set env.dynamics=bullet
+expect 2 "vehicle.friction_coefficient" -- eval --episodes 1 --set vehicle.friction_coefficient=0.8
+expect 2 "env.physics_hz" -- eval --episodes 1 --set env.dynamics=bullet --set env.physics_hz=75
+expect 0 "policy on bullet_slip: return" -- validate --out "$run/val" --speeds 50 --fit \
+  --checkpoint "$run/pcpo/checkpoints/final.kerbckpt" --episodes 2
+for f in summary.md metrics.md steady.csv frequency.csv metrics.csv fit.csv transfer.csv \
+  timeseries/double_lane_change_50kmh.csv timeseries/step_steer_0.2g_50kmh.csv \
+  steady_state_gain.png understeer.png frequency_response.png step_steer.png double_lane_change.png; do
+  if [ ! -s "$run/val/$f" ]; then echo "FAIL: kerb validate did not write $f"; failures=$((failures + 1)); fi
+done
+if ! grep -q "## Where the bicycle model holds" "$run/val/summary.md" || ! grep -q "## Transfer" "$run/val/summary.md"; then
+  echo "FAIL: kerb validate's summary.md lacks its sections"; failures=$((failures + 1))
+fi
+expect 2 "holds a validation already" -- validate --out "$run/val" --speeds 50 --no-plots
+expect 0 "wrote" -- validate --out "$run/val" --speeds 50 --no-plots --force
+expect 2 "needs lane_keeping" -- validate --task intersection --out "$run/val2"
+expect 2 "speeds" -- validate --out "$run/val3" --speeds 1
+KERB_SCRIPTS=/nonexistent expect 1 "plots were not drawn" -- validate --out "$run/val4" --speeds 50 \
+  --set env.physics_hz=240
+
 if [ "$failures" -gt 0 ]; then
   echo "$failures CLI check(s) failed"
   exit 1
