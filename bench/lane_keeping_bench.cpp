@@ -79,6 +79,33 @@ void BM_LaneKeepingEnvStepBaseline(benchmark::State& state) {
 }
 BENCHMARK(BM_LaneKeepingEnvStepBaseline);
 
+// The same car under each dynamics, driven by the baseline controller. Arg: 0 the bicycle model,
+// 1 the Bullet car with slip tyres, 2 with Bullet's stock friction (24 physics steps of 1/240 s per
+// 0.1 s control step).
+void BM_LaneKeepingEnvStepDynamics(benchmark::State& state) {
+  kerb::sim::LaneKeepingSetup setup = shipped_setup();
+  if (state.range(0) > 0) {
+    setup.env.dynamics = kerb::sim::Dynamics::kBullet;
+    setup.env.bullet.tyres = state.range(0) == 1 ? kerb::sim::TyreModel::kSlip : kerb::sim::TyreModel::kStock;
+  }
+  std::unique_ptr<kerb::sim::Env> env = std::make_unique<kerb::sim::LaneKeepingEnv>(setup);
+  const kerb::sim::LaneKeepingBaseline baseline;
+  double obs[2], risk[1], act[1];
+  env->reset(1, obs);
+  std::uint64_t seed = 1;
+  double departures = 0.0;
+  for (auto _ : state) {
+    act[0] = baseline.steer_rad(obs[0], obs[1]);
+    const kerb::sim::StepResult r = env->step(act, obs, risk);
+    if (r.terminated || r.truncated) env->reset(++seed, obs);
+    departures += risk[0] > 0.0 ? 1.0 : 0.0;
+    benchmark::DoNotOptimize(r.reward);
+  }
+  report(state, static_cast<double>(state.iterations()), departures);
+  state.SetLabel(state.range(0) == 0 ? "bicycle" : state.range(0) == 1 ? "bullet_slip" : "bullet_stock");
+}
+BENCHMARK(BM_LaneKeepingEnvStepDynamics)->Arg(0)->Arg(1)->Arg(2);
+
 // Args: number of environments, action range in percent of the steer limit.
 void BM_LaneKeepingVectorEnvStep(benchmark::State& state) {
   const auto& setup = shipped_setup();
