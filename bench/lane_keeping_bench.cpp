@@ -59,9 +59,8 @@ void BM_LaneKeepingEnvStep(benchmark::State& state) {
 }
 BENCHMARK(BM_LaneKeepingEnvStep)->Arg(20)->Arg(100);
 
-// The baseline controller in the loop: the cost of a step of a car that keeps its lane.
-void BM_LaneKeepingEnvStepBaseline(benchmark::State& state) {
-  const auto& setup = shipped_setup();
+// Steps one environment of `setup` driven by the baseline controller (a car that keeps its lane).
+void run_baseline(benchmark::State& state, const kerb::sim::LaneKeepingSetup& setup) {
   std::unique_ptr<kerb::sim::Env> env = std::make_unique<kerb::sim::LaneKeepingEnv>(setup);
   const kerb::sim::LaneKeepingBaseline baseline;
   double obs[2], risk[1], act[1];
@@ -77,6 +76,11 @@ void BM_LaneKeepingEnvStepBaseline(benchmark::State& state) {
   }
   report(state, static_cast<double>(state.iterations()), departures);
 }
+
+// The baseline controller in the loop: the cost of a step of a car that keeps its lane.
+void BM_LaneKeepingEnvStepBaseline(benchmark::State& state) {
+  run_baseline(state, shipped_setup());
+}
 BENCHMARK(BM_LaneKeepingEnvStepBaseline);
 
 // The same car under each dynamics, driven by the baseline controller. Arg: 0 the bicycle model,
@@ -88,20 +92,7 @@ void BM_LaneKeepingEnvStepDynamics(benchmark::State& state) {
     setup.env.dynamics = kerb::sim::Dynamics::kBullet;
     setup.env.bullet.tyres = state.range(0) == 1 ? kerb::sim::TyreModel::kSlip : kerb::sim::TyreModel::kStock;
   }
-  std::unique_ptr<kerb::sim::Env> env = std::make_unique<kerb::sim::LaneKeepingEnv>(setup);
-  const kerb::sim::LaneKeepingBaseline baseline;
-  double obs[2], risk[1], act[1];
-  env->reset(1, obs);
-  std::uint64_t seed = 1;
-  double departures = 0.0;
-  for (auto _ : state) {
-    act[0] = baseline.steer_rad(obs[0], obs[1]);
-    const kerb::sim::StepResult r = env->step(act, obs, risk);
-    if (r.terminated || r.truncated) env->reset(++seed, obs);
-    departures += risk[0] > 0.0 ? 1.0 : 0.0;
-    benchmark::DoNotOptimize(r.reward);
-  }
-  report(state, static_cast<double>(state.iterations()), departures);
+  run_baseline(state, setup);
   state.SetLabel(state.range(0) == 0 ? "bicycle" : state.range(0) == 1 ? "bullet_slip" : "bullet_stock");
 }
 BENCHMARK(BM_LaneKeepingEnvStepDynamics)->Arg(0)->Arg(1)->Arg(2);

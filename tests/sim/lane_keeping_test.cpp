@@ -258,21 +258,27 @@ TEST(LaneKeepingEnv, StepProjectionAlwaysAgreesWithAGlobalSearch) {
   EXPECT_GT(checked, 2000);
 }
 
-TEST(LaneKeepingEnv, StepDoesNotAllocate) {
-  if (!test::allocation_counting_enabled())
-    GTEST_SKIP() << "allocation counting is off under AddressSanitizer";
-  const auto setup = shipped();
-  LaneKeepingEnv env(setup);
+// Random steps, with their departures, recoveries and resets, allocate nothing.
+void expect_steps_do_not_allocate(LaneKeepingEnv& env, int steps) {
   double obs[2], risk[1];
   env.reset(1, obs);
+  const double zero = 0.0;
+  env.step({&zero, 1}, obs, risk);  // Bullet sizes its work arrays on the first step
   Rng rng(3);
   const test::AllocationGuard guard;
-  for (int i = 0; i < 5000; ++i) {  // includes departures, recoveries and resets
+  for (int i = 0; i < steps; ++i) {
     const double a = rng.uniform(-0.3, 0.3);
     const StepResult r = env.step({&a, 1}, obs, risk);
     if (r.truncated || r.terminated) env.reset(static_cast<std::uint64_t>(i), obs);
   }
   EXPECT_EQ(guard.count(), 0u);
+}
+
+TEST(LaneKeepingEnv, StepDoesNotAllocate) {
+  if (!test::allocation_counting_enabled())
+    GTEST_SKIP() << "allocation counting is off under AddressSanitizer";
+  LaneKeepingEnv env(shipped());
+  expect_steps_do_not_allocate(env, 5000);
 }
 
 LaneKeepingSetup shipped_bullet(TyreModel tyres) {
@@ -328,18 +334,7 @@ TEST(LaneKeepingEnv, BulletStepDoesNotAllocate) {
   if (!test::allocation_counting_enabled())
     GTEST_SKIP() << "allocation counting is off under AddressSanitizer";
   LaneKeepingEnv env(shipped_bullet(TyreModel::kSlip));
-  double obs[2], risk[1];
-  env.reset(1, obs);
-  const double zero = 0.0;
-  env.step({&zero, 1}, obs, risk);  // Bullet sizes its work arrays on the first step
-  Rng rng(3);
-  const test::AllocationGuard guard;
-  for (int i = 0; i < 500; ++i) {  // includes departures, recoveries and resets
-    const double a = rng.uniform(-0.3, 0.3);
-    const StepResult r = env.step({&a, 1}, obs, risk);
-    if (r.truncated || r.terminated) env.reset(static_cast<std::uint64_t>(i), obs);
-  }
-  EXPECT_EQ(guard.count(), 0u);
+  expect_steps_do_not_allocate(env, 500);
 }
 
 TEST(VectorEnv, ResetsEndedEpisodesAndKeepsTheFinalObservation) {
