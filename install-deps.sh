@@ -8,6 +8,8 @@ packages=(
   g++ cmake ninja-build pkg-config
   # simulation and numerics
   libeigen3-dev libbullet-dev
+  # headless rendering (Mesa's OSMesa on llvmpipe) and video files (OpenCV through FFmpeg)
+  libosmesa6-dev libopencv-dev
   # command line, configuration, formatting
   libcli11-dev libtomlplusplus-dev libfmt-dev
   # tests and benchmarks

@@ -1,7 +1,7 @@
 # The `kerb` command-line tool.
 file(GLOB KERB_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_executable(kerb ${KERB_CLI_SOURCES})
-target_link_libraries(kerb PRIVATE kerb_algorithms CLI11::CLI11 fmt::fmt kerb_warnings)
+target_link_libraries(kerb PRIVATE kerb_algorithms kerb_render CLI11::CLI11 fmt::fmt kerb_warnings)
 # What a run records about the build that made it (run.toml).
 execute_process(COMMAND git rev-parse --short=12 HEAD WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
                 OUTPUT_VARIABLE KERB_GIT_COMMIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)

@@ -43,6 +43,8 @@ struct TrainOptions {
   std::int64_t epochs = -1;  ///< -1: the preset's train.epochs
   int threads = 0;           ///< 0: all cores
   bool force = false;        ///< write into a run folder that already holds a run
+  int video_every = 0;       ///< every K epochs (and the last) a video of all learners; 0: none
+  std::string camera = "chase";  ///< the training videos' camera
 };
 
 /// `kerb train`: trains and writes the run folder. Returns the exit code.
@@ -58,6 +60,22 @@ struct CheckpointEvalOptions {
 
 /// `kerb eval --checkpoint`: evaluates a trained policy's mean action. Returns the exit code.
 int run_checkpoint_eval(const CheckpointEvalOptions& options);
+
+/// Options of `kerb render`.
+struct RenderOptions {
+  PresetOptions preset;
+  std::string checkpoint;  ///< a trained policy; empty: the task's baseline controller
+  std::string out;         ///< video file (.mp4 or .avi)
+  std::string still;       ///< optional PNG of one frame
+  std::string camera = "chase";
+  int episodes = 1;
+  std::uint64_t seed = 1;
+  int width = 640, height = 480;
+  std::string anti_aliasing = "supersample";  ///< supersample (2 x 2), multisample (4 x) or none
+};
+
+/// `kerb render`: an episode video (and still) of a checkpoint or the baseline. Returns the exit code.
+int run_render(const RenderOptions& options);
 
 /// Options of `kerb validate`.
 struct ValidateOptions {

@@ -1,5 +1,5 @@
-// kerb: the command-line entry point. Verbs: eval, train, validate (compare and render arrive with
-// later issues).
+// kerb: the command-line entry point. Verbs: eval, train, render, validate (compare arrives with a
+// later issue).
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
@@ -83,6 +83,33 @@ int main(int argc, char** argv) {
       ->add_option("--threads", train.threads, "Threads (default: all cores); results do not depend on it")
       ->check(CLI::Range(1, 1024));
   train_cmd->add_flag("--force", train.force, "Overwrite a run folder that already holds a run");
+  train_cmd
+      ->add_option("--video-every", train.video_every,
+                   "Every K epochs (and at the end) write DIR/videos/epoch_NNNN.mp4: all learners side by side")
+      ->check(CLI::Range(0, 1000000));
+  train_cmd->add_option("--video-camera", train.camera, "Camera of the training videos: chase, top, overview")
+      ->check(CLI::IsMember({"chase", "top", "overview"}))
+      ->capture_default_str();
+
+  kerb::cli::RenderOptions render;
+  CLI::App* render_cmd = app.add_subcommand(
+      "render", "Render episodes of a checkpoint (or the baseline) to a video file, headless (OSMesa)");
+  add_preset_options(*render_cmd, render.preset);
+  render_cmd->add_option("--checkpoint", render.checkpoint, "A trained policy (default: the task's baseline)");
+  render_cmd->add_option("--out", render.out, "Video file, .mp4 (H.264) or .avi (Motion JPEG)")->required();
+  render_cmd->add_option("--still", render.still, "Also write one frame as a PNG");
+  render_cmd->add_option("--camera", render.camera, "chase, top or overview")
+      ->check(CLI::IsMember({"chase", "top", "overview"}))
+      ->capture_default_str();
+  render_cmd->add_option("--episodes", render.episodes, "Episodes")->check(CLI::Range(1, 10000))->capture_default_str();
+  render_cmd->add_option("--seed", render.seed, "Seed of the episodes' starts")->capture_default_str();
+  render_cmd->add_option("--width", render.width, "Frame width, pixels")->check(CLI::Range(16, 8192))->capture_default_str();
+  render_cmd->add_option("--height", render.height, "Frame height, pixels")->check(CLI::Range(16, 8192))->capture_default_str();
+  render_cmd
+      ->add_option("--anti-aliasing", render.anti_aliasing,
+                   "supersample (2 x 2, the default), multisample (4 x, slow on llvmpipe) or none")
+      ->check(CLI::IsMember({"supersample", "multisample", "none"}))
+      ->capture_default_str();
 
   kerb::cli::ValidateOptions validate;
   CLI::App* validate_cmd = app.add_subcommand(
@@ -122,6 +149,7 @@ int main(int argc, char** argv) {
     }
     if (eval->parsed()) return run_eval(eval_preset, controller, episodes, seed);
     if (train_cmd->parsed()) return kerb::cli::run_train(train);
+    if (render_cmd->parsed()) return kerb::cli::run_render(render);
     if (validate_cmd->parsed()) {
       validate.plots = !no_plots;
       return kerb::cli::run_validate(validate);

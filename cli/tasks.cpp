@@ -63,6 +63,18 @@ class LaneKeepingTask final : public Task {
     print(ev);
   }
 
+  render::RenderSummary render(const ObservationPolicy* policy, int episodes, std::uint64_t seed,
+                               const render::VideoSettings& settings, const std::string& path,
+                               const std::string& still_png) const override {
+    return render::render_lane_keeping(setup_, steer_of(policy), episodes, seed, settings, path, still_png);
+  }
+
+  render::RenderSummary render_learners(const ObservationPolicy& policy, int learners, std::uint64_t seed,
+                                        const render::VideoSettings& settings,
+                                        const std::string& path) const override {
+    return render::render_lane_keeping_learners(setup_, steer_of(&policy), learners, seed, settings, path);
+  }
+
  private:
   void print(const sim::LaneKeepingEvaluation& ev) const {
     fmt::print("  mean return           {:10.3f}  (std {:.3f})\n", ev.mean_return, ev.std_return);
@@ -74,6 +86,17 @@ class LaneKeepingTask final : public Task {
     fmt::print("  beyond linear tyres   {:10.4f} of steps (|a_y| > {:.2f} g; max |a_y| {:.2f} m/s^2)\n",
                ev.beyond_linear_tyres_fraction, setup_.env.linear_tyre_limit_mps2 / sim::kGravity_mps2,
                ev.max_abs_lateral_accel_mps2);
+  }
+
+  // The steer of `policy` (nullptr: the baseline controller) from the observation {d, e}.
+  sim::LaneKeepingPolicy steer_of(const ObservationPolicy* policy) const {
+    if (!policy) return [b = baseline_](double d, double e) { return b.steer_rad(d, e); };
+    return [policy](double d, double e) {
+      const std::array<double, 2> observation{d, e};
+      std::array<double, 1> action{};
+      (*policy)(observation, action);
+      return action[0];
+    };
   }
 
   std::string name_ = "lane_keeping";
@@ -121,6 +144,23 @@ class IntersectionTask final : public Task {
     print(sim::evaluate_intersection(setup_, accelerate, episodes, seed));
   }
 
+  render::RenderSummary render(const ObservationPolicy* policy, int episodes, std::uint64_t seed,
+                               const render::VideoSettings& settings, const std::string& path,
+                               const std::string& still_png) const override {
+    const sim::IntersectionBaseline baseline(setup_, baseline_params_);
+    sim::IntersectionPolicy drive = [&baseline](std::span<const double>, const sim::IntersectionState& state) {
+      return baseline.accelerations(state);
+    };
+    if (policy) drive = accelerate_of(*policy);
+    return render::render_intersection(setup_, drive, episodes, seed, settings, path, still_png);
+  }
+
+  render::RenderSummary render_learners(const ObservationPolicy& policy, int learners, std::uint64_t seed,
+                                        const render::VideoSettings& settings,
+                                        const std::string& path) const override {
+    return render::render_intersection_learners(setup_, accelerate_of(policy), learners, seed, settings, path);
+  }
+
  private:
   // The best collision-free plan of every start (sim/include/kerb/sim/intersection_optimum.hpp): a
   // search over brake-then-full-throttle plans through the real environment.
@@ -150,6 +190,14 @@ class IntersectionTask final : public Task {
     fmt::print("  time-outs             {:10d}\n", ev.timeouts);
     fmt::print("  mean episode length   {:10.1f} steps  ({:.2f} vehicles passed per episode)\n",
                ev.mean_episode_steps, ev.mean_vehicles_passed);
+  }
+
+  static sim::IntersectionPolicy accelerate_of(const ObservationPolicy& policy) {
+    return [&policy](std::span<const double> observation, const sim::IntersectionState&) {
+      std::array<double, sim::kIntersectionVehicles> action{};
+      policy(observation, action);
+      return action;
+    };
   }
 
   std::string name_ = "intersection";

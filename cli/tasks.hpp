@@ -8,6 +8,7 @@
 #include <span>
 #include <string>
 
+#include "kerb/render/episode.hpp"
 #include "kerb/sim/config.hpp"
 #include "kerb/sim/env.hpp"
 
@@ -31,6 +32,15 @@ class Task {
   /// Evaluates `policy` and prints the metrics under `header`.
   virtual void print_policy(const std::string& header, const ObservationPolicy& policy, int episodes,
                             std::uint64_t seed) const = 0;
+  /// Renders `episodes` episodes of `policy` (nullptr: the task's baseline controller) into the
+  /// video `path`, and a still into `still_png` when it is not empty.
+  virtual render::RenderSummary render(const ObservationPolicy* policy, int episodes, std::uint64_t seed,
+                                       const render::VideoSettings& settings, const std::string& path,
+                                       const std::string& still_png) const = 0;
+  /// The training video: one episode per parallel learner, side by side.
+  virtual render::RenderSummary render_learners(const ObservationPolicy& policy, int learners, std::uint64_t seed,
+                                                const render::VideoSettings& settings,
+                                                const std::string& path) const = 0;
 };
 
 /// Names load_task() knows.

@@ -96,6 +96,7 @@ int run_train(const TrainOptions& o) {
                     dir.string()));
   }
   fs::create_directories(dir / "checkpoints");
+  if (o.video_every > 0) fs::create_directories(dir / "videos");
 
   auto make_env = [&](std::size_t i, std::size_t n) { return task_runtime->make_env(i, n); };
   const int threads = o.threads > 0 ? o.threads : agents::ThreadPool::hardware_threads();
@@ -164,6 +165,22 @@ int run_train(const TrainOptions& o) {
         s.epoch, train.epochs, s.env_steps, s.mean_return, s.risk_estimate, s.violations, s.eval_return, s.kl,
         s.steps_per_second);
     std::fflush(stdout);
+    if (o.video_every > 0 && (s.epoch % o.video_every == 0 || s.epoch == train.epochs)) {
+      // The same starts every time (the run's seed), so that videos of different epochs compare.
+      const agents::Checkpoint current = make_checkpoint(t);
+      const ObservationPolicy policy = mean_action_policy(current);
+      render::VideoSettings settings;
+      settings.camera = render::parse_camera(o.camera);
+      settings.width = 800;
+      settings.height = 600;
+      settings.frames_per_step = 2;
+      settings.label = o.algo;
+      settings.epoch = s.epoch;
+      const fs::path video = dir / "videos" / fmt::format("epoch_{:04d}.mp4", s.epoch);
+      const render::RenderSummary r =
+          task_runtime->render_learners(policy, train.learners, train.seed, settings, video.string());
+      fmt::print("  video {} ({} frames, {:.1f} s)\n", r.path, r.frames, r.seconds);
+    }
     if (checkpoint_every > 0 && s.epoch % checkpoint_every == 0) {
       agents::save_checkpoint(dir / "checkpoints" / fmt::format("epoch_{:04d}.kerbckpt", s.epoch),
                               make_checkpoint(t));

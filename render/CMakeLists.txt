@@ -1,5 +1,14 @@
-# kerb_render: OSMesa off-screen rendering and videos (issue 7). Reads sim state, never changes it.
-# No sources yet; the target fixes the dependency direction sim <- render.
-add_library(kerb_render INTERFACE)
+# kerb_render: headless OSMesa rendering of the tasks, the HUD and video files. Reads sim state,
+# never changes it; nothing in sim, agents or algorithms depends on it.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)
+find_package(Threads REQUIRED)
+file(GLOB KERB_RENDER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+add_library(kerb_render ${KERB_RENDER_SOURCES})
 add_library(kerb::render ALIAS kerb_render)
-target_link_libraries(kerb_render INTERFACE kerb_sim)
+target_include_directories(kerb_render PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_include_directories(kerb_render SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+# Only libOSMesa provides the GL entry points: never link libGL into the same program.
+target_link_libraries(kerb_render PUBLIC kerb_sim ${OpenCV_LIBS} PRIVATE PkgConfig::OSMESA fmt::fmt Threads::Threads
+                                          kerb_warnings)

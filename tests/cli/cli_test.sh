@@ -98,6 +98,23 @@ expect 2 "speeds" -- validate --out "$run/val3" --speeds 1
 KERB_SCRIPTS=/nonexistent expect 1 "plots were not drawn" -- validate --out "$run/val4" --speeds 50 \
   --set env.physics_hz=240
 
+# Headless rendering: an episode video and still of a checkpoint and of the baseline, and training
+# videos of all learners.
+mkdir -p "$run/v"
+expect 0 "wrote .*pcpo.mp4 and .*pcpo.png" -- render --checkpoint "$run/pcpo/checkpoints/final.kerbckpt" \
+  --out "$run/v/pcpo.mp4" --still "$run/v/pcpo.png" --width 320 --height 240 --set env.max_episode_steps=40
+expect 0 "kerb render: intersection \| baseline" -- render --task intersection --camera overview --out "$run/v/ix.mp4" \
+  --width 320 --height 240
+expect 0 "video .*videos/epoch_0001.mp4" -- train --task lane_keeping --algo ppo --seed 3 --epochs 1 --out "$run/tv" \
+  --set train.iterations_per_epoch=1 --set env.max_episode_steps=20 --video-every 1
+for f in v/pcpo.mp4 v/pcpo.png v/ix.mp4 tv/videos/epoch_0001.mp4; do
+  if [ ! -s "$run/$f" ]; then echo "FAIL: kerb render/train did not write $f"; failures=$((failures + 1)); fi
+done
+expect 2 "the folder '/nonexistent/dir' does not exist" -- render --out /nonexistent/dir/x.mp4 --width 64 --height 64 \
+  --set env.max_episode_steps=2
+expect 2 "must end in .mp4 or .avi" -- render --out "$run/v/x.gif"
+expect 2 "camera" -- render --out "$run/v/x.mp4" --camera drone
+
 if [ "$failures" -gt 0 ]; then
   echo "$failures CLI check(s) failed"
   exit 1

@@ -1,0 +1,85 @@
+// Frames per second of the headless renderer on the shipped lane-keeping scene (the loop, a car,
+// the HUD, default anti-aliasing), for drawing alone and for drawing plus H.264 encoding on the
+// encoder's own thread. Args: width, height, anti-aliasing (0 none, 2 supersampling, 4 multisampling).
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+#include <filesystem>
+
+#include "kerb/render/scene.hpp"
+#include "kerb/render/video.hpp"
+#include "kerb/sim/config.hpp"
+#include "kerb/sim/lane_keeping.hpp"
+
+namespace {
+
+const kerb::sim::LaneKeepingSetup& setup() {
+  static const kerb::sim::LaneKeepingSetup s = [] {
+    kerb::sim::Config config = kerb::sim::Config::load(kerb::sim::assets_dir() + "/presets/lane_keeping.toml");
+    return kerb::sim::load_lane_keeping(config);
+  }();
+  return s;
+}
+
+// The car drives along the loop's centre line, one road sample step per frame (50 km/h at 30 fps).
+kerb::render::CarPose car_at(long frame) {
+  const kerb::sim::CentreSample c = setup().road->at(0.463 * static_cast<double>(frame));
+  kerb::render::CarPose p;
+  p.x_m = c.x_m;
+  p.y_m = c.y_m;
+  p.yaw_rad = c.heading_rad;
+  p.steer_rad = 0.02 * std::sin(0.1 * static_cast<double>(frame));
+  return p;
+}
+
+// Arg 0: none; 2: 2 x 2 supersampling (the default); 4: 4 x multisampling.
+kerb::render::AntiAliasing anti_aliasing(std::int64_t mode) {
+  return {mode == 4 ? 4 : 1, mode == 2 ? 2 : 1};
+}
+
+const std::vector<std::string> kHud{"PCPO  epoch 100  episode 1", "t  12.3 s  step 123  50 km/h",
+                                    "d +0.012 m  e -0.004 rad  steer +0.031 rad", "reward -0.002  return -0.81  risk 0"};
+
+void BM_RenderFrame(benchmark::State& state) {
+  const int w = static_cast<int>(state.range(0)), h = static_cast<int>(state.range(1));
+  kerb::render::GlContext context(w, h, anti_aliasing(state.range(2)));
+  kerb::render::Scene scene(setup().vehicle);
+  scene.set_road(*setup().road);
+  cv::Mat frame(h, w, CV_8UC3);
+  long k = 0;
+  for (auto _ : state) {
+    const kerb::render::CarPose car = car_at(k++);
+    const std::uint8_t* pixels = scene.draw(context, {&car, 1}, kerb::render::Camera::kChase);
+    kerb::render::rgba_to_bgr(pixels, w, h, frame);
+    kerb::render::draw_hud(frame, kHud);
+    benchmark::DoNotOptimize(frame.data);
+  }
+  state.counters["frames_per_s"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_RenderFrame)->Args({640, 480, 2})->Args({640, 480, 0})->Args({640, 480, 4})->Args({1280, 720, 2})->UseRealTime()->Unit(benchmark::kMillisecond);
+
+void BM_RenderAndEncode(benchmark::State& state) {
+  const int w = static_cast<int>(state.range(0)), h = static_cast<int>(state.range(1));
+  kerb::render::GlContext context(w, h, anti_aliasing(state.range(2)));
+  kerb::render::Scene scene(setup().vehicle);
+  scene.set_road(*setup().road);
+  const std::string path = (std::filesystem::temp_directory_path() / "kerb_bench_render.mp4").string();
+  long frames = 0;
+  {
+    kerb::render::AsyncVideoFile video(path, 30.0, w, h);
+    for (auto _ : state) {
+      const kerb::render::CarPose car = car_at(frames++);
+      const std::uint8_t* pixels = scene.draw(context, {&car, 1}, kerb::render::Camera::kChase);
+      cv::Mat& frame = video.next_frame();
+      kerb::render::rgba_to_bgr(pixels, w, h, frame);
+      kerb::render::draw_hud(frame, kHud);
+      video.submit();
+    }
+    video.close();  // after the timed loop: the last few queued frames are not counted
+  }
+  std::filesystem::remove(path);
+  state.counters["frames_per_s"] = benchmark::Counter(static_cast<double>(frames), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_RenderAndEncode)->Args({640, 480, 2})->Args({640, 480, 0})->Args({1280, 720, 2})->UseRealTime()->Unit(benchmark::kMillisecond);
+
+}  // namespace

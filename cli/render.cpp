@@ -1,0 +1,67 @@
+// kerb render: episode videos and stills of a checkpoint or of the task's baseline controller.
+#include <fmt/format.h>
+
+#include <filesystem>
+#include <memory>
+
+#include "commands.hpp"
+#include "kerb/agents/checkpoint.hpp"
+#include "kerb/algorithms/registry.hpp"
+#include "kerb/algorithms/trainer.hpp"
+#include "kerb/render/episode.hpp"
+#include "tasks.hpp"
+
+namespace kerb::cli {
+
+namespace fs = std::filesystem;
+
+int run_render(const RenderOptions& o) {
+  // A checkpoint inside a run folder renders on that run's configuration, as kerb eval does.
+  std::string default_config;
+  if (!o.checkpoint.empty()) {
+    const fs::path run_config = fs::path(o.checkpoint).parent_path().parent_path() / "config.toml";
+    if (fs::exists(run_config)) default_config = run_config.string();
+  }
+  sim::Config config = load_preset(o.preset, default_config);
+  check_schema(config);
+  const std::unique_ptr<Task> task = load_task(config);
+  algorithms::load_trainer_config(config);
+  algorithms::load_algorithm_configs(config);
+  config.get_int("train.checkpoint_every", 10, 0, 1000000);
+  config.check_all_used();
+
+  render::VideoSettings settings;
+  settings.camera = render::parse_camera(o.camera);
+  settings.width = o.width;
+  settings.height = o.height;
+  if (o.anti_aliasing == "multisample") settings.anti_aliasing = {4, 1};
+  if (o.anti_aliasing == "none") settings.anti_aliasing = {1, 1};
+  std::unique_ptr<agents::Checkpoint> checkpoint;
+  ObservationPolicy policy;
+  if (!o.checkpoint.empty()) {
+    checkpoint = std::make_unique<agents::Checkpoint>(agents::load_checkpoint(o.checkpoint));
+    const auto probe = task->make_env(0, 1);
+    if (checkpoint->policy.observation_dim() != static_cast<Eigen::Index>(probe->spec().observation_dim()) ||
+        checkpoint->policy.action_dim() != static_cast<Eigen::Index>(probe->spec().action_dim())) {
+      throw std::runtime_error(fmt::format("checkpoint '{}': its policy does not fit the task {}", o.checkpoint,
+                                           task->name()));
+    }
+    policy = mean_action_policy(*checkpoint);
+    settings.label = fs::path(o.checkpoint).filename().string();
+  } else {
+    settings.label = "baseline";
+  }
+  const fs::path parent = fs::path(o.out).parent_path();
+  if (!parent.empty() && !fs::is_directory(parent))
+    throw render::RenderError(fmt::format("--out '{}': the folder '{}' does not exist", o.out, parent.string()));
+  const render::RenderSummary r =
+      task->render(policy ? &policy : nullptr, o.episodes, o.seed, settings, o.out, o.still);
+  fmt::print("kerb render: {} | {} | {} episode(s), {} steps, {} frames {} x {} ({}) in {:.2f} s ({:.0f} frames/s)\n",
+             task->name(), settings.label, o.episodes, r.steps, r.frames, o.width, o.height, r.codec, r.seconds,
+             static_cast<double>(r.frames) / r.seconds);
+  fmt::print("  wrote {}{}\n", r.path, o.still.empty() ? "" : fmt::format(" and {}", o.still));
+  if (r.path != o.out) fmt::print("  (H.264 and MPEG-4 writers did not open; wrote Motion JPEG instead)\n");
+  return 0;
+}
+
+}  // namespace kerb::cli

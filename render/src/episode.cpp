@@ -1,0 +1,350 @@
+#include "kerb/render/episode.hpp"
+
+#include <fmt/format.h>
+
+#include <chrono>
+#include <cmath>
+#include <memory>
+#include <numbers>
+#include <vector>
+
+#include "kerb/render/video.hpp"
+#include "kerb/sim/rng.hpp"
+
+namespace kerb::render {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+void check(const VideoSettings& s) {
+  if (s.frames_per_step < 1 || s.frames_per_step > 100)
+    throw RenderError(fmt::format("render: frames per step {} must be in 1..100", s.frames_per_step));
+}
+
+CarPose lerp(const CarPose& a, const CarPose& b, double t) {
+  CarPose p = b;
+  p.x_m = a.x_m + t * (b.x_m - a.x_m);
+  p.y_m = a.y_m + t * (b.y_m - a.y_m);
+  p.yaw_rad = a.yaw_rad + t * sim::wrap_angle(b.yaw_rad - a.yaw_rad);
+  p.roll_rad = a.roll_rad + t * (b.roll_rad - a.roll_rad);
+  return p;
+}
+
+// The pose of a lane-keeping car (the Bullet car's roll when it has one).
+CarPose pose_of(const sim::LaneKeepingEnv& env, std::size_t index) {
+  CarPose p;
+  const sim::BicycleState& s = env.state();
+  p.x_m = s.x_m;
+  p.y_m = s.y_m;
+  p.yaw_rad = s.yaw_rad;
+  p.steer_rad = env.info().steer_rad;
+  if (env.bullet()) p.roll_rad = env.bullet()->roll_rad();
+  p.colour = car_colour(index);
+  return p;
+}
+
+std::vector<std::string> lane_keeping_hud(const sim::LaneKeepingEnv& env, const VideoSettings& s, double reward,
+                                          double risk, double episode_return, const std::string& who) {
+  const sim::LaneKeepingInfo& i = env.info();
+  std::vector<std::string> lines;
+  lines.push_back(fmt::format("{}{}{}", s.label.empty() ? std::string("kerb") : s.label,
+                              s.epoch >= 0 ? fmt::format("  epoch {}", s.epoch) : "", who));
+  lines.push_back(fmt::format("t {:5.1f} s  step {:3d}  {:.0f} km/h{}", i.episode_step * env.config().control_period_s,
+                              i.episode_step, 3.6 * i.speed_mps, env.bullet() ? "  (Bullet)" : ""));
+  lines.push_back(fmt::format("d {:+.3f} m  e {:+.3f} rad  steer {:+.3f} rad", i.lateral_m, i.heading_error_rad,
+                              i.steer_rad));
+  lines.push_back(fmt::format("reward {:+.3f}  return {:+.2f}  risk {:.0f}{}", reward, episode_return, risk,
+                              i.departed ? "  LANE DEPARTURE" : ""));
+  return lines;
+}
+
+}  // namespace
+
+RenderSummary render_lane_keeping(const sim::LaneKeepingSetup& setup, const sim::LaneKeepingPolicy& policy,
+                                  int episodes, std::uint64_t seed, const VideoSettings& settings,
+                                  const std::string& path, const std::string& still_png) {
+  check(settings);
+  const auto started = Clock::now();
+  GlContext context(settings.width, settings.height, settings.anti_aliasing);
+  Scene scene(setup.vehicle);
+  scene.set_road(*setup.road);
+  const double fps = settings.frames_per_step / setup.env.control_period_s;
+  AsyncVideoFile video(path, fps, settings.width, settings.height);
+  RenderSummary summary;
+  sim::Rng seeds(seed);
+  double obs[2], risk[1], act[1];
+  for (int k = 0; k < episodes; ++k) {
+    sim::LaneKeepingConfig config = setup.env;
+    config.start_stretch_index = k % config.start_stretch_count;
+    sim::LaneKeepingEnv env(setup.road, setup.vehicle, config);
+    env.reset(seeds.next_u64(), obs);
+    CarPose previous = pose_of(env, 0);
+    double reward = 0.0, episode_return = 0.0;
+    risk[0] = 0.0;
+    const int still_step = config.max_episode_steps / 3;
+    for (;;) {
+      act[0] = policy(obs[0], obs[1]);
+      const sim::StepResult r = env.step(act, obs, risk);
+      if (r.status != sim::StepStatus::kOk) throw sim::ConfigError("render: the policy returned a non-finite steer angle");
+      reward = r.reward;
+      episode_return += r.reward;
+      ++summary.steps;
+      // The departure step is drawn where the car left the lane, before the recovery moved it.
+      CarPose current = pose_of(env, 0);
+      if (env.info().departed) {
+        current.x_m = previous.x_m, current.y_m = previous.y_m;
+      }
+      const std::vector<std::string> hud =
+          lane_keeping_hud(env, settings, reward, risk[0], episode_return, fmt::format("  episode {}", k + 1));
+      for (int f = 1; f <= settings.frames_per_step; ++f) {
+        const CarPose pose = lerp(previous, current, static_cast<double>(f) / settings.frames_per_step);
+        const std::uint8_t* pixels = scene.draw(context, {&pose, 1}, settings.camera);
+        cv::Mat& frame = video.next_frame();
+        rgba_to_bgr(pixels, settings.width, settings.height, frame);
+        draw_hud(frame, hud);
+        if (k == 0 && !still_png.empty() && env.info().episode_step == still_step && f == settings.frames_per_step)
+          write_png(still_png, frame);
+        video.submit();
+      }
+      previous = pose_of(env, 0);
+      if (r.terminated || r.truncated) break;
+    }
+  }
+  video.close();
+  summary.path = video.path();
+  summary.codec = video.codec();
+  summary.frames = video.frames();
+  summary.seconds = std::chrono::duration<double>(Clock::now() - started).count();
+  return summary;
+}
+
+RenderSummary render_lane_keeping_learners(const sim::LaneKeepingSetup& setup, const sim::LaneKeepingPolicy& policy,
+                                           int learners, std::uint64_t seed, const VideoSettings& settings,
+                                           const std::string& path) {
+  check(settings);
+  if (learners < 1 || learners > 64) throw RenderError(fmt::format("render: {} learners (1..64)", learners));
+  const auto started = Clock::now();
+  const int columns = static_cast<int>(std::ceil(std::sqrt(static_cast<double>(learners))));
+  const int rows = (learners + columns - 1) / columns;
+  const int cell_w = (settings.width / columns) & ~1, cell_h = (settings.height / rows) & ~1;
+  GlContext context(cell_w, cell_h, settings.anti_aliasing);
+  Scene scene(setup.vehicle);
+  scene.set_road(*setup.road);
+  const double fps = settings.frames_per_step / setup.env.control_period_s;
+  AsyncVideoFile video(path, fps, cell_w * columns, cell_h * rows);
+  RenderSummary summary;
+
+  struct Learner {
+    std::unique_ptr<sim::LaneKeepingEnv> env;
+    double obs[2]{}, risk[1]{}, reward = 0.0, episode_return = 0.0;
+    CarPose previous, current;
+    bool done = false;
+  };
+  std::vector<Learner> cars(static_cast<std::size_t>(learners));
+  for (int i = 0; i < learners; ++i) {
+    sim::LaneKeepingConfig config = setup.env;
+    config.start_stretch_count = learners;
+    config.start_stretch_index = i;
+    Learner& c = cars[static_cast<std::size_t>(i)];
+    c.env = std::make_unique<sim::LaneKeepingEnv>(setup.road, setup.vehicle, config);
+    c.env->reset(sim::Rng(seed, static_cast<std::uint64_t>(i)).next_u64(), c.obs);
+    c.previous = c.current = pose_of(*c.env, static_cast<std::size_t>(i));
+  }
+  std::vector<CarPose> poses(static_cast<std::size_t>(learners));
+  for (bool any = true; any;) {
+    any = false;
+    for (std::size_t i = 0; i < cars.size(); ++i) {
+      Learner& c = cars[i];
+      c.previous = c.current;
+      if (c.done) continue;
+      const double act = policy(c.obs[0], c.obs[1]);
+      const sim::StepResult r = c.env->step({&act, 1}, c.obs, c.risk);
+      if (r.status != sim::StepStatus::kOk) throw sim::ConfigError("render: the policy returned a non-finite steer angle");
+      c.reward = r.reward;
+      c.episode_return += r.reward;
+      ++summary.steps;
+      c.current = pose_of(*c.env, i);
+      if (c.env->info().departed) c.current.x_m = c.previous.x_m, c.current.y_m = c.previous.y_m;
+      c.done = r.terminated || r.truncated;
+      any = true;
+    }
+    if (!any) break;
+    for (int f = 1; f <= settings.frames_per_step; ++f) {
+      const double t = static_cast<double>(f) / settings.frames_per_step;
+      for (std::size_t i = 0; i < cars.size(); ++i) poses[i] = lerp(cars[i].previous, cars[i].current, t);
+      cv::Mat& frame = video.next_frame();
+      for (int i = 0; i < learners; ++i) {
+        // Every learner's car is in every cell (they share the loop); each cell follows its own.
+        const std::uint8_t* pixels = scene.draw(context, poses, settings.camera, static_cast<std::size_t>(i));
+        cv::Mat cell = frame(cv::Rect((i % columns) * cell_w, (i / columns) * cell_h, cell_w, cell_h));
+        rgba_to_bgr(pixels, cell_w, cell_h, cell);
+        const Learner& c = cars[static_cast<std::size_t>(i)];
+        draw_hud(cell, lane_keeping_hud(*c.env, settings, c.reward, c.risk[0], c.episode_return,
+                                        fmt::format("  learner {}", i + 1)));
+      }
+      video.submit();
+    }
+  }
+  video.close();
+  summary.path = video.path();
+  summary.codec = video.codec();
+  summary.frames = video.frames();
+  summary.seconds = std::chrono::duration<double>(Clock::now() - started).count();
+  return summary;
+}
+
+namespace {
+
+// An intersection episode being drawn: the environment, the vehicles' poses and the HUD.
+struct IntersectionRun {
+  IntersectionRun(const sim::IntersectionSetup& s, std::uint64_t seed) : setup(s), env(s) {
+    obs.resize(env.spec().observation_dim());
+    act.resize(sim::kIntersectionVehicles);
+    risk.resize(env.spec().risk_dim());
+    env.reset(seed, obs);
+    previous = current = poses();
+  }
+  std::vector<CarPose> poses() const {
+    std::vector<CarPose> p(sim::kIntersectionVehicles);
+    for (std::size_t v = 0; v < p.size(); ++v) {
+      const sim::PathPose at = setup.layout->paths[v].at(env.state().s_m[v]);
+      p[v].x_m = at.x_m;
+      p[v].y_m = at.y_m;
+      p[v].yaw_rad = at.heading_rad;
+      p[v].colour = car_colour(v);
+    }
+    return p;
+  }
+  // One control step; false once the episode has ended.
+  bool step(const sim::IntersectionPolicy& policy) {
+    previous = current;
+    if (done) return false;
+    const auto a = policy(obs, env.state());
+    for (std::size_t v = 0; v < act.size(); ++v) act[v] = a[v];
+    const sim::StepResult r = env.step(act, obs, risk);
+    if (r.status != sim::StepStatus::kOk) throw sim::ConfigError("render: the policy returned a non-finite action");
+    reward = r.reward;
+    episode_return += r.reward;
+    current = poses();
+    done = r.terminated || r.truncated;
+    return true;
+  }
+  std::vector<std::string> hud(const VideoSettings& s, const std::string& who) const {
+    const sim::IntersectionInfo& info = env.info();
+    return {fmt::format("{}{}{}", s.label.empty() ? std::string("kerb") : s.label,
+                        s.epoch >= 0 ? fmt::format("  epoch {}", s.epoch) : "", who),
+            fmt::format("t {:5.1f} s  step {:3d}  passed {}", info.episode_step * setup.env.control_period_s,
+                        info.episode_step, info.vehicles_passed),
+            fmt::format("v {:.1f} / {:.1f} / {:.1f} m/s", env.state().speed_mps[0], env.state().speed_mps[1],
+                        env.state().speed_mps[2]),
+            fmt::format("reward {:+.2f}  return {:+.2f}  risk {:.0f}{}", reward, episode_return,
+                        risk.empty() ? 0.0 : risk[0], info.collision ? "  COLLISION" : "")};
+  }
+  std::vector<CarPose> at(double t) const {
+    std::vector<CarPose> p(current.size());
+    for (std::size_t v = 0; v < p.size(); ++v) p[v] = lerp(previous[v], current[v], t);
+    return p;
+  }
+
+  const sim::IntersectionSetup& setup;
+  sim::IntersectionEnv env;
+  std::vector<double> obs, act, risk;
+  std::vector<CarPose> previous, current;
+  double reward = 0.0, episode_return = 0.0;
+  bool done = false;
+};
+
+Scene intersection_scene(const sim::IntersectionSetup& setup) {
+  sim::VehicleParams body;  // the task's rectangle, centred on the path point
+  body.body_length_m = setup.env.vehicle_length_m;
+  body.body_width_m = setup.env.vehicle_width_m;
+  body.cg_to_front_axle_m = body.cg_to_rear_axle_m = 0.3 * setup.env.vehicle_length_m;
+  Scene scene(body);
+  scene.set_intersection(*setup.layout);
+  return scene;
+}
+
+}  // namespace
+
+RenderSummary render_intersection(const sim::IntersectionSetup& setup, const sim::IntersectionPolicy& policy,
+                                  int episodes, std::uint64_t seed, const VideoSettings& settings,
+                                  const std::string& path, const std::string& still_png) {
+  check(settings);
+  const auto started = Clock::now();
+  GlContext context(settings.width, settings.height, settings.anti_aliasing);
+  const Scene scene = intersection_scene(setup);
+  AsyncVideoFile video(path, settings.frames_per_step / setup.env.control_period_s, settings.width, settings.height);
+  RenderSummary summary;
+  sim::Rng seeds(seed);
+  for (int k = 0; k < episodes; ++k) {
+    IntersectionRun run(setup, seeds.next_u64());
+    while (run.step(policy)) {
+      ++summary.steps;
+      const std::vector<std::string> hud = run.hud(settings, fmt::format("  episode {}", k + 1));
+      for (int f = 1; f <= settings.frames_per_step; ++f) {
+        const std::vector<CarPose> poses = run.at(static_cast<double>(f) / settings.frames_per_step);
+        const std::uint8_t* pixels = scene.draw(context, poses, settings.camera);
+        cv::Mat& frame = video.next_frame();
+        rgba_to_bgr(pixels, settings.width, settings.height, frame);
+        draw_hud(frame, hud);
+        if (k == 0 && !still_png.empty() && run.env.info().episode_step == 20 && f == settings.frames_per_step)
+          write_png(still_png, frame);
+        video.submit();
+      }
+    }
+  }
+  video.close();
+  summary.path = video.path();
+  summary.codec = video.codec();
+  summary.frames = video.frames();
+  summary.seconds = std::chrono::duration<double>(Clock::now() - started).count();
+  return summary;
+}
+
+RenderSummary render_intersection_learners(const sim::IntersectionSetup& setup, const sim::IntersectionPolicy& policy,
+                                           int learners, std::uint64_t seed, const VideoSettings& settings,
+                                           const std::string& path) {
+  check(settings);
+  if (learners < 1 || learners > 64) throw RenderError(fmt::format("render: {} learners (1..64)", learners));
+  const auto started = Clock::now();
+  const int columns = static_cast<int>(std::ceil(std::sqrt(static_cast<double>(learners))));
+  const int rows = (learners + columns - 1) / columns;
+  const int cell_w = (settings.width / columns) & ~1, cell_h = (settings.height / rows) & ~1;
+  GlContext context(cell_w, cell_h, settings.anti_aliasing);
+  const Scene scene = intersection_scene(setup);
+  AsyncVideoFile video(path, settings.frames_per_step / setup.env.control_period_s, cell_w * columns, cell_h * rows);
+  RenderSummary summary;
+  std::vector<std::unique_ptr<IntersectionRun>> runs;
+  for (int i = 0; i < learners; ++i)
+    runs.push_back(std::make_unique<IntersectionRun>(setup, sim::Rng(seed, static_cast<std::uint64_t>(i)).next_u64()));
+  for (;;) {
+    bool any = false;
+    for (auto& run : runs) {
+      if (run->step(policy)) {
+        any = true;
+        ++summary.steps;
+      }
+    }
+    if (!any) break;
+    for (int f = 1; f <= settings.frames_per_step; ++f) {
+      cv::Mat& frame = video.next_frame();
+      for (int i = 0; i < learners; ++i) {
+        const IntersectionRun& run = *runs[static_cast<std::size_t>(i)];
+        const std::vector<CarPose> poses = run.at(static_cast<double>(f) / settings.frames_per_step);
+        const std::uint8_t* pixels = scene.draw(context, poses, settings.camera);
+        cv::Mat cell = frame(cv::Rect((i % columns) * cell_w, (i / columns) * cell_h, cell_w, cell_h));
+        rgba_to_bgr(pixels, cell_w, cell_h, cell);
+        draw_hud(cell, run.hud(settings, fmt::format("  learner {}", i + 1)));
+      }
+      video.submit();
+    }
+  }
+  video.close();
+  summary.path = video.path();
+  summary.codec = video.codec();
+  summary.frames = video.frames();
+  summary.seconds = std::chrono::duration<double>(Clock::now() - started).count();
+  return summary;
+}
+
+}  // namespace kerb::render

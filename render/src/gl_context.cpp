@@ -1,0 +1,123 @@
+#include "kerb/render/gl_context.hpp"
+
+#define GL_GLEXT_PROTOTYPES 1
+#include <GL/gl.h>
+#include <GL/glext.h>
+#include <GL/osmesa.h>
+#include <fmt/format.h>
+
+#include <opencv2/imgproc.hpp>
+
+namespace kerb::render {
+
+struct GlContext::Impl {
+  OSMesaContext context = nullptr;
+  GLuint framebuffer = 0, colour = 0, depth = 0;  // the multisampled frame
+  GLuint resolved = 0, resolved_colour = 0;       // its single-sample resolve target
+};
+
+GlContext::GlContext(int width, int height, AntiAliasing aa)
+    : impl_(std::make_unique<Impl>()),
+      width_(width),
+      height_(height),
+      samples_(aa.samples < 1 ? 1 : aa.samples),
+      supersample_(aa.supersample < 1 ? 1 : aa.supersample) {
+  if (width < 16 || height < 16 || width * supersample_ > 8192 || height * supersample_ > 8192) {
+    throw RenderError(fmt::format("render: frame size {} x {} (x{} supersampled) must be within 16..8192 pixels",
+                                  width, height, supersample_));
+  }
+  if (supersample_ > 4) throw RenderError(fmt::format("render: supersampling {} must be 1 to 4", supersample_));
+  if (samples_ > 1 && supersample_ > 1) throw RenderError("render: choose multisampling or supersampling, not both");
+  const int w = width * supersample_, h = height * supersample_;
+  // Mesa 22.3's OSMesa gives OpenGL 4.5 in the compatibility profile (fixed-function drawing plus
+  // framebuffer objects); 3.0 is all we need.
+  const int attributes[] = {OSMESA_FORMAT,        OSMESA_RGBA, OSMESA_DEPTH_BITS, 24, OSMESA_STENCIL_BITS, 0,
+                            OSMESA_ACCUM_BITS,    0,           OSMESA_PROFILE,    OSMESA_COMPAT_PROFILE,
+                            OSMESA_CONTEXT_MAJOR_VERSION, 3, OSMESA_CONTEXT_MINOR_VERSION, 0, 0};
+  impl_->context = OSMesaCreateContextAttribs(attributes, nullptr);
+  if (!impl_->context) throw RenderError("render: OSMesaCreateContextAttribs failed (no OSMesa OpenGL 3.0 context)");
+  pixels_.assign(static_cast<std::size_t>(w) * static_cast<std::size_t>(h) * 4, 0);
+  if (supersample_ > 1) reduced_.assign(static_cast<std::size_t>(width) * static_cast<std::size_t>(height) * 4, 0);
+  make_current();
+  OSMesaPixelStore(OSMESA_Y_UP, 0);  // top row first, as images are stored
+  description_ = fmt::format("{} / {}", reinterpret_cast<const char*>(glGetString(GL_VERSION)),
+                             reinterpret_cast<const char*>(glGetString(GL_RENDERER)));
+  if (samples_ > 1) {
+    GLint max_samples = 0;
+    glGetIntegerv(GL_MAX_SAMPLES, &max_samples);
+    if (max_samples < samples_) samples_ = max_samples < 1 ? 1 : max_samples;
+  }
+  if (samples_ > 1) {
+    glGenFramebuffers(1, &impl_->framebuffer);
+    glBindFramebuffer(GL_FRAMEBUFFER, impl_->framebuffer);
+    glGenRenderbuffers(1, &impl_->colour);
+    glBindRenderbuffer(GL_RENDERBUFFER, impl_->colour);
+    glRenderbufferStorageMultisample(GL_RENDERBUFFER, samples_, GL_RGBA8, width, height);
+    glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER, impl_->colour);
+    glGenRenderbuffers(1, &impl_->depth);
+    glBindRenderbuffer(GL_RENDERBUFFER, impl_->depth);
+    glRenderbufferStorageMultisample(GL_RENDERBUFFER, samples_, GL_DEPTH_COMPONENT24, width, height);
+    glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_RENDERBUFFER, impl_->depth);
+    const GLenum status = glCheckFramebufferStatus(GL_FRAMEBUFFER);
+    if (status != GL_FRAMEBUFFER_COMPLETE) {
+      throw RenderError(fmt::format("render: the {}x multisampled framebuffer is incomplete (status 0x{:x})",
+                                    samples_, status));
+    }
+    glGenFramebuffers(1, &impl_->resolved);
+    glBindFramebuffer(GL_FRAMEBUFFER, impl_->resolved);
+    glGenRenderbuffers(1, &impl_->resolved_colour);
+    glBindRenderbuffer(GL_RENDERBUFFER, impl_->resolved_colour);
+    glRenderbufferStorage(GL_RENDERBUFFER, GL_RGBA8, width, height);
+    glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER, impl_->resolved_colour);
+    if (glCheckFramebufferStatus(GL_FRAMEBUFFER) != GL_FRAMEBUFFER_COMPLETE)
+      throw RenderError("render: the resolve framebuffer is incomplete");
+    glBindFramebuffer(GL_FRAMEBUFFER, 0);
+  }
+}
+
+GlContext::~GlContext() {
+  if (!impl_ || !impl_->context) return;
+  make_current();
+  if (impl_->framebuffer) glDeleteFramebuffers(1, &impl_->framebuffer);
+  if (impl_->colour) glDeleteRenderbuffers(1, &impl_->colour);
+  if (impl_->depth) glDeleteRenderbuffers(1, &impl_->depth);
+  if (impl_->resolved) glDeleteFramebuffers(1, &impl_->resolved);
+  if (impl_->resolved_colour) glDeleteRenderbuffers(1, &impl_->resolved_colour);
+  OSMesaDestroyContext(impl_->context);
+}
+
+void GlContext::make_current() {
+  if (!OSMesaMakeCurrent(impl_->context, pixels_.data(), GL_UNSIGNED_BYTE, width_ * supersample_,
+                         height_ * supersample_)) {
+    throw RenderError("render: OSMesaMakeCurrent failed");
+  }
+}
+
+bool GlContext::is_current() const {
+  return OSMesaGetCurrentContext() == impl_->context;
+}
+
+void GlContext::begin_frame() {
+  if (OSMesaGetCurrentContext() != impl_->context) make_current();
+  glBindFramebuffer(GL_FRAMEBUFFER, impl_->framebuffer);  // 0 without multisampling
+  glViewport(0, 0, width_ * supersample_, height_ * supersample_);
+}
+
+const std::uint8_t* GlContext::finish_frame() {
+  if (impl_->framebuffer) {
+    glBindFramebuffer(GL_READ_FRAMEBUFFER, impl_->framebuffer);
+    glBindFramebuffer(GL_DRAW_FRAMEBUFFER, 0);
+    glBlitFramebuffer(0, 0, width_, height_, 0, 0, width_, height_, GL_COLOR_BUFFER_BIT, GL_NEAREST);
+    glBindFramebuffer(GL_FRAMEBUFFER, 0);
+  }
+  glFinish();
+  const GLenum error = glGetError();
+  if (error != GL_NO_ERROR) throw RenderError(fmt::format("render: OpenGL error 0x{:x} in the frame", error));
+  if (supersample_ == 1) return pixels_.data();
+  const cv::Mat large(height_ * supersample_, width_ * supersample_, CV_8UC4, pixels_.data());
+  cv::Mat small(height_, width_, CV_8UC4, reduced_.data());
+  cv::resize(large, small, small.size(), 0, 0, cv::INTER_AREA);  // the mean of each s x s block
+  return reduced_.data();
+}
+
+}  // namespace kerb::render

@@ -1,0 +1,200 @@
+// Headless rendering checked on real frames and real files: the context opens without a display,
+// a known scene has the car's colour where the car is and the road's on the road, a written video
+// reads back with the right frame count, size and changing content, and a writer that cannot open
+// says so.
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <numbers>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
+
+#include "kerb/render/episode.hpp"
+#include "kerb/render/gl_context.hpp"
+#include "kerb/render/scene.hpp"
+#include "kerb/render/video.hpp"
+#include "kerb/sim/config.hpp"
+
+namespace kerb::render {
+namespace {
+
+namespace fs = std::filesystem;
+
+// A counter-clockwise circle road of radius 100 m centred at the origin, starting at (100, 0).
+sim::Road circle_road() {
+  std::vector<sim::SurveyPoint> pts;
+  for (int i = 0; i < 400; ++i) {
+    const double a = 2 * std::numbers::pi * i / 400;
+    pts.push_back({100.0 * std::cos(a), 100.0 * std::sin(a)});
+  }
+  return sim::Road::from_points(pts, sim::RoadOptions{}, "circle");
+}
+
+// A fresh scratch folder per test.
+fs::path temp_dir() {
+  const auto* info = testing::UnitTest::GetInstance()->current_test_info();
+  const fs::path dir = fs::temp_directory_path() / (std::string("kerb_render_test_") + info->name());
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
+cv::Vec3b pixel(const std::uint8_t* rgba, int width, int x, int y) {  // as BGR
+  const std::uint8_t* p = rgba + 4 * (static_cast<std::size_t>(y) * width + x);
+  return {p[2], p[1], p[0]};
+}
+
+TEST(GlContext, OpensHeadlessWithMultisamplingOrSupersampling) {
+  const GlContext context(160, 120, AntiAliasing{4, 1});
+  EXPECT_EQ(context.width(), 160);
+  EXPECT_GE(context.samples(), 2);
+  const GlContext supersampled(160, 120);
+  EXPECT_EQ(supersampled.supersample(), 2);
+  EXPECT_EQ(supersampled.samples(), 1);
+  EXPECT_THAT(context.description(), testing::HasSubstr("Mesa"));
+  EXPECT_THAT([] { GlContext(4, 4); }, testing::ThrowsMessage<RenderError>(testing::HasSubstr("frame size")));
+}
+
+TEST(Scene, TheCarIsWhereItIsAndTheRoadIsRoad) {
+  GlContext context(320, 240);
+  Scene scene{sim::VehicleParams{}};
+  scene.set_road(circle_road());
+  // The car on the road at (100, 0) heading north; the top camera looks straight down at it, its
+  // heading pointing up the image.
+  CarPose car;
+  car.x_m = 100.0;
+  car.y_m = 0.0;
+  car.yaw_rad = std::numbers::pi / 2;
+  car.colour = {1.0f, 0.0f, 0.0f};
+  const std::uint8_t* frame = scene.draw(context, {&car, 1}, Camera::kTop);
+  // At 40 m height with a 50 degree field of view, 240 pixels span 37.3 m: 6.4 pixels per metre.
+  // 1.5 m ahead of the CG, on the bonnet in front of the cabin: the car's red (lit, so the red channel
+  // dominates).
+  const cv::Vec3b centre = pixel(frame, 320, 160, 110);
+  EXPECT_GT(centre[2], 120) << "BGR " << centre;
+  EXPECT_LT(centre[1], 60);
+  EXPECT_LT(centre[0], 60);
+  // 6 m ahead and 0.8 m left of the car, inside the 3 m lane: asphalt grey (R, G and B within a few
+  // levels).
+  const cv::Vec3b road = pixel(frame, 320, 160 - 5, 120 - 38);
+  EXPECT_NEAR(road[0], road[2], 12) << "BGR " << road;
+  EXPECT_NEAR(road[1], road[2], 12) << "BGR " << road;
+  EXPECT_LT(road[2], 110);
+  // 10 m beyond the lane: grass, green.
+  const cv::Vec3b grass = pixel(frame, 320, 160 + 70, 120);
+  EXPECT_GT(grass[1], grass[2] + 20) << "BGR " << grass;
+  EXPECT_GT(grass[1], grass[0] + 20);
+  // The static mesh is decimated: far fewer vertices than the road's ~42 000 samples.
+  EXPECT_LT(scene.static_vertex_count(), 20000u);
+}
+
+TEST(Scene, CamerasSeeTheCarDifferentlyAndOverviewSeesTheWholeLoop) {
+  GlContext context(160, 120, AntiAliasing{1, 1});
+  Scene scene{sim::VehicleParams{}};
+  scene.set_road(circle_road());
+  CarPose car;
+  car.x_m = 100.0;
+  car.yaw_rad = std::numbers::pi / 2;
+  std::vector<cv::Mat> frames;
+  for (const Camera camera : {Camera::kChase, Camera::kTop, Camera::kOverview}) {
+    const std::uint8_t* pixels = scene.draw(context, {&car, 1}, camera);
+    cv::Mat bgr(120, 160, CV_8UC3);
+    rgba_to_bgr(pixels, 160, 120, bgr);
+    frames.push_back(bgr.clone());
+  }
+  EXPECT_GT(cv::norm(frames[0], frames[1], cv::NORM_L1), 1e5);
+  EXPECT_GT(cv::norm(frames[1], frames[2], cv::NORM_L1), 1e5);
+  // From overhead the whole 200 m loop fits: the image's centre (the circle's centre) is grass, and
+  // the road crosses the image's middle row twice on each side of it.
+  const cv::Vec3b middle = frames[2].at<cv::Vec3b>(60, 80);
+  EXPECT_GT(middle[1], middle[2] + 20) << middle;
+  EXPECT_THAT([] { parse_camera("drone"); }, testing::ThrowsMessage<RenderError>(testing::HasSubstr("chase, top")));
+}
+
+TEST(VideoFile, WritesAFileThatReadsBackFrameForFrame) {
+  const fs::path dir = temp_dir();
+  const fs::path path = dir / "counting.mp4";
+  {
+    AsyncVideoFile video(path.string(), 30.0, 320, 240);
+    for (int k = 0; k < 45; ++k) {
+      cv::Mat& frame = video.next_frame();
+      frame.setTo(cv::Scalar(0, 0, 0));
+      cv::rectangle(frame, cv::Rect(5 * k, 100, 40, 40), cv::Scalar(255, 255, 255), cv::FILLED);  // moves
+      video.submit();
+    }
+    video.close();
+    EXPECT_EQ(video.frames(), 45);
+    EXPECT_EQ(video.codec(), "avc1");  // Debian's OpenCV writes H.264 through FFmpeg and libx264
+  }
+  cv::VideoCapture capture(path.string(), cv::CAP_FFMPEG);
+  ASSERT_TRUE(capture.isOpened());
+  EXPECT_EQ(static_cast<int>(capture.get(cv::CAP_PROP_FRAME_WIDTH)), 320);
+  EXPECT_EQ(static_cast<int>(capture.get(cv::CAP_PROP_FRAME_HEIGHT)), 240);
+  int frames = 0;
+  cv::Mat frame, first, last;
+  while (capture.read(frame)) {
+    if (frames == 0) first = frame.clone();
+    last = frame.clone();
+    ++frames;
+  }
+  EXPECT_EQ(frames, 45);
+  ASSERT_FALSE(first.empty());
+  EXPECT_GT(cv::norm(first, last, cv::NORM_L1), 1e5);  // the content changes
+  // The square is where it was drawn in the last frame (lossy, so roughly).
+  EXPECT_GT(last.at<cv::Vec3b>(120, 5 * 44 + 20)[1], 200);
+  EXPECT_LT(last.at<cv::Vec3b>(120, 10)[1], 50);
+  fs::remove_all(dir);
+}
+
+TEST(VideoFile, AWrongFrameOrAnUnopenableFileIsAClearError) {
+  EXPECT_THAT([] { VideoFile("/nonexistent/folder/x.mp4", 30.0, 64, 64); },
+              testing::ThrowsMessage<RenderError>(testing::AllOf(testing::HasSubstr("/nonexistent/folder/x.mp4"),
+                                                                 testing::HasSubstr("avc1"),
+                                                                 testing::HasSubstr("MJPG"))));
+  EXPECT_THAT([] { VideoFile("/tmp/x.mkv", 30.0, 64, 64); },
+              testing::ThrowsMessage<RenderError>(testing::HasSubstr(".mp4 or .avi")));
+  const fs::path dir = temp_dir();
+  VideoFile video((dir / "small.avi").string(), 10.0, 64, 48);
+  EXPECT_EQ(video.codec(), "MJPG");
+  const cv::Mat wrong(40, 64, CV_8UC3, cv::Scalar(0, 0, 0));
+  EXPECT_THAT([&] { video.write(wrong); }, testing::ThrowsMessage<RenderError>(testing::HasSubstr("64 x 40")));
+  video.write(cv::Mat(48, 64, CV_8UC3, cv::Scalar(10, 20, 30)));
+  video.close();
+  EXPECT_GT(fs::file_size(dir / "small.avi"), 0u);
+  fs::remove_all(dir);
+}
+
+TEST(Episode, LaneKeepingVideoAndStillOfTheBaseline) {
+  sim::Config config = sim::Config::load(sim::assets_dir() + "/presets/lane_keeping.toml");
+  config.set_override("env.max_episode_steps=20");
+  const sim::LaneKeepingSetup setup = sim::load_lane_keeping(config);
+  const sim::LaneKeepingBaseline baseline;
+  VideoSettings settings;
+  settings.width = 320;
+  settings.height = 240;
+  settings.label = "baseline";
+  const fs::path dir = temp_dir();
+  const RenderSummary r = render_lane_keeping(
+      setup, [&](double d, double e) { return baseline.steer_rad(d, e); }, 2, 1, settings,
+      (dir / "episode.mp4").string(), (dir / "still.png").string());
+  EXPECT_EQ(r.steps, 40);
+  EXPECT_EQ(r.frames, 40 * settings.frames_per_step);
+  const cv::Mat still = cv::imread((dir / "still.png").string());
+  EXPECT_EQ(still.cols, 320);
+  EXPECT_EQ(still.rows, 240);
+  cv::VideoCapture capture(r.path, cv::CAP_FFMPEG);
+  EXPECT_EQ(static_cast<long>(capture.get(cv::CAP_PROP_FRAME_COUNT)), r.frames);
+  // The learners' grid: 4 cells of 160 x 120.
+  const RenderSummary grid = render_lane_keeping_learners(
+      setup, [&](double d, double e) { return baseline.steer_rad(d, e); }, 4, 1, settings, (dir / "grid.mp4").string());
+  EXPECT_EQ(grid.steps, 4 * 20);
+  EXPECT_EQ(grid.frames, 20 * settings.frames_per_step);
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace kerb::render
