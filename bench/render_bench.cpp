@@ -32,9 +32,10 @@ kerb::render::CarPose car_at(long frame) {
   return p;
 }
 
-// Arg 0: none; 2: 2 x 2 supersampling (the default); 4: 4 x multisampling.
+// Arg 0: none; 4: 4 x multisampling; 20: 2 x 2 supersampling (the default). (1.5 x supersampling
+// was slower than 2 x here: OpenCV's area filter is fast only for whole factors.)
 kerb::render::AntiAliasing anti_aliasing(std::int64_t mode) {
-  return {mode == 4 ? 4 : 1, mode == 2 ? 2 : 1};
+  return {mode == 4 ? 4 : 1, mode >= 10 ? static_cast<double>(mode) / 10.0 : 1.0};
 }
 
 const std::vector<std::string> kHud{"PCPO  epoch 100  episode 1", "t  12.3 s  step 123  50 km/h",
@@ -55,8 +56,9 @@ void BM_RenderFrame(benchmark::State& state) {
     benchmark::DoNotOptimize(frame.data);
   }
   state.counters["frames_per_s"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["static_vertices"] = static_cast<double>(scene.static_vertex_count());
 }
-BENCHMARK(BM_RenderFrame)->Args({640, 480, 2})->Args({640, 480, 0})->Args({640, 480, 4})->Args({1280, 720, 2})->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RenderFrame)->Args({640, 480, 20})->Args({640, 480, 0})->Args({640, 480, 4})->Args({1280, 720, 20})->UseRealTime()->Unit(benchmark::kMillisecond);
 
 void BM_RenderAndEncode(benchmark::State& state) {
   const int w = static_cast<int>(state.range(0)), h = static_cast<int>(state.range(1));
@@ -80,6 +82,6 @@ void BM_RenderAndEncode(benchmark::State& state) {
   std::filesystem::remove(path);
   state.counters["frames_per_s"] = benchmark::Counter(static_cast<double>(frames), benchmark::Counter::kIsRate);
 }
-BENCHMARK(BM_RenderAndEncode)->Args({640, 480, 2})->Args({640, 480, 0})->Args({1280, 720, 2})->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RenderAndEncode)->Args({640, 480, 20})->Args({640, 480, 0})->Args({1280, 720, 20})->UseRealTime()->Unit(benchmark::kMillisecond);
 
 }  // namespace

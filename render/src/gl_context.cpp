@@ -6,6 +6,7 @@
 #include <GL/osmesa.h>
 #include <fmt/format.h>
 
+#include <cmath>
 #include <opencv2/imgproc.hpp>
 
 namespace kerb::render {
@@ -21,14 +22,17 @@ GlContext::GlContext(int width, int height, AntiAliasing aa)
       width_(width),
       height_(height),
       samples_(aa.samples < 1 ? 1 : aa.samples),
-      supersample_(aa.supersample < 1 ? 1 : aa.supersample) {
-  if (width < 16 || height < 16 || width * supersample_ > 8192 || height * supersample_ > 8192) {
+      supersample_(aa.supersample) {
+  if (!(supersample_ >= 1.0 && supersample_ <= 4.0))
+    throw RenderError(fmt::format("render: supersampling {} must be 1 to 4", supersample_));
+  render_width_ = static_cast<int>(std::lround(width * supersample_));
+  render_height_ = static_cast<int>(std::lround(height * supersample_));
+  if (width < 16 || height < 16 || render_width_ > 8192 || render_height_ > 8192) {
     throw RenderError(fmt::format("render: frame size {} x {} (x{} supersampled) must be within 16..8192 pixels",
                                   width, height, supersample_));
   }
-  if (supersample_ > 4) throw RenderError(fmt::format("render: supersampling {} must be 1 to 4", supersample_));
-  if (samples_ > 1 && supersample_ > 1) throw RenderError("render: choose multisampling or supersampling, not both");
-  const int w = width * supersample_, h = height * supersample_;
+  if (samples_ > 1 && supersample_ > 1.0) throw RenderError("render: choose multisampling or supersampling, not both");
+  const int w = render_width_, h = render_height_;
   // Mesa 22.3's OSMesa gives OpenGL 4.5 in the compatibility profile (fixed-function drawing plus
   // framebuffer objects); 3.0 is all we need.
   const int attributes[] = {OSMESA_FORMAT,        OSMESA_RGBA, OSMESA_DEPTH_BITS, 24, OSMESA_STENCIL_BITS, 0,
@@ -37,7 +41,7 @@ GlContext::GlContext(int width, int height, AntiAliasing aa)
   impl_->context = OSMesaCreateContextAttribs(attributes, nullptr);
   if (!impl_->context) throw RenderError("render: OSMesaCreateContextAttribs failed (no OSMesa OpenGL 3.0 context)");
   pixels_.assign(static_cast<std::size_t>(w) * static_cast<std::size_t>(h) * 4, 0);
-  if (supersample_ > 1) reduced_.assign(static_cast<std::size_t>(width) * static_cast<std::size_t>(height) * 4, 0);
+  if (supersample_ > 1.0) reduced_.assign(static_cast<std::size_t>(width) * static_cast<std::size_t>(height) * 4, 0);
   make_current();
   OSMesaPixelStore(OSMESA_Y_UP, 0);  // top row first, as images are stored
   description_ = fmt::format("{} / {}", reinterpret_cast<const char*>(glGetString(GL_VERSION)),
@@ -87,8 +91,7 @@ GlContext::~GlContext() {
 }
 
 void GlContext::make_current() {
-  if (!OSMesaMakeCurrent(impl_->context, pixels_.data(), GL_UNSIGNED_BYTE, width_ * supersample_,
-                         height_ * supersample_)) {
+  if (!OSMesaMakeCurrent(impl_->context, pixels_.data(), GL_UNSIGNED_BYTE, render_width_, render_height_)) {
     throw RenderError("render: OSMesaMakeCurrent failed");
   }
 }
@@ -100,7 +103,7 @@ bool GlContext::is_current() const {
 void GlContext::begin_frame() {
   if (OSMesaGetCurrentContext() != impl_->context) make_current();
   glBindFramebuffer(GL_FRAMEBUFFER, impl_->framebuffer);  // 0 without multisampling
-  glViewport(0, 0, width_ * supersample_, height_ * supersample_);
+  glViewport(0, 0, render_width_, render_height_);
 }
 
 const std::uint8_t* GlContext::finish_frame() {
@@ -113,10 +116,10 @@ const std::uint8_t* GlContext::finish_frame() {
   glFinish();
   const GLenum error = glGetError();
   if (error != GL_NO_ERROR) throw RenderError(fmt::format("render: OpenGL error 0x{:x} in the frame", error));
-  if (supersample_ == 1) return pixels_.data();
-  const cv::Mat large(height_ * supersample_, width_ * supersample_, CV_8UC4, pixels_.data());
+  if (render_width_ == width_ && render_height_ == height_) return pixels_.data();
+  const cv::Mat large(render_height_, render_width_, CV_8UC4, pixels_.data());
   cv::Mat small(height_, width_, CV_8UC4, reduced_.data());
-  cv::resize(large, small, small.size(), 0, 0, cv::INTER_AREA);  // the mean of each s x s block
+  cv::resize(large, small, small.size(), 0, 0, cv::INTER_AREA);  // area average over each output pixel
   return reduced_.data();
 }
 

@@ -19,7 +19,7 @@ class RenderError : public std::runtime_error {
 /// How a frame's edges are smoothed.
 struct AntiAliasing {
   int samples = 1;      ///< multisampling: frames drawn into a multisampled framebuffer, then blitted
-  int supersample = 2;  ///< supersampling: frames drawn at this many times the size, then averaged down
+  double supersample = 2.0;  ///< supersampling: frames drawn at this many times the size (1 to 4), then averaged down
 };
 
 /// An OSMesa context with its own RGBA buffer, current on the thread that created it (one context
@@ -51,7 +51,7 @@ class GlContext {
   /// Multisampling of the frame (1: none).
   int samples() const { return samples_; }
   /// Supersampling factor (1: none).
-  int supersample() const { return supersample_; }
+  double supersample() const { return supersample_; }
   /// GL_VERSION and GL_RENDERER, e.g. "4.5 (Compatibility Profile) Mesa 22.3.6 / llvmpipe (LLVM 15.0.6, 256 bits)".
   const std::string& description() const { return description_; }
 
@@ -61,7 +61,9 @@ class GlContext {
   std::unique_ptr<Impl> impl_;
   std::vector<std::uint8_t> pixels_;   // the OSMesa colour buffer (supersampled size)
   std::vector<std::uint8_t> reduced_;  // the frame averaged down, with supersampling
-  int width_ = 0, height_ = 0, samples_ = 1, supersample_ = 1;
+  int width_ = 0, height_ = 0, samples_ = 1;
+  double supersample_ = 1.0;
+  int render_width_ = 0, render_height_ = 0;  // the drawn size (supersampled)
   std::string description_;
 };
 
