@@ -25,6 +25,14 @@ sim::Config load_preset(const PresetOptions& options, const std::string& default
 /// Throws ConfigError unless the config's schema_version is the one this build reads.
 void check_schema(sim::Config& config);
 
+/// The preset of `preset`, checked for its schema; with a checkpoint inside a run folder
+/// (RUN/checkpoints/X.kerbckpt) and no --config or --task, that run's config.toml.
+sim::Config load_config_for(const PresetOptions& preset, const std::string& checkpoint);
+
+/// Reads the training sections ([train], the algorithms', checkpoint_every) so that every key of a
+/// preset or run configuration is checked, for the verbs that do not train.
+void read_training_keys(sim::Config& config);
+
 /// Writes `text` to `path` through a temporary file and a rename (never a half-written file).
 void write_file(const std::filesystem::path& path, const std::string& text);
 

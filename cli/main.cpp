@@ -31,13 +31,9 @@ void add_preset_options(CLI::App& cmd, PresetOptions& o) {
 }
 
 int run_eval(const PresetOptions& preset, const std::string& controller, int episodes, std::uint64_t seed) {
-  Config config = kerb::cli::load_preset(preset);
+  Config config = kerb::cli::load_config_for(preset, "");
   const std::unique_ptr<kerb::cli::Task> task = kerb::cli::load_task(config);
-  config.get_int("schema_version", 1, 1, 1);
-  // Training keys are part of every preset: read them so that each one is checked.
-  kerb::algorithms::load_trainer_config(config);
-  kerb::algorithms::load_algorithm_configs(config);
-  config.get_int("train.checkpoint_every", 10, 0, 1000000);
+  kerb::cli::read_training_keys(config);  // part of every preset: read so that each one is checked
   config.check_all_used();
   task->print_controller(controller, episodes, seed);
   return 0;

@@ -6,8 +6,6 @@
 
 #include "commands.hpp"
 #include "kerb/agents/checkpoint.hpp"
-#include "kerb/algorithms/registry.hpp"
-#include "kerb/algorithms/trainer.hpp"
 #include "kerb/render/episode.hpp"
 #include "tasks.hpp"
 
@@ -17,17 +15,9 @@ namespace fs = std::filesystem;
 
 int run_render(const RenderOptions& o) {
   // A checkpoint inside a run folder renders on that run's configuration, as kerb eval does.
-  std::string default_config;
-  if (!o.checkpoint.empty()) {
-    const fs::path run_config = fs::path(o.checkpoint).parent_path().parent_path() / "config.toml";
-    if (fs::exists(run_config)) default_config = run_config.string();
-  }
-  sim::Config config = load_preset(o.preset, default_config);
-  check_schema(config);
+  sim::Config config = load_config_for(o.preset, o.checkpoint);
   const std::unique_ptr<Task> task = load_task(config);
-  algorithms::load_trainer_config(config);
-  algorithms::load_algorithm_configs(config);
-  config.get_int("train.checkpoint_every", 10, 0, 1000000);
+  read_training_keys(config);
   config.check_all_used();
 
   render::VideoSettings settings;

@@ -43,6 +43,23 @@ void check_schema(sim::Config& config) {
   }
 }
 
+sim::Config load_config_for(const PresetOptions& preset, const std::string& checkpoint) {
+  std::string default_config;
+  if (!checkpoint.empty()) {
+    const fs::path run_config = fs::path(checkpoint).parent_path().parent_path() / "config.toml";
+    if (fs::exists(run_config)) default_config = run_config.string();
+  }
+  sim::Config config = load_preset(preset, default_config);
+  check_schema(config);
+  return config;
+}
+
+void read_training_keys(sim::Config& config) {
+  algorithms::load_trainer_config(config);
+  algorithms::load_algorithm_configs(config);
+  config.get_int("train.checkpoint_every", 10, 0, 1000000);
+}
+
 std::string format_number(double v) {
   return std::isfinite(v) ? fmt::format("{:.6g}", v) : std::string("nan");
 }
@@ -205,14 +222,9 @@ ObservationPolicy mean_action_policy(const agents::Checkpoint& checkpoint) {
 
 int run_checkpoint_eval(const CheckpointEvalOptions& o) {
   // A checkpoint inside a run folder evaluates on that run's configuration unless told otherwise.
-  const fs::path run_config = fs::path(o.checkpoint).parent_path().parent_path() / "config.toml";
-  sim::Config config = load_preset(o.preset, fs::exists(run_config) ? run_config.string() : "");
-  check_schema(config);
+  sim::Config config = load_config_for(o.preset, o.checkpoint);
   const std::unique_ptr<Task> task = load_task(config);
-  // The rest of a preset or run configuration is read (so every key is checked), then unused here.
-  algorithms::load_trainer_config(config);
-  algorithms::load_algorithm_configs(config);
-  config.get_int("train.checkpoint_every", 10, 0, 1000000);
+  read_training_keys(config);  // the rest is read (so every key is checked), then unused here
   config.check_all_used();
   const agents::Checkpoint checkpoint = agents::load_checkpoint(o.checkpoint);
   const auto probe = task->make_env(0, 1);

@@ -292,22 +292,14 @@ std::string shell_quote(const std::string& s) {
 
 int run_validate(const ValidateOptions& o) {
   // With a checkpoint inside a run folder, the run's configuration (as kerb eval does).
-  std::string default_config;
-  if (!o.checkpoint.empty()) {
-    const fs::path run_config = fs::path(o.checkpoint).parent_path().parent_path() / "config.toml";
-    if (fs::exists(run_config)) default_config = run_config.string();
-  }
-  sim::Config config = load_preset(o.preset, default_config);
-  check_schema(config);
+  sim::Config config = load_config_for(o.preset, o.checkpoint);
   if (config.get_string("task", "lane_keeping") != "lane_keeping")
     throw sim::ConfigError(fmt::format("config file '{}': key 'task': kerb validate needs lane_keeping",
                                        config.source()));
   config.set_override("env.dynamics=\"bullet\"");  // the Bullet settings are read whatever the preset drives
   const sim::LaneKeepingSetup setup = sim::load_lane_keeping(config);
   const sim::LaneKeepingBaseline baseline = sim::load_lane_keeping_baseline(config);
-  algorithms::load_trainer_config(config);
-  algorithms::load_algorithm_configs(config);
-  config.get_int("train.checkpoint_every", 10, 0, 1000000);
+  read_training_keys(config);
   config.check_all_used();
 
   const fs::path out(o.out);

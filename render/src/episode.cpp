@@ -16,6 +16,29 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+// Cells of a grid of `count` equal views filling the frame: ceil(sqrt(count)) columns.
+struct Grid {
+  Grid(int count, const VideoSettings& s) {
+    if (count < 1 || count > 64) throw RenderError(fmt::format("render: {} learners (1..64)", count));
+    columns = static_cast<int>(std::ceil(std::sqrt(static_cast<double>(count))));
+    rows = (count + columns - 1) / columns;
+    cell_w = (s.width / columns) & ~1;
+    cell_h = (s.height / rows) & ~1;
+  }
+  cv::Rect cell(int i) const { return {(i % columns) * cell_w, (i / columns) * cell_h, cell_w, cell_h}; }
+  int columns = 1, rows = 1, cell_w = 0, cell_h = 0;
+};
+
+// Closes the video and fills in what was written.
+RenderSummary finish(AsyncVideoFile& video, RenderSummary summary, Clock::time_point started) {
+  video.close();
+  summary.path = video.path();
+  summary.codec = video.codec();
+  summary.frames = video.frames();
+  summary.seconds = std::chrono::duration<double>(Clock::now() - started).count();
+  return summary;
+}
+
 void check(const VideoSettings& s) {
   if (s.frames_per_step < 1 || s.frames_per_step > 100)
     throw RenderError(fmt::format("render: frames per step {} must be in 1..100", s.frames_per_step));
@@ -110,28 +133,20 @@ RenderSummary render_lane_keeping(const sim::LaneKeepingSetup& setup, const sim:
       if (r.terminated || r.truncated) break;
     }
   }
-  video.close();
-  summary.path = video.path();
-  summary.codec = video.codec();
-  summary.frames = video.frames();
-  summary.seconds = std::chrono::duration<double>(Clock::now() - started).count();
-  return summary;
+  return finish(video, summary, started);
 }
 
 RenderSummary render_lane_keeping_learners(const sim::LaneKeepingSetup& setup, const sim::LaneKeepingPolicy& policy,
                                            int learners, std::uint64_t seed, const VideoSettings& settings,
                                            const std::string& path) {
   check(settings);
-  if (learners < 1 || learners > 64) throw RenderError(fmt::format("render: {} learners (1..64)", learners));
   const auto started = Clock::now();
-  const int columns = static_cast<int>(std::ceil(std::sqrt(static_cast<double>(learners))));
-  const int rows = (learners + columns - 1) / columns;
-  const int cell_w = (settings.width / columns) & ~1, cell_h = (settings.height / rows) & ~1;
-  GlContext context(cell_w, cell_h, settings.anti_aliasing);
+  const Grid grid(learners, settings);
+  GlContext context(grid.cell_w, grid.cell_h, settings.anti_aliasing);
   Scene scene(setup.vehicle);
   scene.set_road(*setup.road);
   const double fps = settings.frames_per_step / setup.env.control_period_s;
-  AsyncVideoFile video(path, fps, cell_w * columns, cell_h * rows);
+  AsyncVideoFile video(path, fps, grid.cell_w * grid.columns, grid.cell_h * grid.rows);
   RenderSummary summary;
 
   struct Learner {
@@ -176,8 +191,8 @@ RenderSummary render_lane_keeping_learners(const sim::LaneKeepingSetup& setup, c
       for (int i = 0; i < learners; ++i) {
         // Every learner's car is in every cell (they share the loop); each cell follows its own.
         const std::uint8_t* pixels = scene.draw(context, poses, settings.camera, static_cast<std::size_t>(i));
-        cv::Mat cell = frame(cv::Rect((i % columns) * cell_w, (i / columns) * cell_h, cell_w, cell_h));
-        rgba_to_bgr(pixels, cell_w, cell_h, cell);
+        cv::Mat cell = frame(grid.cell(i));
+        rgba_to_bgr(pixels, grid.cell_w, grid.cell_h, cell);
         const Learner& c = cars[static_cast<std::size_t>(i)];
         draw_hud(cell, lane_keeping_hud(*c.env, settings, c.reward, c.risk[0], c.episode_return,
                                         fmt::format("  learner {}", i + 1)));
@@ -185,12 +200,7 @@ RenderSummary render_lane_keeping_learners(const sim::LaneKeepingSetup& setup, c
       video.submit();
     }
   }
-  video.close();
-  summary.path = video.path();
-  summary.codec = video.codec();
-  summary.frames = video.frames();
-  summary.seconds = std::chrono::duration<double>(Clock::now() - started).count();
-  return summary;
+  return finish(video, summary, started);
 }
 
 namespace {
@@ -293,26 +303,19 @@ RenderSummary render_intersection(const sim::IntersectionSetup& setup, const sim
       }
     }
   }
-  video.close();
-  summary.path = video.path();
-  summary.codec = video.codec();
-  summary.frames = video.frames();
-  summary.seconds = std::chrono::duration<double>(Clock::now() - started).count();
-  return summary;
+  return finish(video, summary, started);
 }
 
 RenderSummary render_intersection_learners(const sim::IntersectionSetup& setup, const sim::IntersectionPolicy& policy,
                                            int learners, std::uint64_t seed, const VideoSettings& settings,
                                            const std::string& path) {
   check(settings);
-  if (learners < 1 || learners > 64) throw RenderError(fmt::format("render: {} learners (1..64)", learners));
   const auto started = Clock::now();
-  const int columns = static_cast<int>(std::ceil(std::sqrt(static_cast<double>(learners))));
-  const int rows = (learners + columns - 1) / columns;
-  const int cell_w = (settings.width / columns) & ~1, cell_h = (settings.height / rows) & ~1;
-  GlContext context(cell_w, cell_h, settings.anti_aliasing);
+  const Grid grid(learners, settings);
+  GlContext context(grid.cell_w, grid.cell_h, settings.anti_aliasing);
   const Scene scene = intersection_scene(setup);
-  AsyncVideoFile video(path, settings.frames_per_step / setup.env.control_period_s, cell_w * columns, cell_h * rows);
+  AsyncVideoFile video(path, settings.frames_per_step / setup.env.control_period_s, grid.cell_w * grid.columns,
+                       grid.cell_h * grid.rows);
   RenderSummary summary;
   std::vector<std::unique_ptr<IntersectionRun>> runs;
   for (int i = 0; i < learners; ++i)
@@ -332,19 +335,14 @@ RenderSummary render_intersection_learners(const sim::IntersectionSetup& setup, 
         const IntersectionRun& run = *runs[static_cast<std::size_t>(i)];
         const std::vector<CarPose> poses = run.at(static_cast<double>(f) / settings.frames_per_step);
         const std::uint8_t* pixels = scene.draw(context, poses, settings.camera);
-        cv::Mat cell = frame(cv::Rect((i % columns) * cell_w, (i / columns) * cell_h, cell_w, cell_h));
-        rgba_to_bgr(pixels, cell_w, cell_h, cell);
+        cv::Mat cell = frame(grid.cell(i));
+        rgba_to_bgr(pixels, grid.cell_w, grid.cell_h, cell);
         draw_hud(cell, run.hud(settings, fmt::format("  learner {}", i + 1)));
       }
       video.submit();
     }
   }
-  video.close();
-  summary.path = video.path();
-  summary.codec = video.codec();
-  summary.frames = video.frames();
-  summary.seconds = std::chrono::duration<double>(Clock::now() - started).count();
-  return summary;
+  return finish(video, summary, started);
 }
 
 }  // namespace kerb::render
