@@ -29,6 +29,10 @@ std::string fixed(double v, int digits) {
   return std::isfinite(v) ? fmt::format("{:.{}f}", v, digits) : std::string("–");
 }
 
+std::string share(double v) {  // a non-negative share, as a percentage
+  return std::isfinite(v) ? fmt::format("{:.1f}%", 100.0 * v) : std::string("–");
+}
+
 std::string percent(double v) {
   return std::isfinite(v) ? fmt::format("{:+.1f}%", 100.0 * v) : std::string("–");
 }
@@ -105,7 +109,7 @@ std::string metrics_md_table(const sim::ValidationReport& r, bool (*keep)(const 
     if (keep && !keep(m)) continue;
     out += fmt::format("| {} | {:g} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n", m.manoeuvre, m.speed_kmh,
                        sim::model_name(m.model), sim::model_name(m.reference), fixed(m.yaw_rate_rmse_rps, 4),
-                       fixed(m.yaw_rate_peak_error_rps, 4), percent(m.yaw_rate_nrmse).substr(1),
+                       fixed(m.yaw_rate_peak_error_rps, 4), share(m.yaw_rate_nrmse),
                        fixed(m.lateral_velocity_rmse_mps, 4), fixed(m.position_rmse_m, 3),
                        std::isfinite(m.path_rmse_m)
                            ? fmt::format("{} / {}", fixed(m.path_rmse_m, 3), fixed(m.model_path_rmse_m, 3))
@@ -177,7 +181,7 @@ std::string summary_md(const sim::ValidationReport& r, const std::vector<Transfe
   for (const auto& w : r.validity) {
     out += fmt::format("| {:g} | {} | {} | {} | {} | {} |\n", w.speed_kmh, sim::model_name(w.model),
                        sim::model_name(w.reference), fixed(w.valid_up_to_g, 2), fixed(w.first_invalid_g, 2),
-                       percent(w.worst_error_in_range).substr(1));
+                       share(w.worst_error_in_range));
   }
 
   out += "\n## Steady-state yaw-rate gain (constant radius)\n\n| km/h | level (g) | car a_y, slip (g) |";
@@ -296,8 +300,10 @@ int run_validate(const ValidateOptions& o) {
   if (config.get_string("task", "lane_keeping") != "lane_keeping")
     throw sim::ConfigError(fmt::format("config file '{}': key 'task': kerb validate needs lane_keeping",
                                        config.source()));
-  config.set_override("env.dynamics=\"bullet\"");  // the Bullet settings are read whatever the preset drives
-  const sim::LaneKeepingSetup setup = sim::load_lane_keeping(config);
+  sim::LaneKeepingSetup setup = sim::load_lane_keeping(config);
+  // The Bullet settings are needed whatever the preset drives.
+  if (setup.env.dynamics != sim::Dynamics::kBullet)
+    setup.env.bullet = sim::load_bullet_options(config, setup.env.control_period_s);
   const sim::LaneKeepingBaseline baseline = sim::load_lane_keeping_baseline(config);
   read_training_keys(config);
   config.check_all_used();

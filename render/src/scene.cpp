@@ -225,23 +225,19 @@ void Scene::add_car(std::vector<Vertex>& out, const CarPose& car) const {
   const double c = std::cos(car.yaw_rad), s = std::sin(car.yaw_rad);
   const double cr = std::cos(car.roll_rad), sr = std::sin(car.roll_rad);
   // Car frame (x forward, y left, z up from the ground under the CG), rolled about x, then yawed.
-  const auto world = [&](double x, double y, double z, bool roll) {
-    double yy = y, zz = z;
-    if (roll) {  // about the roll axis near the ground
-      yy = cr * y + sr * z;
-      zz = -sr * y + cr * z;
-    }
-    return std::array<float, 3>{static_cast<float>(car.x_m + c * x - s * yy), static_cast<float>(car.y_m + s * x + c * yy),
-                                static_cast<float>(zz)};
+  // A direction of the car frame in the world frame: rolled about x (when `roll`), then yawed.
+  const auto rotate = [&](double x, double y, double z, bool roll) {
+    const double yy = roll ? cr * y + sr * z : y, zz = roll ? -sr * y + cr * z : z;
+    return std::array<double, 3>{c * x - s * yy, s * x + c * yy, zz};
+  };
+  const auto world = [&](double x, double y, double z, bool roll) {  // a point, the car at the origin
+    const std::array<double, 3> r = rotate(x, y, z, roll);
+    return std::array<float, 3>{static_cast<float>(car.x_m + r[0]), static_cast<float>(car.y_m + r[1]),
+                                static_cast<float>(r[2])};
   };
   const auto normal = [&](double x, double y, double z, bool roll) {
-    double yy = y, zz = z;
-    if (roll) {
-      yy = cr * y + sr * z;
-      zz = -sr * y + cr * z;
-    }
-    return std::array<float, 3>{static_cast<float>(c * x - s * yy), static_cast<float>(s * x + c * yy),
-                                static_cast<float>(zz)};
+    const std::array<double, 3> r = rotate(x, y, z, roll);
+    return std::array<float, 3>{static_cast<float>(r[0]), static_cast<float>(r[1]), static_cast<float>(r[2])};
   };
   // An axis-aligned box in the car frame: centre (x, y, z), half sizes, optionally turned by `turn`
   // about its own vertical axis (the steered wheels).

@@ -62,6 +62,24 @@ void check_start_inside_lane(const LaneKeepingConfig& c, const VehicleParams& ve
   }
 }
 
+BulletOptions load_bullet_options(Config& cfg, double control_period_s) {
+  constexpr double kBig = 1e9;
+  BulletOptions b;
+  b.tyres = cfg.get_string("env.bullet_tyres", "slip", {"slip", "stock"}) == "stock" ? TyreModel::kStock
+                                                                                  : TyreModel::kSlip;
+  b.physics_hz = static_cast<int>(cfg.get_int("env.physics_hz", b.physics_hz, 30, 10000));
+  b.friction_coefficient = cfg.get_double("vehicle.friction_coefficient", b.friction_coefficient, 0.05, 3.0);
+  b.ride_frequency_hz = cfg.get_double("vehicle.ride_frequency_hz", b.ride_frequency_hz, 0.3, 10.0);
+  b.damping_ratio = cfg.get_double("vehicle.damping_ratio", b.damping_ratio, 0.01, 2.0);
+  b.suspension_travel_m = cfg.get_double("vehicle.suspension_travel_m", b.suspension_travel_m, 0.01, 1.0);
+  b.roll_centre_height_m = cfg.get_double("vehicle.roll_centre_height_m", b.roll_centre_height_m, 0.0, 10.0);
+  b.roll_inertia_kgm2 = cfg.get_double("vehicle.roll_inertia_kgm2", b.roll_inertia_kgm2, 1e-3, kBig);
+  b.pitch_inertia_kgm2 = cfg.get_double("vehicle.pitch_inertia_kgm2", b.pitch_inertia_kgm2, 1e-3, kBig);
+  validate(b);
+  physics_steps_per_period(b, control_period_s);
+  return b;
+}
+
 LaneKeepingSetup load_lane_keeping(Config& cfg) {
   LaneKeepingSetup setup;
   LaneKeepingConfig& e = setup.env;
@@ -107,21 +125,8 @@ LaneKeepingSetup load_lane_keeping(Config& cfg) {
   v.body_length_m = cfg.get_double("vehicle.body_length_m", v.body_length_m, 0.1, 100.0);
   v.body_width_m = cfg.get_double("vehicle.body_width_m", v.body_width_m, 0.1, 100.0);
   validate(v);
-  if (e.dynamics == Dynamics::kBullet) {  // read only for Bullet: set for the bicycle, they are errors
-    BulletOptions& b = e.bullet;
-    b.tyres = cfg.get_string("env.bullet_tyres", "slip", {"slip", "stock"}) == "stock" ? TyreModel::kStock
-                                                                                    : TyreModel::kSlip;
-    b.physics_hz = static_cast<int>(cfg.get_int("env.physics_hz", b.physics_hz, 30, 10000));
-    b.friction_coefficient = cfg.get_double("vehicle.friction_coefficient", b.friction_coefficient, 0.05, 3.0);
-    b.ride_frequency_hz = cfg.get_double("vehicle.ride_frequency_hz", b.ride_frequency_hz, 0.3, 10.0);
-    b.damping_ratio = cfg.get_double("vehicle.damping_ratio", b.damping_ratio, 0.01, 2.0);
-    b.suspension_travel_m = cfg.get_double("vehicle.suspension_travel_m", b.suspension_travel_m, 0.01, 1.0);
-    b.roll_centre_height_m = cfg.get_double("vehicle.roll_centre_height_m", b.roll_centre_height_m, 0.0, 10.0);
-    b.roll_inertia_kgm2 = cfg.get_double("vehicle.roll_inertia_kgm2", b.roll_inertia_kgm2, 1e-3, kBig);
-    b.pitch_inertia_kgm2 = cfg.get_double("vehicle.pitch_inertia_kgm2", b.pitch_inertia_kgm2, 1e-3, kBig);
-    validate(b);
-    physics_steps_per_period(b, e.control_period_s);
-  }
+  // Read only for Bullet: set for the bicycle, they stay unread, and unread keys are errors.
+  if (e.dynamics == Dynamics::kBullet) e.bullet = load_bullet_options(cfg, e.control_period_s);
 
   RoadOptions road_options;
   road_options.lane_width_m = cfg.get_double("env.lane_width_m", road_options.lane_width_m, 0.5, 100.0);

@@ -72,6 +72,11 @@ struct LaneKeepingSetup {
   LaneKeepingConfig env;
 };
 
+/// Reads the Bullet world's keys (env.bullet_tyres, env.physics_hz and the [vehicle] keys
+/// friction_coefficient, ride_frequency_hz, damping_ratio, suspension_travel_m, roll_centre_height_m,
+/// roll_inertia_kgm2, pitch_inertia_kgm2) for steps of `control_period_s`. Throws ConfigError.
+BulletOptions load_bullet_options(Config& config, double control_period_s);
+
 /// Reads [env] and [vehicle] keys (env.road, env.lane_width_m, env.speed_kmh, ...; see the preset
 /// assets/presets/lane_keeping.toml for every key) and loads the road. Throws ConfigError/RoadError.
 LaneKeepingSetup load_lane_keeping(Config& config);
