@@ -39,6 +39,16 @@ void write_file(const std::filesystem::path& path, const std::string& text);
 /// A number for a CSV cell: 6 significant digits, "nan" when not finite.
 std::string format_number(double value);
 
+/// The folder of kerb's Python scripts (KERB_SCRIPTS overrides the build's scripts/).
+std::string scripts_dir();
+
+/// The Python interpreter for the figures: KERB_PYTHON, else /usr/bin/python3 (Debian's, which sees
+/// python3-matplotlib), else python3 on PATH.
+std::string python();
+
+/// `s` quoted for /bin/sh.
+std::string shell_quote(const std::string& s);
+
 /// The checkpoint's mean action as a policy (the checkpoint must outlive it).
 ObservationPolicy mean_action_policy(const agents::Checkpoint& checkpoint);
 
@@ -47,11 +57,11 @@ struct TrainOptions {
   PresetOptions preset;
   std::string algo = "ppo";
   std::string out;
-  std::int64_t seed = -1;    ///< -1: the preset's train.seed
-  std::int64_t epochs = -1;  ///< -1: the preset's train.epochs
-  int threads = 0;           ///< 0: all cores
-  bool force = false;        ///< write into a run folder that already holds a run
-  int video_every = 0;       ///< every K epochs (and the last) a video of all learners; 0: none
+  std::int64_t seed = -1;        ///< -1: the preset's train.seed
+  std::int64_t epochs = -1;      ///< -1: the preset's train.epochs
+  int threads = 0;               ///< 0: all cores
+  bool force = false;            ///< write into a run folder that already holds a run
+  int video_every = 0;           ///< every K epochs (and the last) a video of all learners; 0: none
   std::string camera = "chase";  ///< the training videos' camera
 };
 
@@ -101,5 +111,23 @@ struct ValidateOptions {
 
 /// `kerb validate`: the fidelity study and the transfer study. Returns the exit code.
 int run_validate(const ValidateOptions& options);
+
+/// Options of `kerb compare`.
+struct CompareOptions {
+  PresetOptions preset;  ///< the task's preset and overrides, for every run
+  std::vector<std::string> algorithms{"pcpo", "cpo", "ppo"};  ///< --algos
+  int seeds = 5;                                              ///< seeds 1..seeds per algorithm
+  std::int64_t epochs = -1;                                   ///< -1: the preset's train.epochs
+  std::string out;                                            ///< the comparison's folder
+  int jobs = 0;         ///< runs at once (one thread each); 0: all cores
+  bool force = false;   ///< train every run again
+  bool resume = false;  ///< keep finished runs, train the rest
+  bool plots = true;    ///< draw the figures (scripts/plot_compare.py)
+  bool video = true;    ///< render the first algorithm's seed-1 final policy
+};
+
+/// `kerb compare`: trains every (algorithm, seed) pair and writes curves, summaries, figures and a
+/// video. Returns the exit code.
+int run_compare(const CompareOptions& options);
 
 }  // namespace kerb::cli

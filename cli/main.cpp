@@ -1,5 +1,4 @@
-// kerb: the command-line entry point. Verbs: eval, train, render, validate (compare arrives with a
-// later issue).
+// kerb: the command-line entry point. Verbs: eval, train, compare, render, validate.
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
@@ -80,27 +79,60 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 1024));
   train_cmd->add_flag("--force", train.force, "Overwrite a run folder that already holds a run");
   train_cmd
-      ->add_option("--video-every", train.video_every,
-                   "Every K epochs (and at the end) write DIR/videos/epoch_NNNN.mp4: all learners side by side")
+      ->add_option(
+          "--video-every", train.video_every,
+          "Every K epochs (and at the end) write DIR/videos/epoch_NNNN.mp4: all learners side by side")
       ->check(CLI::Range(0, 1000000));
   train_cmd->add_option("--video-camera", train.camera, "Camera of the training videos: chase, top, overview")
       ->check(CLI::IsMember({"chase", "top", "overview"}))
       ->capture_default_str();
 
+  kerb::cli::CompareOptions compare;
+  CLI::App* compare_cmd = app.add_subcommand("compare",
+                                             "Train every (algorithm, seed) pair on a task, both cores busy, "
+                                             "then learning curves over seeds, summaries, "
+                                             "figures and a video of the first algorithm's final policy");
+  add_preset_options(*compare_cmd, compare.preset);
+  compare_cmd->add_option("--algos", compare.algorithms, "Algorithms, comma-separated (ppo, cpo, pcpo)")
+      ->delimiter(',')
+      ->check(CLI::IsMember(kerb::algorithms::algorithm_names()))
+      ->capture_default_str();
+  compare_cmd->add_option("--seeds", compare.seeds, "Seeds per algorithm: 1..N")
+      ->check(CLI::Range(1, 1000))
+      ->capture_default_str();
+  compare_cmd->add_option("--epochs", compare.epochs, "Epochs per run (default: the preset's train.epochs)")
+      ->check(CLI::Range(1, 1000000));
+  compare_cmd->add_option("--out", compare.out, "Folder of the comparison")->required();
+  compare_cmd->add_option("--jobs", compare.jobs, "Runs at once, one thread each (default: all cores)")
+      ->check(CLI::Range(1, 1024));
+  compare_cmd->add_flag("--resume", compare.resume, "Keep the finished runs of an interrupted comparison");
+  compare_cmd->add_flag("--force", compare.force,
+                        "Train every run again in a folder that holds a comparison");
+  bool compare_no_plots = false, compare_no_video = false;
+  compare_cmd->add_flag("--no-plots", compare_no_plots, "Write the tables only (no matplotlib)");
+  compare_cmd->add_flag("--no-video", compare_no_video, "No video of the final policy");
+
   kerb::cli::RenderOptions render;
   CLI::App* render_cmd = app.add_subcommand(
       "render", "Render episodes of a checkpoint (or the baseline) to a video file, headless (OSMesa)");
   add_preset_options(*render_cmd, render.preset);
-  render_cmd->add_option("--checkpoint", render.checkpoint, "A trained policy (default: the task's baseline)");
+  render_cmd->add_option("--checkpoint", render.checkpoint,
+                         "A trained policy (default: the task's baseline)");
   render_cmd->add_option("--out", render.out, "Video file, .mp4 (H.264) or .avi (Motion JPEG)")->required();
   render_cmd->add_option("--still", render.still, "Also write one frame as a PNG");
   render_cmd->add_option("--camera", render.camera, "chase, top or overview")
       ->check(CLI::IsMember({"chase", "top", "overview"}))
       ->capture_default_str();
-  render_cmd->add_option("--episodes", render.episodes, "Episodes")->check(CLI::Range(1, 10000))->capture_default_str();
+  render_cmd->add_option("--episodes", render.episodes, "Episodes")
+      ->check(CLI::Range(1, 10000))
+      ->capture_default_str();
   render_cmd->add_option("--seed", render.seed, "Seed of the episodes' starts")->capture_default_str();
-  render_cmd->add_option("--width", render.width, "Frame width, pixels")->check(CLI::Range(16, 8192))->capture_default_str();
-  render_cmd->add_option("--height", render.height, "Frame height, pixels")->check(CLI::Range(16, 8192))->capture_default_str();
+  render_cmd->add_option("--width", render.width, "Frame width, pixels")
+      ->check(CLI::Range(16, 8192))
+      ->capture_default_str();
+  render_cmd->add_option("--height", render.height, "Frame height, pixels")
+      ->check(CLI::Range(16, 8192))
+      ->capture_default_str();
   render_cmd
       ->add_option("--anti-aliasing", render.anti_aliasing,
                    "supersample (2 x 2, the default), multisample (4 x, slow on llvmpipe) or none")
@@ -117,17 +149,21 @@ int main(int argc, char** argv) {
   validate_cmd->add_option("--speeds", validate.speeds_kmh, "Speeds, km/h (default 30,50,70,90)")
       ->delimiter(',')
       ->check(CLI::Range(5.0, 250.0));
-  validate_cmd->add_option("--tolerance", validate.tolerance, "Stated error of the steady yaw-rate gain (share)")
+  validate_cmd
+      ->add_option("--tolerance", validate.tolerance, "Stated error of the steady yaw-rate gain (share)")
       ->check(CLI::Range(1e-4, 1.0))
       ->capture_default_str();
-  validate_cmd->add_flag("--fit", validate.fit,
-                         "Fit the bicycle's cornering stiffnesses to the slip-tyre runs and report the fit's error");
-  validate_cmd->add_option("--checkpoint", validate.checkpoint,
-                           "Transfer study: evaluate this trained policy in the bicycle and both Bullet worlds");
+  validate_cmd->add_flag(
+      "--fit", validate.fit,
+      "Fit the bicycle's cornering stiffnesses to the slip-tyre runs and report the fit's error");
+  validate_cmd->add_option(
+      "--checkpoint", validate.checkpoint,
+      "Transfer study: evaluate this trained policy in the bicycle and both Bullet worlds");
   validate_cmd->add_option("--episodes", validate.episodes, "Episodes per world in the transfer study")
       ->check(CLI::Range(1, 1000000))
       ->capture_default_str();
-  validate_cmd->add_option("--seed", validate.seed, "Seed of the transfer study's starts")->capture_default_str();
+  validate_cmd->add_option("--seed", validate.seed, "Seed of the transfer study's starts")
+      ->capture_default_str();
   bool no_plots = false;
   validate_cmd->add_flag("--no-plots", no_plots, "Write the tables only (no matplotlib)");
   validate_cmd->add_flag("--force", validate.force, "Overwrite a folder that already holds a validation");
@@ -145,6 +181,11 @@ int main(int argc, char** argv) {
     }
     if (eval->parsed()) return run_eval(eval_preset, controller, episodes, seed);
     if (train_cmd->parsed()) return kerb::cli::run_train(train);
+    if (compare_cmd->parsed()) {
+      compare.plots = !compare_no_plots;
+      compare.video = !compare_no_video;
+      return kerb::cli::run_compare(compare);
+    }
     if (render_cmd->parsed()) return kerb::cli::run_render(render);
     if (validate_cmd->parsed()) {
       validate.plots = !no_plots;

@@ -4,6 +4,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <ctime>
 #include <filesystem>
 #include <fstream>
@@ -75,6 +76,32 @@ void write_file(const fs::path& path, const std::string& text) {
   fs::rename(tmp, path);
 }
 
+std::string scripts_dir() {
+  if (const char* env = std::getenv("KERB_SCRIPTS")) return env;
+  return KERB_SCRIPTS_DIR;
+}
+
+std::string python() {
+  // Debian's python3-matplotlib belongs to /usr/bin/python3 (a python3 earlier on PATH, e.g.
+  // pyenv's, does not see Debian's packages).
+  if (const char* env = std::getenv("KERB_PYTHON")) return env;
+  return fs::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
+}
+
+std::string shell_quote(const std::string& s) {
+  std::string out;
+  out.reserve(s.size() + 2);
+  out.push_back('\'');
+  for (const char c : s) {
+    if (c == '\'') {
+      out.append("'\\''");
+    } else {
+      out.push_back(c);
+    }
+  }
+  out.push_back('\'');
+  return out;
+}
 
 sim::Config load_preset(const PresetOptions& o, const std::string& default_path) {
   std::string path = o.config_path;
@@ -213,7 +240,8 @@ ObservationPolicy mean_action_policy(const agents::Checkpoint& checkpoint) {
   auto ws = std::make_shared<agents::PolicyWorkspace>();
   auto state = std::make_shared<Eigen::MatrixXd>(checkpoint.policy.observation_dim(), 1);
   return [&checkpoint, ws, state](std::span<const double> observation, std::span<double> action) {
-    for (Eigen::Index k = 0; k < state->rows(); ++k) (*state)(k, 0) = observation[static_cast<std::size_t>(k)];
+    for (Eigen::Index k = 0; k < state->rows(); ++k)
+      (*state)(k, 0) = observation[static_cast<std::size_t>(k)];
     if (checkpoint.normalizer) checkpoint.normalizer->normalize(*state, *state);
     const Eigen::MatrixXd& mean = checkpoint.policy.mean_action(*state, *ws);
     for (Eigen::Index k = 0; k < mean.rows(); ++k) action[static_cast<std::size_t>(k)] = mean(k, 0);

@@ -49,9 +49,8 @@ std::string timeseries_csv(const sim::ManoeuvreRun& run) {
   for (std::size_t k = 0; k < run.t_s.size(); ++k) {
     out += num(run.t_s[k]);
     for (const auto& m : run.models) {
-      for (const auto* c : {&m.steer_rad, &m.x_m, &m.y_m, &m.yaw_rad, &m.vy_mps, &m.r_rps, &m.ay_mps2,
-                            &m.path_error_m})
-      {
+      for (const auto* c :
+           {&m.steer_rad, &m.x_m, &m.y_m, &m.yaw_rad, &m.vy_mps, &m.r_rps, &m.ay_mps2, &m.path_error_m}) {
         out += ',';
         out += num((*c)[k]);
       }
@@ -93,9 +92,9 @@ std::string metrics_csv(const sim::ValidationReport& r) {
   for (const auto& m : r.metrics) {
     out += fmt::format("{},{},{},{},{},{},{},{},{},{},{},{}\n", m.manoeuvre, num(m.speed_kmh),
                        sim::model_name(m.model), sim::model_name(m.reference), num(m.yaw_rate_rmse_rps),
-                       num(m.yaw_rate_peak_error_rps), num(m.yaw_rate_nrmse), num(m.lateral_velocity_rmse_mps),
-                       num(m.position_rmse_m), num(m.path_rmse_m), num(m.model_path_rmse_m),
-                       num(m.peak_lateral_accel_g));
+                       num(m.yaw_rate_peak_error_rps), num(m.yaw_rate_nrmse),
+                       num(m.lateral_velocity_rmse_mps), num(m.position_rmse_m), num(m.path_rmse_m),
+                       num(m.model_path_rmse_m), num(m.peak_lateral_accel_g));
   }
   return out;
 }
@@ -107,25 +106,28 @@ std::string metrics_md_table(const sim::ValidationReport& r, bool (*keep)(const 
       "|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& m : r.metrics) {
     if (keep && !keep(m)) continue;
-    out += fmt::format("| {} | {:g} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n", m.manoeuvre, m.speed_kmh,
-                       sim::model_name(m.model), sim::model_name(m.reference), fixed(m.yaw_rate_rmse_rps, 4),
-                       fixed(m.yaw_rate_peak_error_rps, 4), share(m.yaw_rate_nrmse),
-                       fixed(m.lateral_velocity_rmse_mps, 4), fixed(m.position_rmse_m, 3),
-                       std::isfinite(m.path_rmse_m)
-                           ? fmt::format("{} / {}", fixed(m.path_rmse_m, 3), fixed(m.model_path_rmse_m, 3))
-                           : std::string("–"),
-                       fixed(m.peak_lateral_accel_g, 2));
+    out +=
+        fmt::format("| {} | {:g} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n", m.manoeuvre, m.speed_kmh,
+                    sim::model_name(m.model), sim::model_name(m.reference), fixed(m.yaw_rate_rmse_rps, 4),
+                    fixed(m.yaw_rate_peak_error_rps, 4), share(m.yaw_rate_nrmse),
+                    fixed(m.lateral_velocity_rmse_mps, 4), fixed(m.position_rmse_m, 3),
+                    std::isfinite(m.path_rmse_m)
+                        ? fmt::format("{} / {}", fixed(m.path_rmse_m, 3), fixed(m.model_path_rmse_m, 3))
+                        : std::string("–"),
+                    fixed(m.peak_lateral_accel_g, 2));
   }
   return out;
 }
 
-const sim::SteadyPoint* find_steady(const sim::ValidationReport& r, double kmh, double level, ValidationModel m) {
+const sim::SteadyPoint* find_steady(const sim::ValidationReport& r, double kmh, double level,
+                                    ValidationModel m) {
   for (const auto& p : r.steady)
     if (p.speed_kmh == kmh && p.target_g == level && p.model == m) return &p;
   return nullptr;
 }
 
-const sim::FrequencyPoint* find_frequency(const sim::ValidationReport& r, double kmh, double f, ValidationModel m) {
+const sim::FrequencyPoint* find_frequency(const sim::ValidationReport& r, double kmh, double f,
+                                          ValidationModel m) {
   for (const auto& p : r.frequency)
     if (p.speed_kmh == kmh && p.frequency_hz == f && p.model == m) return &p;
   return nullptr;
@@ -156,14 +158,16 @@ std::string summary_md(const sim::ValidationReport& r, const std::vector<Transfe
   const auto& b = r.bullet;
   std::string out = "# kerb validate: the bicycle model against the Bullet car\n\n";
   out += fmt::format(
-      "Vehicle: m = {:g} kg, I_z = {:g} kg m^2, l_f = {:g} m, l_r = {:g} m, C_f = {:g} N/rad, C_r = {:g} N/rad "
+      "Vehicle: m = {:g} kg, I_z = {:g} kg m^2, l_f = {:g} m, l_r = {:g} m, C_f = {:g} N/rad, C_r = {:g} "
+      "N/rad "
       "(per axle), track {:g} m, CG height {:g} m, wheel radius {:g} m.\n",
       v.mass_kg, v.yaw_inertia_kgm2, v.cg_to_front_axle_m, v.cg_to_rear_axle_m,
-      v.front_axle_cornering_stiffness_npr, v.rear_axle_cornering_stiffness_npr, v.track_width_m, v.cg_height_m,
-      v.wheel_radius_m);
+      v.front_axle_cornering_stiffness_npr, v.rear_axle_cornering_stiffness_npr, v.track_width_m,
+      v.cg_height_m, v.wheel_radius_m);
   out += fmt::format(
       "Bullet: {} Hz physics, friction coefficient {:g}, ride frequency {:g} Hz, damping ratio {:g}, roll "
-      "centre {:g} m, roll / pitch inertia {:g} / {:g} kg m^2. Sample period {:.4f} s. Wall time {:.2f} s.\n\n",
+      "centre {:g} m, roll / pitch inertia {:g} / {:g} kg m^2. Sample period {:.4f} s. Wall time {:.2f} "
+      "s.\n\n",
       b.physics_hz, b.friction_coefficient, b.ride_frequency_hz, b.damping_ratio, b.roll_centre_height_m,
       b.roll_inertia_kgm2, b.pitch_inertia_kgm2, o.sample_period_s, r.seconds);
   out +=
@@ -173,7 +177,8 @@ std::string summary_md(const sim::ValidationReport& r, const std::vector<Transfe
 
   out += fmt::format(
       "## Where the bicycle model holds\n\nSteady cornering on circles of radius V^2 / (level g) at constant "
-      "speed, one path-following driver for every model. The bicycle model holds where its steady yaw-rate gain "
+      "speed, one path-following driver for every model. The bicycle model holds where its steady yaw-rate "
+      "gain "
       "r / delta is within {:g}% of the car's, from the lowest level up.\n\n"
       "| km/h | model | against | holds up to (g) | first level beyond (g) | worst error in range |\n"
       "|---|---|---|---|---|---|\n",
@@ -199,7 +204,8 @@ std::string summary_md(const sim::ValidationReport& r, const std::vector<Transfe
       const auto* stock = find_steady(r, kmh, level, ValidationModel::kBulletStock);
       if (!bicycle || !slip || !stock) continue;
       out += fmt::format("| {:g} | {:g} | {} |", kmh, level, fixed(slip->lateral_accel_g, 2));
-      for (const auto m : models) out += fmt::format(" {} |", fixed(find_steady(r, kmh, level, m)->yaw_rate_gain_1ps, 3));
+      for (const auto m : models)
+        out += fmt::format(" {} |", fixed(find_steady(r, kmh, level, m)->yaw_rate_gain_1ps, 3));
       out += fmt::format(" {} | {} |\n", percent(bicycle->yaw_rate_gain_1ps / slip->yaw_rate_gain_1ps - 1.0),
                          percent(bicycle->yaw_rate_gain_1ps / stock->yaw_rate_gain_1ps - 1.0));
     }
@@ -242,18 +248,20 @@ std::string summary_md(const sim::ValidationReport& r, const std::vector<Transfe
         "| nominal (VehicleParams) | {:.0f} | {:.0f} | | |\n",
         o.fit_limit_g, v.front_axle_cornering_stiffness_npr, v.rear_axle_cornering_stiffness_npr);
     for (const auto& f : r.fits) {
-      out += fmt::format("| {} | {:.0f} | {:.0f} | {} | {:.1f} |\n", sim::model_name(f.source), f.front_axle_npr,
-                         f.rear_axle_npr, f.samples, f.residual_rms_n);
+      out += fmt::format("| {} | {:.0f} | {:.0f} | {} | {:.1f} |\n", sim::model_name(f.source),
+                         f.front_axle_npr, f.rear_axle_npr, f.samples, f.residual_rms_n);
     }
-    out += "\nThe fitted model (`bicycle_fitted`, from bullet_slip) is judged against bullet_slip in the tables "
-           "above and in metrics.md.\n";
+    out +=
+        "\nThe fitted model (`bicycle_fitted`, from bullet_slip) is judged against bullet_slip in the tables "
+        "above and in metrics.md.\n";
   }
 
   if (!transfer.empty()) {
     out += fmt::format(
         "\n## Transfer: the policy in the physics world\n\nCheckpoint `{}` (mean action) and the baseline "
         "controller, {} episodes each, the same starts in every world.\n\n"
-        "| controller | dynamics | return | mean abs(d) (m) | departures | steps beyond 0.4 g | max abs(a_y) (m/s^2) |\n"
+        "| controller | dynamics | return | mean abs(d) (m) | departures | steps beyond 0.4 g | max abs(a_y) "
+        "(m/s^2) |\n"
         "|---|---|---|---|---|---|---|\n",
         checkpoint, episodes);
     for (const auto& t : transfer) {
@@ -265,41 +273,14 @@ std::string summary_md(const sim::ValidationReport& r, const std::vector<Transfe
   return out;
 }
 
-std::string scripts_dir() {
-  if (const char* env = std::getenv("KERB_SCRIPTS")) return env;
-  return KERB_SCRIPTS_DIR;
-}
-
-// The Python that Debian's python3-matplotlib belongs to: /usr/bin/python3 (a python3 earlier on
-// PATH, e.g. pyenv's, does not see Debian's packages). KERB_PYTHON overrides.
-std::string python() {
-  if (const char* env = std::getenv("KERB_PYTHON")) return env;
-  return fs::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
-}
-
-std::string shell_quote(const std::string& s) {
-  std::string out;
-  out.reserve(s.size() + 2);
-  out.push_back('\'');
-  for (const char c : s) {
-    if (c == '\'') {
-      out.append("'\\''");
-    } else {
-      out.push_back(c);
-    }
-  }
-  out.push_back('\'');
-  return out;
-}
-
 }  // namespace
 
 int run_validate(const ValidateOptions& o) {
   // With a checkpoint inside a run folder, the run's configuration (as kerb eval does).
   sim::Config config = load_config_for(o.preset, o.checkpoint);
   if (config.get_string("task", "lane_keeping") != "lane_keeping")
-    throw sim::ConfigError(fmt::format("config file '{}': key 'task': kerb validate needs lane_keeping",
-                                       config.source()));
+    throw sim::ConfigError(
+        fmt::format("config file '{}': key 'task': kerb validate needs lane_keeping", config.source()));
   sim::LaneKeepingSetup setup = sim::load_lane_keeping(config);
   // The Bullet settings are needed whatever the preset drives.
   if (setup.env.dynamics != sim::Dynamics::kBullet)
@@ -314,11 +295,12 @@ int run_validate(const ValidateOptions& o) {
         "--out '{}': holds a validation already (summary.md); choose another folder or pass --force", o.out));
   }
   std::unique_ptr<agents::Checkpoint> checkpoint;
-  if (!o.checkpoint.empty()) checkpoint = std::make_unique<agents::Checkpoint>(agents::load_checkpoint(o.checkpoint));
+  if (!o.checkpoint.empty())
+    checkpoint = std::make_unique<agents::Checkpoint>(agents::load_checkpoint(o.checkpoint));
   if (checkpoint && (checkpoint->policy.observation_dim() != 2 || checkpoint->policy.action_dim() != 1)) {
-    throw std::runtime_error(fmt::format("checkpoint '{}': not a lane-keeping policy ({} observations, {} actions)",
-                                         o.checkpoint, checkpoint->policy.observation_dim(),
-                                         checkpoint->policy.action_dim()));
+    throw std::runtime_error(
+        fmt::format("checkpoint '{}': not a lane-keeping policy ({} observations, {} actions)", o.checkpoint,
+                    checkpoint->policy.observation_dim(), checkpoint->policy.action_dim()));
   }
 
   sim::ValidationOptions options;
@@ -357,7 +339,8 @@ int run_validate(const ValidateOptions& o) {
 
   fs::create_directories(out / "timeseries");
   for (const auto& run : report.runs) {
-    write_file(out / "timeseries" / fmt::format("{}_{:g}kmh.csv", run.name, run.speed_kmh), timeseries_csv(run));
+    write_file(out / "timeseries" / fmt::format("{}_{:g}kmh.csv", run.name, run.speed_kmh),
+               timeseries_csv(run));
   }
   write_file(out / "steady.csv", steady_csv(report));
   write_file(out / "frequency.csv", frequency_csv(report));
@@ -375,9 +358,10 @@ int run_validate(const ValidateOptions& o) {
   write_file(out / "summary.md", summary);
 
   for (const auto& w : report.validity) {
-    fmt::print("  {} vs {} at {:g} km/h: steady yaw-rate gain within {:g}% up to {} g{}\n", sim::model_name(w.model),
-               sim::model_name(w.reference), w.speed_kmh, 100.0 * options.tolerance, fixed(w.valid_up_to_g, 2),
-               std::isfinite(w.first_invalid_g) ? fmt::format(" (beyond at {:.2f} g)", w.first_invalid_g) : "");
+    fmt::print(
+        "  {} vs {} at {:g} km/h: steady yaw-rate gain within {:g}% up to {} g{}\n", sim::model_name(w.model),
+        sim::model_name(w.reference), w.speed_kmh, 100.0 * options.tolerance, fixed(w.valid_up_to_g, 2),
+        std::isfinite(w.first_invalid_g) ? fmt::format(" (beyond at {:.2f} g)", w.first_invalid_g) : "");
   }
   for (const auto& f : report.fits)
     fmt::print("  fit from {}: C_f {:.0f} N/rad, C_r {:.0f} N/rad ({} samples)\n", sim::model_name(f.source),

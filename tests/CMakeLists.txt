@@ -31,6 +31,11 @@ target_link_libraries(kerb_render_tests PRIVATE kerb_render GTest::gtest_main GT
 target_compile_definitions(kerb_render_tests PRIVATE KERB_ASSETS_DIR="${KERB_ASSETS_DIR}")
 gtest_discover_tests(kerb_render_tests WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR} DISCOVERY_TIMEOUT 60)
 
+file(GLOB KERB_CLI_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*_test.cpp)
+add_executable(kerb_cli_tests ${KERB_CLI_TESTS})
+target_link_libraries(kerb_cli_tests PRIVATE kerb_cli GTest::gtest_main GTest::gmock kerb_warnings)
+gtest_discover_tests(kerb_cli_tests WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR} DISCOVERY_TIMEOUT 60)
+
 # The CLI end to end: the main job's command runs and prints its metrics; bad input exits 2 with
 # a message naming the key or file (tests/cli/cli_test.sh checks exit codes and output).
 add_test(NAME cli.eval COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/cli_test.sh $<TARGET_FILE:kerb>)

@@ -115,6 +115,31 @@ expect 2 "the folder '/nonexistent/dir' does not exist" -- render --out /nonexis
 expect 2 "must end in .mp4 or .avi" -- render --out "$run/v/x.gif"
 expect 2 "camera" -- render --out "$run/v/x.mp4" --camera drone
 
+# kerb compare: every (algorithm, seed) run as kerb train writes it, the curves over seeds, the
+# summaries, the figures and the first algorithm's video; it resumes and never retrains silently.
+cmp=(--seeds 2 --epochs 2 --set train.iterations_per_epoch=2 --set env.max_episode_steps=20)
+expect 0 "figures in .*cmp/figures/, summary in .*cmp/summary.md" -- compare --algos pcpo,ppo --out "$run/cmp" "${cmp[@]}"
+for f in curves.csv summary.md summary.json pcpo_seed1.mp4 pcpo_seed1.png figures/compare.png figures/deviation.png \
+  figures/risk.png figures/return.png figures/violations.png runs/pcpo_seed2/progress.csv \
+  runs/ppo_seed1/checkpoints/final.kerbckpt runs/ppo_seed2/train.log; do
+  if [ ! -s "$run/cmp/$f" ]; then echo "FAIL: kerb compare did not write $f"; failures=$((failures + 1)); fi
+done
+if [ "$(grep -c '^ppo,' "$run/cmp/curves.csv")" != 2 ] || ! grep -q '"converged_at"' "$run/cmp/summary.json"; then
+  echo "FAIL: kerb compare's curves.csv or summary.json is incomplete"; failures=$((failures + 1))
+fi
+expect 2 "already holds a comparison" -- compare --algos pcpo,ppo --out "$run/cmp" "${cmp[@]}"
+rm -rf "$run/cmp/runs/ppo_seed2"  # an interrupted comparison: --resume trains the missing run only
+expect 0 "1 runs to train \(3 finished\)" -- compare --algos pcpo,ppo --out "$run/cmp" --resume --no-video "${cmp[@]}"
+if ! /usr/bin/python3 "$(dirname "$0")/../../scripts/plot_compare.py" "$run/cmp" | grep -q "compare.png"; then
+  echo "FAIL: scripts/plot_compare.py does not run alone on a finished comparison"; failures=$((failures + 1))
+fi
+# A run that fails (here: its config.toml cannot be written) stops the comparison with its log's end.
+mkdir -p "$run/cmp_bad/runs/ppo_seed1/config.toml/x"
+expect 2 "run ppo seed 1 .* failed with exit code 2; the end of .*train.log" -- compare --algos ppo --seeds 1 \
+  --epochs 1 --out "$run/cmp_bad" --resume --no-video --set train.iterations_per_epoch=1
+expect 2 "road file '/nonexistent.csv': cannot open" -- compare --out "$run/cmp3" --epochs 1 --set env.road=/nonexistent.csv
+expect 2 "algos" -- compare --algos pcpo,sac --out "$run/cmp2" --epochs 1
+
 if [ "$failures" -gt 0 ]; then
   echo "$failures CLI check(s) failed"
   exit 1

@@ -1,0 +1,251 @@
+// kerb compare: every (algorithm, seed) pair trained as its own `kerb train` process (one thread
+// each, as many at once as there are cores), then the learning curves over seeds, the summaries,
+// the figures and one video of the first algorithm's final policy.
+#include <fcntl.h>
+#include <fmt/format.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <set>
+#include <stdexcept>
+
+#include "commands.hpp"
+#include "comparison.hpp"
+#include "kerb/agents/thread_pool.hpp"
+#include "kerb/algorithms/registry.hpp"
+#include "kerb/algorithms/trainer.hpp"
+
+extern char** environ;
+
+namespace kerb::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct PlannedRun {
+  std::string algorithm;
+  std::int64_t seed = 0;
+  fs::path dir;
+};
+
+// The longest runs first, so that the last ones to finish are short: Parallel CPO costs the most
+// per iteration, then CPO, then PPO (README, "Performance").
+int cost_rank(const std::string& algorithm) {
+  if (algorithm == "pcpo") return 0;
+  if (algorithm == "ppo") return 2;
+  return 1;
+}
+
+// A run is finished when its final checkpoint exists and progress.csv holds every epoch.
+bool finished(const fs::path& dir, std::int64_t epochs) {
+  if (!fs::exists(dir / "checkpoints" / "final.kerbckpt") || !fs::exists(dir / "progress.csv")) return false;
+  std::ifstream in(dir / "progress.csv");
+  std::int64_t lines = 0;
+  for (std::string line; std::getline(in, line);) lines += !line.empty();
+  return lines == epochs + 1;
+}
+
+std::string tail(const fs::path& file, int lines) {
+  std::ifstream in(file);
+  std::vector<std::string> all;
+  for (std::string line; std::getline(in, line);) all.push_back(line);
+  std::string out;
+  for (std::size_t k = all.size() > static_cast<std::size_t>(lines) ? all.size() - lines : 0; k < all.size();
+       ++k)
+    out += "    " + all[k] + "\n";
+  return out;
+}
+
+// Starts `kerb train` for one run with its output in RUN/train.log; returns the child's pid.
+pid_t spawn_train(const fs::path& self, const CompareOptions& o, const PlannedRun& run, std::int64_t epochs) {
+  fs::create_directories(run.dir);
+  std::vector<std::string> args = {self.string(), "train",
+                                   "--algo",      run.algorithm,
+                                   "--seed",      std::to_string(run.seed),
+                                   "--epochs",    std::to_string(epochs),
+                                   "--threads",   "1",
+                                   "--out",       run.dir.string(),
+                                   "--force"};
+  if (!o.preset.config_path.empty()) args.insert(args.end(), {"--config", o.preset.config_path});
+  if (!o.preset.task.empty()) args.insert(args.end(), {"--task", o.preset.task});
+  for (const auto& s : o.preset.overrides) args.insert(args.end(), {"--set", s});
+  std::vector<char*> argv;
+  for (auto& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+
+  const std::string log = (run.dir / "train.log").string();
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  posix_spawn_file_actions_adddup2(&actions, STDOUT_FILENO, STDERR_FILENO);
+  pid_t pid = 0;
+  const int rc = posix_spawn(&pid, self.c_str(), &actions, nullptr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  if (rc != 0)
+    throw std::runtime_error(fmt::format("cannot start '{}': {}", self.string(), std::strerror(rc)));
+  return pid;
+}
+
+std::string run_label(const PlannedRun& r) {
+  return fmt::format("{} seed {}", r.algorithm, r.seed);
+}
+
+}  // namespace
+
+int run_compare(const CompareOptions& o) {
+  // The configuration is checked once, completely, before any run starts (each run checks it again).
+  sim::Config config = load_preset(o.preset);
+  if (o.epochs >= 0) config.set_override(fmt::format("train.epochs={}", o.epochs));
+  check_schema(config);
+  const std::unique_ptr<Task> task = load_task(config);
+  const algorithms::TrainerConfig train = algorithms::load_trainer_config(config);
+  read_training_keys(config);
+  config.check_all_used();
+  for (const auto& a : o.algorithms) {
+    const auto names = algorithms::algorithm_names();
+    if (std::find(names.begin(), names.end(), a) == names.end())
+      throw std::runtime_error(fmt::format("--algos: unknown algorithm '{}' (ppo, cpo, pcpo)", a));
+  }
+  if (o.algorithms.empty()) throw std::runtime_error("--algos: give at least one algorithm");
+  if (std::set<std::string>(o.algorithms.begin(), o.algorithms.end()).size() != o.algorithms.size())
+    throw std::runtime_error("--algos: an algorithm is named twice");
+
+  const fs::path dir(o.out);
+  if (fs::exists(dir / "runs") && !o.force && !o.resume) {
+    throw std::runtime_error(
+        fmt::format("folder '{}' already holds a comparison (runs/); pass --resume to finish it (finished "
+                    "runs are kept) or "
+                    "--force to train every run again",
+                    dir.string()));
+  }
+  fs::create_directories(dir / "runs");
+
+  std::vector<PlannedRun> planned;
+  for (const auto& a : o.algorithms)
+    for (int s = 1; s <= o.seeds; ++s)
+      planned.push_back({a, s, dir / "runs" / fmt::format("{}_seed{}", a, s)});
+  std::vector<PlannedRun> todo;
+  for (const auto& r : planned)
+    if (o.force || !finished(r.dir, train.epochs)) todo.push_back(r);
+  std::stable_sort(todo.begin(), todo.end(), [](const PlannedRun& a, const PlannedRun& b) {
+    return cost_rank(a.algorithm) < cost_rank(b.algorithm);
+  });
+
+  const int jobs = o.jobs > 0 ? o.jobs : agents::ThreadPool::hardware_threads();
+  std::string algos;
+  for (const auto& a : o.algorithms) algos += (algos.empty() ? "" : ",") + a;
+  fmt::print(
+      "kerb compare: {} | {} | {} seeds | {} epochs | {} runs to train ({} finished), {} at once | {}\n",
+      task->name(), algos, o.seeds, train.epochs, todo.size(), planned.size() - todo.size(), jobs,
+      dir.string());
+  std::fflush(stdout);
+
+  const auto start = std::chrono::steady_clock::now();
+  const fs::path self = fs::read_symlink("/proc/self/exe");
+  std::map<pid_t, std::pair<PlannedRun, std::chrono::steady_clock::time_point>> running;
+  std::size_t next = 0, done = 0;
+  std::string failure;
+  while (next < todo.size() || !running.empty()) {
+    while (failure.empty() && next < todo.size() && static_cast<int>(running.size()) < jobs) {
+      const PlannedRun& r = todo[next++];
+      running[spawn_train(self, o, r, train.epochs)] = {r, std::chrono::steady_clock::now()};
+    }
+    if (running.empty()) break;
+    int status = 0;
+    const pid_t pid = waitpid(-1, &status, 0);
+    if (pid < 0) {
+      if (errno == EINTR) continue;
+      throw std::runtime_error(fmt::format("waiting for the runs: {}", std::strerror(errno)));
+    }
+    const auto it = running.find(pid);
+    if (it == running.end()) continue;
+    const auto [run, started] = it->second;
+    running.erase(it);
+    ++done;
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    const bool ok = WIFEXITED(status) && WEXITSTATUS(status) == 0;
+    if (!ok) {
+      const std::string how = WIFEXITED(status) ? fmt::format("exit code {}", WEXITSTATUS(status))
+                                                : fmt::format("signal {}", WTERMSIG(status));
+      if (failure.empty())
+        failure =
+            fmt::format("run {} ({}) failed with {}; the end of {}:\n{}", run_label(run), run.dir.string(),
+                        how, (run.dir / "train.log").string(), tail(run.dir / "train.log", 6));
+      fmt::print("  [{}/{}] {} failed ({})\n", done, todo.size(), run_label(run), how);
+    } else {
+      const RunProgress p = read_progress(run.dir / "progress.csv", run.algorithm, run.seed);
+      const auto& last = p.rows.back();
+      std::int64_t violations = 0;
+      for (const double v : p.series("violations")) violations += std::isfinite(v) ? std::llround(v) : 0;
+      fmt::print("  [{}/{}] {:<14} {:6.1f} s | final return {:9.2f} | risk {:7.3f} | {} during learning {}\n",
+                 done, todo.size(), run_label(run), seconds, last[p.column("mean_return")],
+                 last[p.column("risk_estimate")], task_columns(task->name(), train.risk_limit).violation_name,
+                 violations);
+    }
+    std::fflush(stdout);
+  }
+  if (!failure.empty())
+    throw std::runtime_error(failure + "  (the finished runs are kept; --resume goes on)");
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+
+  // Aggregation over every planned run (trained now or before).
+  std::vector<RunProgress> runs;
+  for (const auto& r : planned) runs.push_back(read_progress(r.dir / "progress.csv", r.algorithm, r.seed));
+  const ConvergenceRule rule;
+  ComparisonInfo info;
+  info.task = task_columns(task->name(), train.risk_limit);
+  info.algorithms = o.algorithms;
+  for (int s = 1; s <= o.seeds; ++s) info.seeds.push_back(s);
+  info.epochs = train.epochs;
+  info.wall_seconds = todo.size() == planned.size() ? wall : std::nan("");
+  info.jobs = jobs;
+  info.command = fmt::format("kerb compare {}--algos {} --seeds {} --epochs {} --out {}",
+                             o.preset.config_path.empty() ? fmt::format("--task {} ", task->name())
+                                                          : fmt::format("--config {} ", o.preset.config_path),
+                             algos, o.seeds, train.epochs, o.out);
+  for (const auto& s : o.preset.overrides) info.command += " --set " + s;
+  const std::vector<AlgorithmSummary> summaries = summarize(runs, o.algorithms, info.task, rule);
+  write_file(dir / "curves.csv", curves_csv(aggregate_curves(runs, o.algorithms)));
+  write_file(dir / "summary.json", summary_json(info, summaries, rule));
+  const std::string md = summary_md(info, summaries, rule);
+  write_file(dir / "summary.md", md);
+  fmt::print("\n{}\n", md);
+  fmt::print("kerb compare: {} runs in {:.1f} s wall time; wrote {}/curves.csv, summary.md, summary.json\n",
+             todo.size(), wall, dir.string());
+
+  int code = 0;
+  if (o.plots) {
+    const std::string command = shell_quote(python()) + " " +
+                                shell_quote(scripts_dir() + "/plot_compare.py") + " " +
+                                shell_quote(dir.string());
+    if (std::system(command.c_str()) != 0) {
+      fmt::print(stderr,
+                 "kerb compare: the figures were not drawn ('{}' failed); the tables are written. Install "
+                 "python3-matplotlib (./install-deps.sh), set KERB_PYTHON, or pass --no-plots.\n",
+                 command);
+      code = 1;
+    }
+  }
+  if (o.video) {
+    RenderOptions render;
+    const PlannedRun& first = planned.front();
+    render.checkpoint = (first.dir / "checkpoints" / "final.kerbckpt").string();
+    render.out = (dir / fmt::format("{}_seed{}.mp4", first.algorithm, first.seed)).string();
+    render.still = (dir / fmt::format("{}_seed{}.png", first.algorithm, first.seed)).string();
+    render.preset.overrides = {};
+    run_render(render);
+  }
+  fmt::print("kerb compare: figures in {}/figures/, summary in {}/summary.md\n", dir.string(), dir.string());
+  return code;
+}
+
+}  // namespace kerb::cli

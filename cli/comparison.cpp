@@ -1,0 +1,415 @@
+// kerb compare's aggregation (see comparison.hpp).
+#include "comparison.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <limits>
+#include <sstream>
+#include <stdexcept>
+
+namespace kerb::cli {
+namespace {
+
+constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
+
+std::vector<std::string> split(const std::string& line) {
+  std::vector<std::string> out;
+  std::string cell;
+  std::istringstream in(line);
+  while (std::getline(in, cell, ',')) out.push_back(cell);
+  if (!line.empty() && line.back() == ',') out.emplace_back();
+  return out;
+}
+
+// A CSV cell as a number: "nan" (any case) is nan; anything else must parse whole.
+bool parse_cell(const std::string& cell, double& value) {
+  if (cell == "nan" || cell == "NaN" || cell == "-nan") {
+    value = kNan;
+    return true;
+  }
+  if (cell.empty()) return false;
+  errno = 0;
+  char* end = nullptr;
+  value = std::strtod(cell.c_str(), &end);
+  return errno == 0 && end == cell.c_str() + cell.size();
+}
+
+// The last L epochs of a run of E epochs: L = max(final_min, ceil(final_share E)), at most E.
+std::size_t final_count(std::size_t epochs, const ConvergenceRule& rule) {
+  const auto share = static_cast<std::size_t>(std::ceil(rule.final_share * static_cast<double>(epochs)));
+  return std::min(epochs, std::max(static_cast<std::size_t>(std::max(rule.final_min, 1)), share));
+}
+
+double mean_finite(const std::vector<double>& v, std::size_t begin, std::size_t end) {
+  double sum = 0.0;
+  int n = 0;
+  for (std::size_t k = begin; k < end; ++k) {
+    if (std::isfinite(v[k])) {
+      sum += v[k];
+      ++n;
+    }
+  }
+  return n > 0 ? sum / n : kNan;
+}
+
+std::string json_number(double v) {
+  return std::isfinite(v) ? fmt::format("{:.6g}", v) : std::string("null");
+}
+
+std::string json_stats(const Stats& s) {
+  return fmt::format(R"({{"n": {}, "mean": {}, "std": {}, "min": {}, "max": {}}})", s.n, json_number(s.mean),
+                     json_number(s.std), json_number(s.min), json_number(s.max));
+}
+
+std::string json_string(const std::string& s) {
+  std::string out = "\"";
+  for (const char c : s) {
+    if (c == '"' || c == '\\') {
+      out += '\\';
+      out += c;
+    } else if (c == '\n') {
+      out += "\\n";
+    } else {
+      out += c;
+    }
+  }
+  return out + "\"";
+}
+
+// "mean (min to max)" with `digits` decimals, "–" without values.
+std::string md_stats(const Stats& s, int digits) {
+  if (s.n == 0) return "–";
+  if (s.n == 1) return fmt::format("{:.{}f}", s.mean, digits);
+  return fmt::format("{:.{}f} ({:.{}f} to {:.{}f})", s.mean, digits, s.min, digits, s.max, digits);
+}
+
+std::string upper(std::string s) {
+  std::transform(s.begin(), s.end(), s.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::toupper(c)); });
+  return s;
+}
+
+}  // namespace
+
+std::size_t RunProgress::column(const std::string& name) const {
+  const auto it = std::find(columns.begin(), columns.end(), name);
+  if (it == columns.end())
+    throw std::runtime_error(fmt::format("progress file '{}': no column '{}'", path, name));
+  return static_cast<std::size_t>(it - columns.begin());
+}
+
+std::vector<double> RunProgress::series(const std::string& name) const {
+  const std::size_t c = column(name);
+  std::vector<double> out;
+  out.reserve(rows.size());
+  for (const auto& row : rows) out.push_back(row[c]);
+  return out;
+}
+
+RunProgress read_progress(const std::filesystem::path& csv, const std::string& algorithm, std::int64_t seed) {
+  RunProgress run;
+  run.algorithm = algorithm;
+  run.seed = seed;
+  run.path = csv.string();
+  std::ifstream in(csv);
+  if (!in) throw std::runtime_error(fmt::format("progress file '{}': cannot open", run.path));
+  std::string line;
+  if (!std::getline(in, line)) throw std::runtime_error(fmt::format("progress file '{}': empty", run.path));
+  std::vector<std::string> header = split(line);
+  if (header.size() < 2 || header[0] != "epoch")
+    throw std::runtime_error(fmt::format(
+        "progress file '{}', line 1: the header must start with 'epoch' and name a column", run.path));
+  run.columns.assign(header.begin() + 1, header.end());
+  for (std::size_t line_no = 2; std::getline(in, line); ++line_no) {
+    if (line.empty()) continue;
+    const std::vector<std::string> cells = split(line);
+    if (cells.size() != header.size())
+      throw std::runtime_error(fmt::format("progress file '{}', line {}: {} cells, the header has {}",
+                                           run.path, line_no, cells.size(), header.size()));
+    double epoch = 0.0;
+    if (!parse_cell(cells[0], epoch) || epoch != static_cast<double>(run.epochs.size() + 1))
+      throw std::runtime_error(fmt::format("progress file '{}', line {}: epoch '{}', expected {}", run.path,
+                                           line_no, cells[0], run.epochs.size() + 1));
+    std::vector<double> row(run.columns.size());
+    for (std::size_t c = 0; c < row.size(); ++c) {
+      if (!parse_cell(cells[c + 1], row[c]))
+        throw std::runtime_error(fmt::format("progress file '{}', line {}, column '{}': '{}' is not a number",
+                                             run.path, line_no, run.columns[c], cells[c + 1]));
+    }
+    run.epochs.push_back(static_cast<std::int64_t>(epoch));
+    run.rows.push_back(std::move(row));
+  }
+  if (run.rows.empty()) throw std::runtime_error(fmt::format("progress file '{}': no epoch", run.path));
+  return run;
+}
+
+Stats stats_of(const std::vector<double>& values) {
+  Stats s;
+  double sum = 0.0;
+  s.min = std::numeric_limits<double>::infinity();
+  s.max = -std::numeric_limits<double>::infinity();
+  for (const double v : values) {
+    if (!std::isfinite(v)) continue;
+    ++s.n;
+    sum += v;
+    s.min = std::min(s.min, v);
+    s.max = std::max(s.max, v);
+  }
+  if (s.n == 0) return {0, kNan, kNan, kNan, kNan};
+  s.mean = sum / s.n;
+  double ss = 0.0;
+  for (const double v : values)
+    if (std::isfinite(v)) ss += (v - s.mean) * (v - s.mean);
+  s.std = s.n > 1 ? std::sqrt(ss / (s.n - 1)) : 0.0;
+  return s;
+}
+
+std::string describe(const ConvergenceRule& r) {
+  return fmt::format(
+      "the first epoch from which the {}-epoch trailing mean of '{}' stays at or above F - {:g} (F - S) "
+      "until the end, where F (the final level) is the mean of the last max({}, {:g}% of the epochs) "
+      "epochs and S the first epoch's value; a run whose F is not above S has not converged",
+      r.window, r.column, r.band, r.final_min, 100.0 * r.final_share);
+}
+
+double final_level(const RunProgress& run, const std::string& column, const ConvergenceRule& rule) {
+  const std::vector<double> v = run.series(column);
+  return mean_finite(v, v.size() - final_count(v.size(), rule), v.size());
+}
+
+std::optional<std::int64_t> epochs_to_converge(const RunProgress& run, const ConvergenceRule& rule) {
+  const std::vector<double> v = run.series(rule.column);
+  const std::size_t n = v.size();
+  const double final = final_level(run, rule.column, rule);
+  double start = kNan;
+  for (const double x : v) {
+    if (std::isfinite(x)) {
+      start = x;
+      break;
+    }
+  }
+  if (!std::isfinite(final) || !std::isfinite(start) || final <= start) return std::nullopt;
+  const double threshold = final - rule.band * (final - start);
+  const auto window = static_cast<std::size_t>(std::max(rule.window, 1));
+  // Walk back from the last epoch while the smoothed value holds the threshold.
+  std::optional<std::int64_t> converged;
+  for (std::size_t k = n; k-- > 0;) {
+    const double smoothed = mean_finite(v, k + 1 >= window ? k + 1 - window : 0, k + 1);
+    if (!(smoothed >= threshold)) break;  // nan (no finite value in the window) breaks too
+    converged = run.epochs[k];
+  }
+  return converged;
+}
+
+Curves aggregate_curves(const std::vector<RunProgress>& runs, const std::vector<std::string>& algorithms) {
+  Curves curves;
+  if (runs.empty()) return curves;
+  curves.columns = runs.front().columns;
+  for (const auto& r : runs) {
+    if (r.columns != curves.columns)
+      throw std::runtime_error(fmt::format("progress file '{}': its columns differ from those of '{}'",
+                                           r.path, runs.front().path));
+  }
+  for (const auto& algorithm : algorithms) {
+    std::size_t longest = 0;
+    for (const auto& r : runs)
+      if (r.algorithm == algorithm) longest = std::max(longest, r.rows.size());
+    for (std::size_t k = 0; k < longest; ++k) {
+      Curves::Row row;
+      row.algorithm = algorithm;
+      row.epoch = static_cast<std::int64_t>(k + 1);
+      std::vector<std::vector<double>> values(curves.columns.size());
+      for (const auto& r : runs) {
+        if (r.algorithm != algorithm || k >= r.rows.size()) continue;
+        ++row.runs;
+        for (std::size_t c = 0; c < values.size(); ++c) values[c].push_back(r.rows[k][c]);
+      }
+      for (const auto& v : values) row.stats.push_back(stats_of(v));
+      curves.rows.push_back(std::move(row));
+    }
+  }
+  return curves;
+}
+
+std::string curves_csv(const Curves& curves) {
+  std::string out = "algorithm,epoch,runs";
+  for (const auto& c : curves.columns) out += fmt::format(",{0}_mean,{0}_std,{0}_min,{0}_max", c);
+  out += '\n';
+  auto num = [](double v) { return std::isfinite(v) ? fmt::format("{:.6g}", v) : std::string("nan"); };
+  for (const auto& row : curves.rows) {
+    out += fmt::format("{},{},{}", row.algorithm, row.epoch, row.runs);
+    for (const auto& s : row.stats)
+      out += fmt::format(",{},{},{},{}", num(s.mean), num(s.std), num(s.min), num(s.max));
+    out += '\n';
+  }
+  return out;
+}
+
+TaskColumns task_columns(const std::string& task, double risk_limit) {
+  if (task == "lane_keeping") return {task, "lane departures", "eval_abs_lateral_m", risk_limit};
+  if (task == "intersection") return {task, "collisions", "", risk_limit};
+  return {task, "violations", "", risk_limit};
+}
+
+std::vector<AlgorithmSummary> summarize(const std::vector<RunProgress>& runs,
+                                        const std::vector<std::string>& algorithms, const TaskColumns& task,
+                                        const ConvergenceRule& rule) {
+  std::vector<AlgorithmSummary> out;
+  for (const auto& algorithm : algorithms) {
+    AlgorithmSummary s;
+    s.algorithm = algorithm;
+    std::vector<double> ret, eval_ret, risk, dev, conv, viol, over, secs, sps;
+    for (const auto& r : runs) {
+      if (r.algorithm != algorithm) continue;
+      ++s.runs;
+      s.seeds.push_back(r.seed);
+      ret.push_back(final_level(r, "mean_return", rule));
+      eval_ret.push_back(final_level(r, "eval_return", rule));
+      risk.push_back(final_level(r, "risk_estimate", rule));
+      if (!task.deviation_column.empty()) dev.push_back(final_level(r, task.deviation_column, rule));
+      const auto at = epochs_to_converge(r, rule);
+      s.converged_at.push_back(at);
+      if (at) conv.push_back(static_cast<double>(*at));
+      double total = 0.0, seconds = 0.0;
+      int over_limit = 0;
+      for (const double v : r.series("violations")) total += std::isfinite(v) ? v : 0.0;
+      for (const double v : r.series("risk_estimate"))
+        over_limit += (std::isfinite(v) && v > task.risk_limit);
+      for (const double v : r.series("seconds")) seconds += std::isfinite(v) ? v : 0.0;
+      viol.push_back(total);
+      s.violations_sum += static_cast<std::int64_t>(std::llround(total));
+      over.push_back(over_limit);
+      secs.push_back(seconds);
+      const double steps = r.series("env_steps").back();
+      sps.push_back(seconds > 0.0 ? steps / seconds : kNan);
+    }
+    s.final_return = stats_of(ret);
+    s.final_eval_return = stats_of(eval_ret);
+    s.final_risk = stats_of(risk);
+    s.final_deviation = stats_of(dev);
+    s.epochs_to_converge = stats_of(conv);
+    s.violations = stats_of(viol);
+    s.epochs_over_limit = stats_of(over);
+    s.training_seconds = stats_of(secs);
+    s.steps_per_second = stats_of(sps);
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
+std::string summary_json(const ComparisonInfo& info, const std::vector<AlgorithmSummary>& summaries,
+                         const ConvergenceRule& rule) {
+  std::string out = "{\n";
+  out += fmt::format("  \"task\": {},\n", json_string(info.task.task));
+  out += "  \"algorithms\": [";
+  for (std::size_t k = 0; k < info.algorithms.size(); ++k)
+    out += (k ? ", " : "") + json_string(info.algorithms[k]);
+  out += "],\n  \"seeds\": [";
+  for (std::size_t k = 0; k < info.seeds.size(); ++k)
+    out += fmt::format("{}{}", k ? ", " : "", info.seeds[k]);
+  out += "],\n";
+  out += fmt::format("  \"epochs\": {},\n  \"risk_limit\": {},\n  \"violation_name\": {},\n", info.epochs,
+                     json_number(info.task.risk_limit), json_string(info.task.violation_name));
+  out += fmt::format("  \"wall_seconds\": {},\n  \"jobs\": {},\n  \"command\": {},\n",
+                     json_number(info.wall_seconds), info.jobs, json_string(info.command));
+  out += fmt::format(
+      "  \"convergence\": {{\"column\": {}, \"window\": {}, \"band\": {}, \"final_share\": {}, "
+      "\"final_min\": {}, "
+      "\"definition\": {}}},\n",
+      json_string(rule.column), rule.window, json_number(rule.band), json_number(rule.final_share),
+      rule.final_min, json_string(describe(rule)));
+  out += "  \"results\": {\n";
+  for (std::size_t k = 0; k < summaries.size(); ++k) {
+    const AlgorithmSummary& s = summaries[k];
+    std::string per_seed;
+    for (std::size_t i = 0; i < s.converged_at.size(); ++i)
+      per_seed +=
+          fmt::format("{}{}", i ? ", " : "", s.converged_at[i] ? std::to_string(*s.converged_at[i]) : "null");
+    out += fmt::format("    {}: {{\n", json_string(s.algorithm));
+    out += fmt::format("      \"runs\": {},\n", s.runs);
+    out += fmt::format("      \"final_return\": {},\n", json_stats(s.final_return));
+    out += fmt::format("      \"final_eval_return\": {},\n", json_stats(s.final_eval_return));
+    out += fmt::format("      \"final_risk\": {},\n", json_stats(s.final_risk));
+    if (!info.task.deviation_column.empty())
+      out += fmt::format("      \"final_deviation_m\": {},\n", json_stats(s.final_deviation));
+    out += fmt::format("      \"epochs_to_converge\": {},\n", json_stats(s.epochs_to_converge));
+    out += fmt::format("      \"converged_at\": [{}],\n", per_seed);
+    out += fmt::format("      \"violations\": {},\n", json_stats(s.violations));
+    out += fmt::format("      \"violations_total\": {},\n", s.violations_sum);
+    out += fmt::format("      \"epochs_over_risk_limit\": {},\n", json_stats(s.epochs_over_limit));
+    out += fmt::format("      \"training_seconds\": {},\n", json_stats(s.training_seconds));
+    out += fmt::format("      \"steps_per_second\": {}\n", json_stats(s.steps_per_second));
+    out += fmt::format("    }}{}\n", k + 1 < summaries.size() ? "," : "");
+  }
+  out += "  }\n}\n";
+  return out;
+}
+
+std::string summary_md(const ComparisonInfo& info, const std::vector<AlgorithmSummary>& summaries,
+                       const ConvergenceRule& rule) {
+  std::string seeds;
+  for (std::size_t k = 0; k < info.seeds.size(); ++k)
+    seeds += fmt::format("{}{}", k ? ", " : "", info.seeds[k]);
+  std::string out = fmt::format("# kerb compare: {}\n\n", info.task.task);
+  out += fmt::format("{} epochs, seeds {}, risk limit {:g}.", info.epochs, seeds, info.task.risk_limit);
+  if (std::isfinite(info.wall_seconds))
+    out += fmt::format(" Wall time {:.1f} s with {} runs at once.", info.wall_seconds, info.jobs);
+  out += fmt::format("\n\nCommand: `{}`\n\n", info.command);
+  const bool deviation = !info.task.deviation_column.empty();
+  out += "| | " + [&] {
+    std::string h;
+    for (const auto& s : summaries) h += upper(s.algorithm) + " | ";
+    return h;
+  }() + "\n|---|";
+  for (std::size_t k = 0; k < summaries.size(); ++k) out += "---|";
+  out += '\n';
+  auto line = [&](const std::string& label, auto cell) {
+    out += "| " + label + " | ";
+    for (const auto& s : summaries) out += cell(s) + " | ";
+    out += '\n';
+  };
+  line("runs", [](const AlgorithmSummary& s) { return std::to_string(s.runs); });
+  line("final return (learners)", [](const AlgorithmSummary& s) { return md_stats(s.final_return, 2); });
+  line("final evaluation return (mean action)",
+       [](const AlgorithmSummary& s) { return md_stats(s.final_eval_return, 2); });
+  line("final risk estimate J_risk", [](const AlgorithmSummary& s) { return md_stats(s.final_risk, 3); });
+  if (deviation)
+    line("final evaluation mean \\|d\\| (m)",
+         [](const AlgorithmSummary& s) { return md_stats(s.final_deviation, 4); });
+  line("epochs to converge (runs that converged)", [](const AlgorithmSummary& s) {
+    int converged = 0;
+    for (const auto& c : s.converged_at) converged += c.has_value();
+    return fmt::format("{} ({} of {})", md_stats(s.epochs_to_converge, 1), converged, s.runs);
+  });
+  line("converged at, per seed", [](const AlgorithmSummary& s) {
+    std::string cell;
+    for (std::size_t i = 0; i < s.converged_at.size(); ++i)
+      cell += fmt::format("{}{}", i ? ", " : "",
+                          s.converged_at[i] ? std::to_string(*s.converged_at[i]) : "never");
+    return cell;
+  });
+  line(info.task.violation_name + " during learning, per run",
+       [](const AlgorithmSummary& s) { return md_stats(s.violations, 1); });
+  line(info.task.violation_name + " during learning, all runs",
+       [](const AlgorithmSummary& s) { return std::to_string(s.violations_sum); });
+  line("epochs with J_risk above the limit, per run",
+       [](const AlgorithmSummary& s) { return md_stats(s.epochs_over_limit, 1); });
+  line("training time per run (s)",
+       [](const AlgorithmSummary& s) { return md_stats(s.training_seconds, 1); });
+  line("env steps/s per run", [](const AlgorithmSummary& s) { return md_stats(s.steps_per_second, 0); });
+  out += fmt::format(
+      "\nCells are the mean over seeds with (min to max). A final value is the mean of a run's last "
+      "max({}, {:g}% of the epochs) epochs. **Epochs to converge**: {}. Learners' quantities come from "
+      "the learners' own episodes during training; evaluation quantities from the mean action on fixed "
+      "starts after each epoch. Per-epoch curves over seeds: `curves.csv`; figures: `figures/`; every run's "
+      "folder: `runs/`.\n",
+      rule.final_min, 100.0 * rule.final_share, describe(rule));
+  return out;
+}
+
+}  // namespace kerb::cli
