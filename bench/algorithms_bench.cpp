@@ -184,6 +184,12 @@ const bool kIterationsRegistered = [] {
         ->Unit(benchmark::kMillisecond)
         ->UseRealTime();
   }
+  // Scaling from 1 to 16 learners of 16 steps (the paper's 4 in the middle), on 1 and 2 threads:
+  // env_steps_per_s shows what more learners buy per second of wall time.
+  auto* scaling = benchmark::RegisterBenchmark("BM_LearnerScaling/pcpo", BM_Iteration, "pcpo");
+  scaling->ArgNames({"learners", "steps", "threads"})->Unit(benchmark::kMillisecond)->UseRealTime();
+  for (const int learners : {1, 2, 4, 8, 16})
+    for (const int threads : {1, 2}) scaling->Args({learners, 16, threads});
   return true;
 }();
 

@@ -167,6 +167,7 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
   LinearizedStep step;
   CgResult cg_g, cg_b;
   double reward_change = 0.0, risk_change = 0.0, kl = 0.0, fraction = 0.0;
+  double step_norm = 0.0;  // Euclidean length of the accepted parameter change
   int trials = 0;
   if (total == 0) {
     step.cpo_case = CpoCase::kNoStep;
@@ -237,6 +238,7 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
         }
       }
       if (fraction > 0.0) {
+        step_norm = fraction * step_.norm();
         out.policy_changed = true;
         out.gradient_steps = 1;
       } else {
@@ -270,8 +272,11 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
   e.emplace_back("risk_surrogate_change", risk_change);
   e.emplace_back("line_search_fraction", fraction);
   e.emplace_back("line_search_trials", static_cast<double>(trials));
+  e.emplace_back("step_norm", step_norm);
   e.emplace_back("cg_residual_g", cg_g.residual_norm);
   e.emplace_back("cg_residual_b", cg_b.residual_norm);
+  e.emplace_back("cg_iterations_g", static_cast<double>(cg_g.iterations));
+  e.emplace_back("cg_iterations_b", static_cast<double>(cg_b.iterations));
   for (std::size_t i = 0; i < learners; ++i)
     e.emplace_back("c_" + std::to_string(i), batches[i].risk_estimate - risk_limit_);
   for (std::size_t i = 0; i < learners; ++i) e.emplace_back("s_" + std::to_string(i), s_per_learner_[i]);

@@ -42,8 +42,9 @@ CpoConfig load_cpo_config(sim::Config& config);
 /// Diagnostics (UpdateDiagnostics::extra, one value each, the same names every iteration):
 /// feasible_learners, c, q, r, s, case, lambda, nu, predicted_gain, predicted_risk_change,
 /// reward_surrogate_change, risk_surrogate_change, line_search_fraction (0: rejected),
-/// line_search_trials, cg_residual_g, cg_residual_b, then c_<i> and s_<i> for every learner i (s_<i>
-/// is NaN where the algorithm does not compute it). `note` says why a step was not taken.
+/// line_search_trials, step_norm (the accepted parameter change, Euclidean), cg_residual_g, cg_residual_b,
+/// then c_<i> and s_<i> for every learner i (s_<i> is NaN where the algorithm does not compute it). `note`
+/// says why a step was not taken.
 class Cpo : public Algorithm {
  public:
   /// CPO for the constraint J_risk <= risk_limit. Throws std::invalid_argument on bad settings.
