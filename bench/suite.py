@@ -43,7 +43,7 @@ SUITE = [
     ("MLP 2x100 forward + backward", r"^BM_MlpForwardBackward/batch:(1|64|4096)/out:2/float:0$", None),
     ("Fisher-vector product", r"^BM_PolicyFisherVectorProduct/batch:64/float:0$", None),
     ("PPO update with value fit", r"^BM_PpoUpdateWithValueFit/batch:(64|1024)/float:[01]$", None),
-    ("CPO update with critics", r"^BM_CpoUpdateWithCritics/batch:(64|1024|16384)/threads:[12]/float:[01]$", None),
+    ("CPO update with critics", r"^BM_CpoUpdateWithCritics/batch:(64|1024|16384)/threads:[12]/float:[01](/real_time)?$", None),
     ("one iteration (paper's size)", r"^BM_Iteration/(ppo|cpo|pcpo)/learners:4/steps:16/threads:1/real_time$",
      "env_steps_per_s"),
     ("PCPO iteration, 1 to 16 learners", r"^BM_LearnerScaling/pcpo/", "env_steps_per_s"),
@@ -54,10 +54,11 @@ RATIOS = [
     ("BM_PpoUpdateWithValueFit/batch:64/float:0", ("ppo_update_with_value_fit", 64)),
     ("BM_PpoUpdateWithValueFit/batch:1024/float:0", ("ppo_update_with_value_fit", 1024)),
     ("BM_PpoUpdateWithValueFit/batch:64/float:1", ("ppo_update_with_value_fit", 64)),
-    ("BM_CpoUpdateWithCritics/batch:64/threads:1/float:0", ("cpo_update_with_critics", 64)),
-    ("BM_CpoUpdateWithCritics/batch:64/threads:1/float:1", ("cpo_update_with_critics", 64)),
-    ("BM_CpoUpdateWithCritics/batch:1024/threads:2/float:0", ("cpo_update_with_critics", 1024)),
-    ("BM_CpoUpdateWithCritics/batch:16384/threads:2/float:0", ("cpo_update_with_critics", 16384)),
+    ("BM_CpoUpdateWithCritics/batch:64/threads:1/float:0/real_time", ("cpo_update_with_critics", 64)),
+    ("BM_CpoUpdateWithCritics/batch:64/threads:1/float:1/real_time", ("cpo_update_with_critics", 64)),
+    ("BM_CpoUpdateWithCritics/batch:1024/threads:2/float:0/real_time", ("cpo_update_with_critics", 1024)),
+    ("BM_CpoUpdateWithCritics/batch:16384/threads:2/float:0/real_time", ("cpo_update_with_critics", 16384)),
+    ("BM_CpoUpdateWithCritics/batch:16384/threads:2/float:1/real_time", ("cpo_update_with_critics", 16384)),
 ]
 
 TO_MS = {"ns": 1e-6, "us": 1e-3, "ms": 1.0, "s": 1e3}

@@ -79,6 +79,15 @@ struct CheckpointEvalOptions {
 /// `kerb eval --checkpoint`: evaluates a trained policy's mean action. Returns the exit code.
 int run_checkpoint_eval(const CheckpointEvalOptions& options);
 
+/// Options of `kerb inspect`.
+struct InspectOptions {
+  std::string checkpoint;                 ///< a trained policy
+  std::vector<std::string> observations;  ///< each "v1,v2,..." in the task's observation units
+};
+
+/// `kerb inspect`: the policy's mean action and std at given observations. Returns the exit code.
+int run_inspect(const InspectOptions& options);
+
 /// Options of `kerb render`.
 struct RenderOptions {
   PresetOptions preset;

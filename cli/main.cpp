@@ -1,4 +1,4 @@
-// kerb: the command-line entry point. Verbs: eval, train, compare, render, validate.
+// kerb: the command-line entry point. Verbs: eval, train, compare, inspect, render, validate.
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
@@ -112,6 +112,19 @@ int main(int argc, char** argv) {
   compare_cmd->add_flag("--no-plots", compare_no_plots, "Write the tables only (no matplotlib)");
   compare_cmd->add_flag("--no-video", compare_no_video, "No video of the final policy");
 
+  kerb::cli::InspectOptions inspect;
+  CLI::App* inspect_cmd =
+      app.add_subcommand("inspect", "Print a trained policy's mean action and std at given observations");
+  inspect_cmd->add_option("--checkpoint", inspect.checkpoint, "A trained policy (checkpoints/*.kerbckpt)")
+      ->required();
+  inspect_cmd
+      ->add_option(
+          "--observation", inspect.observations,
+          "An observation, comma-separated in the task's units (lane keeping: d m, heading error rad); "
+          "repeatable")
+      ->required()
+      ->type_name("V1,V2,...");
+
   kerb::cli::RenderOptions render;
   CLI::App* render_cmd = app.add_subcommand(
       "render", "Render episodes of a checkpoint (or the baseline) to a video file, headless (OSMesa)");
@@ -186,6 +199,7 @@ int main(int argc, char** argv) {
       compare.video = !compare_no_video;
       return kerb::cli::run_compare(compare);
     }
+    if (inspect_cmd->parsed()) return kerb::cli::run_inspect(inspect);
     if (render_cmd->parsed()) return kerb::cli::run_render(render);
     if (validate_cmd->parsed()) {
       validate.plots = !no_plots;

@@ -272,4 +272,44 @@ int run_checkpoint_eval(const CheckpointEvalOptions& o) {
   return 0;
 }
 
+int run_inspect(const InspectOptions& o) {
+  const agents::Checkpoint checkpoint = agents::load_checkpoint(o.checkpoint);
+  const auto& policy = checkpoint.policy;
+  const Eigen::Index dim = policy.observation_dim();
+  Eigen::MatrixXd states(dim, static_cast<Eigen::Index>(o.observations.size()));
+  for (std::size_t k = 0; k < o.observations.size(); ++k) {
+    std::vector<double> values;
+    std::size_t begin = 0;
+    const std::string& text = o.observations[k];
+    while (begin <= text.size()) {
+      const std::size_t end = std::min(text.find(',', begin), text.size());
+      const std::string cell = text.substr(begin, end - begin);
+      char* stop = nullptr;
+      const double v = std::strtod(cell.c_str(), &stop);
+      if (cell.empty() || stop != cell.c_str() + cell.size() || !std::isfinite(v))
+        throw std::runtime_error(fmt::format("--observation '{}': '{}' is not a number", text, cell));
+      values.push_back(v);
+      begin = end + 1;
+    }
+    if (static_cast<Eigen::Index>(values.size()) != dim)
+      throw std::runtime_error(fmt::format("--observation '{}': {} values, the policy of '{}' takes {}", text,
+                                           values.size(), o.checkpoint, dim));
+    for (Eigen::Index i = 0; i < dim; ++i)
+      states(i, static_cast<Eigen::Index>(k)) = values[static_cast<std::size_t>(i)];
+  }
+  Eigen::MatrixXd normalized = states;
+  if (checkpoint.normalizer) checkpoint.normalizer->normalize(normalized, normalized);
+  agents::PolicyWorkspace ws;
+  policy.forward(normalized, ws);
+  fmt::print("kerb inspect: {} | {} observations -> {} actions: mean and std of each action entry\n",
+             o.checkpoint, dim, policy.action_dim());
+  for (Eigen::Index k = 0; k < states.cols(); ++k) {
+    fmt::print("  observation {:<24}", o.observations[static_cast<std::size_t>(k)]);
+    for (Eigen::Index a = 0; a < policy.action_dim(); ++a)
+      fmt::print(" | mean {:+.5f} std {:.5f}", ws.mean(a, k), ws.stddev(a, k));
+    fmt::print("\n");
+  }
+  return 0;
+}
+
 }  // namespace kerb::cli

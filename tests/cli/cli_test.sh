@@ -115,6 +115,12 @@ expect 2 "the folder '/nonexistent/dir' does not exist" -- render --out /nonexis
 expect 2 "must end in .mp4 or .avi" -- render --out "$run/v/x.gif"
 expect 2 "camera" -- render --out "$run/v/x.mp4" --camera drone
 
+# kerb inspect reads a policy's mean and std at given observations, and names a wrong size.
+expect 0 "observation 0.3,0 +\| mean [-+][0-9.]+ std [0-9.]+" -- inspect --checkpoint "$run/r/checkpoints/final.kerbckpt" \
+  --observation 0,0 --observation 0.3,0
+expect 2 "1 values, the policy of .* takes 2" -- inspect --checkpoint "$run/r/checkpoints/final.kerbckpt" --observation 1
+expect 2 "'x' is not a number" -- inspect --checkpoint "$run/r/checkpoints/final.kerbckpt" --observation 0,x
+
 # kerb compare: every (algorithm, seed) run as kerb train writes it, the curves over seeds, the
 # summaries, the figures and the first algorithm's video; it resumes and never retrains silently.
 cmp=(--seeds 2 --epochs 2 --set train.iterations_per_epoch=2 --set env.max_episode_steps=20)
