@@ -50,15 +50,15 @@ SUITE = [
 ]
 
 # kerb benchmark <-> PyTorch reference record (name, batch) for the speed ratios.
-RATIOS = [
+RATIOS = [  # kerb on one thread, as the PyTorch reference runs (torch_reference.py --threads 1)
     ("BM_PpoUpdateWithValueFit/batch:64/float:0", ("ppo_update_with_value_fit", 64)),
-    ("BM_PpoUpdateWithValueFit/batch:1024/float:0", ("ppo_update_with_value_fit", 1024)),
     ("BM_PpoUpdateWithValueFit/batch:64/float:1", ("ppo_update_with_value_fit", 64)),
+    ("BM_PpoUpdateWithValueFit/batch:1024/float:0", ("ppo_update_with_value_fit", 1024)),
+    ("BM_PpoUpdateWithValueFit/batch:1024/float:1", ("ppo_update_with_value_fit", 1024)),
     ("BM_CpoUpdateWithCritics/batch:64/threads:1/float:0/real_time", ("cpo_update_with_critics", 64)),
     ("BM_CpoUpdateWithCritics/batch:64/threads:1/float:1/real_time", ("cpo_update_with_critics", 64)),
-    ("BM_CpoUpdateWithCritics/batch:1024/threads:2/float:0/real_time", ("cpo_update_with_critics", 1024)),
-    ("BM_CpoUpdateWithCritics/batch:16384/threads:2/float:0/real_time", ("cpo_update_with_critics", 16384)),
-    ("BM_CpoUpdateWithCritics/batch:16384/threads:2/float:1/real_time", ("cpo_update_with_critics", 16384)),
+    ("BM_CpoUpdateWithCritics/batch:1024/threads:1/float:0/real_time", ("cpo_update_with_critics", 1024)),
+    ("BM_CpoUpdateWithCritics/batch:16384/threads:1/float:0/real_time", ("cpo_update_with_critics", 16384)),
 ]
 
 TO_MS = {"ns": 1e-6, "us": 1e-3, "ms": 1.0, "s": 1e3}

@@ -199,7 +199,10 @@ int run_compare(const CompareOptions& o) {
 
   // Aggregation over every planned run (trained now or before).
   std::vector<RunProgress> runs;
-  for (const auto& r : planned) runs.push_back(read_progress(r.dir / "progress.csv", r.algorithm, r.seed));
+  for (const auto& r : planned) {
+    runs.push_back(read_progress(r.dir / "progress.csv", r.algorithm, r.seed));
+    add_rates(runs.back());
+  }
   const ConvergenceRule rule;
   ComparisonInfo info;
   info.task = task_columns(task->name(), train.risk_limit);

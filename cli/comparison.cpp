@@ -148,6 +148,21 @@ RunProgress read_progress(const std::filesystem::path& csv, const std::string& a
   return run;
 }
 
+void add_rates(RunProgress& run) {
+  const auto has = [&](const char* name) {
+    return std::find(run.columns.begin(), run.columns.end(), name) != run.columns.end();
+  };
+  if (!has("episodes")) return;
+  const std::size_t episodes = run.column("episodes");
+  for (const auto& [count, rate] :
+       {std::pair{"successes", "success_rate"}, std::pair{"violations", "violations_per_episode"}}) {
+    if (!has(count) || has(rate)) continue;
+    const std::size_t c = run.column(count);
+    run.columns.emplace_back(rate);
+    for (auto& row : run.rows) row.push_back(row[episodes] > 0.0 ? row[c] / row[episodes] : kNan);
+  }
+}
+
 Stats stats_of(const std::vector<double>& values) {
   Stats s;
   double sum = 0.0;
@@ -251,9 +266,9 @@ std::string curves_csv(const Curves& curves) {
 }
 
 TaskColumns task_columns(const std::string& task, double risk_limit) {
-  if (task == "lane_keeping") return {task, "lane departures", "eval_abs_lateral_m", risk_limit};
-  if (task == "intersection") return {task, "collisions", "", risk_limit};
-  return {task, "violations", "", risk_limit};
+  if (task == "lane_keeping") return {task, "lane departures", "eval_abs_lateral_m", false, risk_limit};
+  if (task == "intersection") return {task, "collisions", "", true, risk_limit};
+  return {task, "violations", "", false, risk_limit};
 }
 
 std::vector<AlgorithmSummary> summarize(const std::vector<RunProgress>& runs,
@@ -263,7 +278,7 @@ std::vector<AlgorithmSummary> summarize(const std::vector<RunProgress>& runs,
   for (const auto& algorithm : algorithms) {
     AlgorithmSummary s;
     s.algorithm = algorithm;
-    std::vector<double> ret, eval_ret, risk, dev, conv, viol, over, secs, sps;
+    std::vector<double> ret, eval_ret, risk, dev, success, conv, viol, over, secs, sps;
     for (const auto& r : runs) {
       if (r.algorithm != algorithm) continue;
       ++s.runs;
@@ -272,6 +287,7 @@ std::vector<AlgorithmSummary> summarize(const std::vector<RunProgress>& runs,
       eval_ret.push_back(final_level(r, "eval_return", rule));
       risk.push_back(final_level(r, "risk_estimate", rule));
       if (!task.deviation_column.empty()) dev.push_back(final_level(r, task.deviation_column, rule));
+      if (task.successes) success.push_back(final_level(r, "success_rate", rule));
       const auto at = epochs_to_converge(r, rule);
       s.converged_at.push_back(at);
       if (at) conv.push_back(static_cast<double>(*at));
@@ -292,6 +308,7 @@ std::vector<AlgorithmSummary> summarize(const std::vector<RunProgress>& runs,
     s.final_eval_return = stats_of(eval_ret);
     s.final_risk = stats_of(risk);
     s.final_deviation = stats_of(dev);
+    s.final_success_rate = stats_of(success);
     s.epochs_to_converge = stats_of(conv);
     s.violations = stats_of(viol);
     s.epochs_over_limit = stats_of(over);
@@ -337,6 +354,8 @@ std::string summary_json(const ComparisonInfo& info, const std::vector<Algorithm
     out += fmt::format("      \"final_risk\": {},\n", json_stats(s.final_risk));
     if (!info.task.deviation_column.empty())
       out += fmt::format("      \"final_deviation_m\": {},\n", json_stats(s.final_deviation));
+    if (info.task.successes)
+      out += fmt::format("      \"final_success_rate\": {},\n", json_stats(s.final_success_rate));
     out += fmt::format("      \"epochs_to_converge\": {},\n", json_stats(s.epochs_to_converge));
     out += fmt::format("      \"converged_at\": [{}],\n", per_seed);
     out += fmt::format("      \"violations\": {},\n", json_stats(s.violations));
@@ -381,6 +400,9 @@ std::string summary_md(const ComparisonInfo& info, const std::vector<AlgorithmSu
   if (deviation)
     line("final evaluation mean \\|d\\| (m)",
          [](const AlgorithmSummary& s) { return md_stats(s.final_deviation, 4); });
+  if (info.task.successes)
+    line("final success rate (learners' episodes)",
+         [](const AlgorithmSummary& s) { return md_stats(s.final_success_rate, 3); });
   line("epochs to converge (runs that converged)", [](const AlgorithmSummary& s) {
     int converged = 0;
     for (const auto& c : s.converged_at) converged += c.has_value();

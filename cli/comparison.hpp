@@ -30,6 +30,11 @@ struct RunProgress {
 /// file, a malformed header or row, or epochs that do not count 1, 2, 3, ...
 RunProgress read_progress(const std::filesystem::path& csv, const std::string& algorithm, std::int64_t seed);
 
+/// Appends the per-episode rates that progress.csv has as counts: success_rate = successes /
+/// episodes and violations_per_episode = violations / episodes (nan in an epoch without a finished
+/// episode). Columns that are missing are skipped.
+void add_rates(RunProgress& run);
+
 /// Mean, sample standard deviation (n - 1; 0 for one value), min and max of the finite values.
 struct Stats {
   int n = 0;                                           ///< finite values counted
@@ -88,6 +93,7 @@ struct TaskColumns {
   std::string task;              ///< "lane_keeping" or "intersection"
   std::string violation_name;    ///< "lane departures" or "collisions"
   std::string deviation_column;  ///< eval column of the task's deviation (lane keeping), or ""
+  bool successes = false;        ///< whether a success (intersection: all three past) is the goal
   double risk_limit = 1.0;       ///< the safe limit d on J_risk
 };
 
@@ -102,6 +108,7 @@ struct AlgorithmSummary {
   Stats final_eval_return;   ///< mean-action evaluation return, final level
   Stats final_risk;          ///< learners' risk estimate J_risk, final level
   Stats final_deviation;     ///< evaluation's mean |d| (lane keeping), final level; n = 0 otherwise
+  Stats final_success_rate;  ///< learners' success_rate (add_rates), final level; n = 0 unless successes
   Stats epochs_to_converge;  ///< over the runs that converged
   std::vector<std::optional<std::int64_t>> converged_at;  ///< per run, in seed order
   Stats violations;                 ///< total violations (departures, collisions) of the learners, per run

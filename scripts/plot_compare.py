@@ -14,7 +14,7 @@ Reads:
                     column C of the runs' progress.csv (statistics over the seeds; "nan" where
                     no run had a finite value; runs = the runs that reached that epoch).
                     Used: mean_return, risk_estimate, violations and, for lane_keeping,
-                    eval_abs_lateral_m, for intersection, eval_success (_mean, _min, _max).
+                    eval_abs_lateral_m, for intersection, success_rate (_mean, _min, _max).
 
 Writes into DIR/figures/ (each PNG first to a temporary name, then renamed):
   lane_keeping   deviation.png, risk.png, return.png, violations.png, compare.png
@@ -74,7 +74,7 @@ class Panel:
 RISK = Panel("risk", "risk_estimate", "risk estimate (learners)", "risk estimate J_risk",
              limit=True)
 RETURN = Panel("return", "mean_return", "episode return (learners)",
-               "mean episode return (symlog scale)", scale="symlog")
+               "mean episode return", scale="symlog")
 PANELS = {
     "lane_keeping": [
         Panel("deviation", "eval_abs_lateral_m", "lateral deviation (mean-action evaluation)",
@@ -89,8 +89,8 @@ PANELS = {
               "collisions per epoch (learners)"),
         RISK,
         RETURN,
-        Panel("success", "eval_success", "success rate (mean-action evaluation)",
-              "success rate (mean-action evaluation)", unit_range=True),
+        Panel("success", "success_rate", "success rate (learners)",
+              "share of the learners' episodes with all three past", unit_range=True),
     ],
 }
 
@@ -248,10 +248,18 @@ def isolated(mask):
     return mask & ~before & ~after
 
 
+def spans_decades(values):
+    """Whether |values| span more than a factor 10 beyond the linear threshold (symlog then helps;
+    within a decade it would show no tick labels)."""
+    magnitudes = [max(abs(v), RETURN_LINTHRESH) for v in values]
+    return bool(magnitudes) and max(magnitudes) > 10.0 * min(magnitudes)
+
+
 def draw_panel(ax, panel, task, algorithms, curves, palette, labels, limit):
     """Draws one panel; returns its legend handles (lines, and the safe limit if drawn)."""
     handles = []
     any_data = False
+    values = []  # every finite value drawn, to choose the y scale
     epochs = np.unique(np.concatenate([curves[a]["epoch"] for a in algorithms]))
     for rank, algorithm in enumerate(algorithms):
         curve = curves[algorithm]
@@ -278,21 +286,25 @@ def draw_panel(ax, panel, task, algorithms, curves, palette, labels, limit):
             ax.vlines(x[alone_band] + dodge, lo[alone_band], hi[alone_band], color=colour,
                       alpha=0.5, linewidth=3, zorder=z - 0.5)
         any_data = any_data or np.isfinite(mean).any() or band.any()
+        for v in (mean, lo, hi):
+            values.extend(v[np.isfinite(v)].tolist())
     if panel.limit and limit is not None:
         handles.append(ax.axhline(limit, color="black", linestyle="--", linewidth=1.2,
                                   label="safe limit", zorder=2))
     if not any_data:
         ax.text(0.5, 0.5, "no finite values", ha="center", va="center", transform=ax.transAxes,
                 color="0.4")
-    if panel.scale == "symlog":
+    ylabel = panel.ylabel
+    if panel.scale == "symlog" and spans_decades(values):
         ax.set_yscale("symlog", linthresh=RETURN_LINTHRESH)
         ax.yaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+        ylabel += " (symlog scale)"
     if panel.unit_range:
         ax.set_ylim(-0.03, 1.03)
     if epochs.size == 1:  # one epoch: a readable axis around it
         ax.set_xlim(epochs[0] - 1, epochs[0] + 1)
     ax.xaxis.set_major_locator(ticker.MaxNLocator(integer=True))
-    ax.set(title=f"{TASK_NAMES[task]}: {panel.title}", xlabel="epoch", ylabel=panel.ylabel)
+    ax.set(title=f"{TASK_NAMES[task]}: {panel.title}", xlabel="epoch", ylabel=ylabel)
     ax.grid(True, which="major", alpha=0.3)
     return handles
 

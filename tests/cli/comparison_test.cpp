@@ -167,6 +167,20 @@ TEST_F(ComparisonTest, SummariesCountViolationsRiskAndTime) {
   EXPECT_THAT(md, HasSubstr("lane departures during learning, all runs | 20 |"));
 }
 
+TEST_F(ComparisonTest, RatesPerEpisodeComeFromTheCounts) {
+  const fs::path file = dir_ / "i" / "progress.csv";
+  fs::create_directories(file.parent_path());
+  std::ofstream(file) << "epoch,episodes,successes,violations\n1,4,1,2\n2,0,0,0\n";
+  RunProgress run = read_progress(file, "a", 1);
+  add_rates(run);
+  ASSERT_EQ(run.columns.size(), 5u);
+  EXPECT_DOUBLE_EQ(run.series("success_rate")[0], 0.25);
+  EXPECT_DOUBLE_EQ(run.series("violations_per_episode")[0], 0.5);
+  EXPECT_TRUE(std::isnan(run.series("success_rate")[1]));  // no finished episode
+  add_rates(run);                                          // idempotent
+  EXPECT_EQ(run.columns.size(), 5u);
+}
+
 TEST_F(ComparisonTest, BadProgressFilesNameFileLineAndReason) {
   EXPECT_THAT([&] { read_progress(dir_ / "none" / "progress.csv", "a", 1); },
               ::testing::ThrowsMessage<std::runtime_error>(HasSubstr("cannot open")));
