@@ -11,6 +11,7 @@
 #include <stdexcept>
 
 #include "commands.hpp"
+#include "git_commit.hpp"  // KERB_GIT_COMMIT, generated at build time
 #include "kerb/agents/checkpoint.hpp"
 #include "kerb/agents/thread_pool.hpp"
 #include "kerb/algorithms/registry.hpp"
