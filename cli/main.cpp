@@ -89,7 +89,7 @@ int main(int argc, char** argv) {
 
   kerb::cli::CompareOptions compare;
   CLI::App* compare_cmd = app.add_subcommand("compare",
-                                             "Train every (algorithm, seed) pair on a task, both cores busy, "
+                                             "Train every (algorithm, seed) pair on a task, all cores busy, "
                                              "then learning curves over seeds, summaries, "
                                              "figures and a video of the first algorithm's final policy");
   add_preset_options(*compare_cmd, compare.preset);
@@ -105,9 +105,10 @@ int main(int argc, char** argv) {
   compare_cmd->add_option("--out", compare.out, "Folder of the comparison")->required();
   compare_cmd->add_option("--jobs", compare.jobs, "Runs at once, one thread each (default: all cores)")
       ->check(CLI::Range(1, 1024));
-  compare_cmd->add_flag("--resume", compare.resume, "Keep the finished runs of an interrupted comparison");
-  compare_cmd->add_flag("--force", compare.force,
-                        "Train every run again in a folder that holds a comparison");
+  CLI::Option* resume = compare_cmd->add_flag("--resume", compare.resume,
+                                              "Keep the finished runs of an interrupted comparison");
+  compare_cmd->add_flag("--force", compare.force, "Train every run again in a folder that holds a comparison")
+      ->excludes(resume);
   bool compare_no_plots = false, compare_no_video = false;
   compare_cmd->add_flag("--no-plots", compare_no_plots, "Write the tables only (no matplotlib)");
   compare_cmd->add_flag("--no-video", compare_no_video, "No video of the final policy");

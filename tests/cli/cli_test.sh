@@ -145,6 +145,7 @@ expect 2 "run ppo seed 1 .* failed with exit code 2; the end of .*train.log" -- 
   --epochs 1 --out "$run/cmp_bad" --resume --no-video --set train.iterations_per_epoch=1
 expect 2 "road file '/nonexistent.csv': cannot open" -- compare --out "$run/cmp3" --epochs 1 --set env.road=/nonexistent.csv
 expect 2 "algos" -- compare --algos pcpo,sac --out "$run/cmp2" --epochs 1
+expect 2 "excludes" -- compare --out "$run/cmp2" --epochs 1 --resume --force
 
 if [ "$failures" -gt 0 ]; then
   echo "$failures CLI check(s) failed"
