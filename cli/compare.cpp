@@ -14,6 +14,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <map>
 #include <set>
 #include <stdexcept>
@@ -127,7 +128,28 @@ int run_compare(const CompareOptions& o) {
                     "--force to train every run again",
                     dir.string()));
   }
+  // What the runs are trained with. A resumed comparison must be the same one: finished runs of
+  // other settings would otherwise be mixed in silently.
+  std::string settings = fmt::format(
+      "# kerb compare's settings for every run (the resolved preset; seeds 1..{} and these algorithms).\n"
+      "# --resume refuses a folder whose settings differ.\nalgorithms = [",
+      o.seeds);
+  for (std::size_t k = 0; k < o.algorithms.size(); ++k)
+    settings += fmt::format("{}\"{}\"", k ? ", " : "", o.algorithms[k]);
+  settings += fmt::format("]\nseeds = {}\n\n{}", o.seeds, config.to_toml());
+  const fs::path settings_file = dir / "compare.toml";
+  if (o.resume && fs::exists(settings_file)) {
+    std::ifstream in(settings_file);
+    const std::string before((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    if (before != settings)
+      throw std::runtime_error(fmt::format(
+          "folder '{}' holds a comparison started with other settings ('{}' differs from this command's); "
+          "run "
+          "the same command with --resume, choose another --out, or pass --force to train every run again",
+          dir.string(), settings_file.string()));
+  }
   fs::create_directories(dir / "runs");
+  write_file(settings_file, settings);
 
   std::vector<PlannedRun> planned;
   for (const auto& a : o.algorithms)
@@ -244,7 +266,6 @@ int run_compare(const CompareOptions& o) {
     render.checkpoint = (first.dir / "checkpoints" / "final.kerbckpt").string();
     render.out = (dir / fmt::format("{}_seed{}.mp4", first.algorithm, first.seed)).string();
     render.still = (dir / fmt::format("{}_seed{}.png", first.algorithm, first.seed)).string();
-    render.preset.overrides = {};
     run_render(render);
   }
   fmt::print("kerb compare: figures in {}/figures/, summary in {}/summary.md\n", dir.string(), dir.string());

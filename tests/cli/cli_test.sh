@@ -134,6 +134,8 @@ if [ "$(grep -c '^ppo,' "$run/cmp/curves.csv")" != 2 ] || ! grep -q '"converged_
   echo "FAIL: kerb compare's curves.csv or summary.json is incomplete"; failures=$((failures + 1))
 fi
 expect 2 "already holds a comparison" -- compare --algos pcpo,ppo --out "$run/cmp" "${cmp[@]}"
+expect 2 "started with other settings" -- compare --algos pcpo,ppo --out "$run/cmp" --resume "${cmp[@]}" \
+  --set train.gamma=0.9
 rm -rf "$run/cmp/runs/ppo_seed2"  # an interrupted comparison: --resume trains the missing run only
 expect 0 "1 runs to train \(3 finished\)" -- compare --algos pcpo,ppo --out "$run/cmp" --resume --no-video "${cmp[@]}"
 if ! /usr/bin/python3 "$(dirname "$0")/../../scripts/plot_compare.py" "$run/cmp" | grep -q "compare.png"; then
