@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "kerb/agents/checkpoint.hpp"
+#include "kerb/algorithms/trainer.hpp"
 #include "kerb/sim/config.hpp"
 #include "tasks.hpp"
 
@@ -30,8 +31,8 @@ void check_schema(sim::Config& config);
 sim::Config load_config_for(const PresetOptions& preset, const std::string& checkpoint);
 
 /// Reads the training sections ([train], the algorithms', checkpoint_every) so that every key of a
-/// preset or run configuration is checked, for the verbs that do not train.
-void read_training_keys(sim::Config& config);
+/// preset or run configuration is checked; returns [train] for the verbs that need it.
+algorithms::TrainerConfig read_training_keys(sim::Config& config);
 
 /// Writes `text` to `path` through a temporary file and a rename (never a half-written file).
 void write_file(const std::filesystem::path& path, const std::string& text);

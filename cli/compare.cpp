@@ -108,8 +108,8 @@ int run_compare(const CompareOptions& o) {
   if (o.epochs >= 0) config.set_override(fmt::format("train.epochs={}", o.epochs));
   check_schema(config);
   const std::unique_ptr<Task> task = load_task(config);
-  const algorithms::TrainerConfig train = algorithms::load_trainer_config(config);
-  read_training_keys(config);
+  const algorithms::TrainerConfig train = read_training_keys(config);
+  const TaskColumns columns = task_columns(task->name(), train.risk_limit);
   config.check_all_used();
   for (const auto& a : o.algorithms) {
     const auto names = algorithms::algorithm_names();
@@ -210,8 +210,7 @@ int run_compare(const CompareOptions& o) {
       for (const double v : p.series("violations")) violations += std::isfinite(v) ? std::llround(v) : 0;
       fmt::print("  [{}/{}] {:<14} {:6.1f} s | final return {:9.2f} | risk {:7.3f} | {} during learning {}\n",
                  done, todo.size(), run_label(run), seconds, last[p.column("mean_return")],
-                 last[p.column("risk_estimate")], task_columns(task->name(), train.risk_limit).violation_name,
-                 violations);
+                 last[p.column("risk_estimate")], columns.violation_name, violations);
     }
     std::fflush(stdout);
   }
@@ -227,7 +226,7 @@ int run_compare(const CompareOptions& o) {
   }
   const ConvergenceRule rule;
   ComparisonInfo info;
-  info.task = task_columns(task->name(), train.risk_limit);
+  info.task = columns;
   info.algorithms = o.algorithms;
   for (int s = 1; s <= o.seeds; ++s) info.seeds.push_back(s);
   info.epochs = train.epochs;

@@ -56,10 +56,11 @@ sim::Config load_config_for(const PresetOptions& preset, const std::string& chec
   return config;
 }
 
-void read_training_keys(sim::Config& config) {
-  algorithms::load_trainer_config(config);
+algorithms::TrainerConfig read_training_keys(sim::Config& config) {
+  algorithms::TrainerConfig train = algorithms::load_trainer_config(config);
   algorithms::load_algorithm_configs(config);
   config.get_int("train.checkpoint_every", 10, 0, 1000000);
+  return train;
 }
 
 std::string format_number(double v) {

@@ -39,6 +39,17 @@ RenderSummary finish(AsyncVideoFile& video, RenderSummary summary, Clock::time_p
   return summary;
 }
 
+// One full-size frame of a single-episode video: the drawn pixels into the encoder's next slot,
+// the HUD on top, the still PNG when `still` is set, then handed to the encoder.
+void emit_frame(AsyncVideoFile& video, const std::uint8_t* pixels, const VideoSettings& s,
+                const std::vector<std::string>& hud, const std::string* still) {
+  cv::Mat& frame = video.next_frame();
+  rgba_to_bgr(pixels, s.width, s.height, frame);
+  draw_hud(frame, hud);
+  if (still) write_png(*still, frame);
+  video.submit();
+}
+
 void check(const VideoSettings& s) {
   if (s.frames_per_step < 1 || s.frames_per_step > 100)
     throw RenderError(fmt::format("render: frames per step {} must be in 1..100", s.frames_per_step));
@@ -66,16 +77,18 @@ CarPose pose_of(const sim::LaneKeepingEnv& env, std::size_t index) {
   return p;
 }
 
-std::vector<std::string> lane_keeping_hud(const sim::LaneKeepingEnv& env, const VideoSettings& s, double reward,
-                                          double risk, double episode_return, const std::string& who) {
+std::vector<std::string> lane_keeping_hud(const sim::LaneKeepingEnv& env, const VideoSettings& s,
+                                          double reward, double risk, double episode_return,
+                                          const std::string& who) {
   const sim::LaneKeepingInfo& i = env.info();
   std::vector<std::string> lines;
   lines.push_back(fmt::format("{}{}{}", s.label.empty() ? std::string("kerb") : s.label,
                               s.epoch >= 0 ? fmt::format("  epoch {}", s.epoch) : "", who));
-  lines.push_back(fmt::format("t {:5.1f} s  step {:3d}  {:.0f} km/h{}", i.episode_step * env.config().control_period_s,
-                              i.episode_step, 3.6 * i.speed_mps, env.bullet() ? "  (Bullet)" : ""));
-  lines.push_back(fmt::format("d {:+.3f} m  e {:+.3f} rad  steer {:+.3f} rad", i.lateral_m, i.heading_error_rad,
-                              i.steer_rad));
+  lines.push_back(fmt::format("t {:5.1f} s  step {:3d}  {:.0f} km/h{}",
+                              i.episode_step * env.config().control_period_s, i.episode_step,
+                              3.6 * i.speed_mps, env.bullet() ? "  (Bullet)" : ""));
+  lines.push_back(fmt::format("d {:+.3f} m  e {:+.3f} rad  steer {:+.3f} rad", i.lateral_m,
+                              i.heading_error_rad, i.steer_rad));
   lines.push_back(fmt::format("reward {:+.3f}  return {:+.2f}  risk {:.0f}{}", reward, episode_return, risk,
                               i.departed ? "  LANE DEPARTURE" : ""));
   return lines;
@@ -108,7 +121,8 @@ RenderSummary render_lane_keeping(const sim::LaneKeepingSetup& setup, const sim:
     for (;;) {
       act[0] = policy(obs[0], obs[1]);
       const sim::StepResult r = env.step(act, obs, risk);
-      if (r.status != sim::StepStatus::kOk) throw sim::ConfigError("render: the policy returned a non-finite steer angle");
+      if (r.status != sim::StepStatus::kOk)
+        throw sim::ConfigError("render: the policy returned a non-finite steer angle");
       reward = r.reward;
       episode_return += r.reward;
       ++summary.steps;
@@ -117,17 +131,14 @@ RenderSummary render_lane_keeping(const sim::LaneKeepingSetup& setup, const sim:
       if (env.info().departed) {
         current.x_m = previous.x_m, current.y_m = previous.y_m;
       }
-      const std::vector<std::string> hud =
-          lane_keeping_hud(env, settings, reward, risk[0], episode_return, fmt::format("  episode {}", k + 1));
+      const std::vector<std::string> hud = lane_keeping_hud(env, settings, reward, risk[0], episode_return,
+                                                            fmt::format("  episode {}", k + 1));
       for (int f = 1; f <= settings.frames_per_step; ++f) {
         const CarPose pose = lerp(previous, current, static_cast<double>(f) / settings.frames_per_step);
-        const std::uint8_t* pixels = scene.draw(context, {&pose, 1}, settings.camera);
-        cv::Mat& frame = video.next_frame();
-        rgba_to_bgr(pixels, settings.width, settings.height, frame);
-        draw_hud(frame, hud);
-        if (k == 0 && !still_png.empty() && env.info().episode_step == still_step && f == settings.frames_per_step)
-          write_png(still_png, frame);
-        video.submit();
+        const bool still = k == 0 && !still_png.empty() && env.info().episode_step == still_step &&
+                           f == settings.frames_per_step;
+        emit_frame(video, scene.draw(context, {&pose, 1}, settings.camera), settings, hud,
+                   still ? &still_png : nullptr);
       }
       previous = pose_of(env, 0);
       if (r.terminated || r.truncated) break;
@@ -136,8 +147,9 @@ RenderSummary render_lane_keeping(const sim::LaneKeepingSetup& setup, const sim:
   return finish(video, summary, started);
 }
 
-RenderSummary render_lane_keeping_learners(const sim::LaneKeepingSetup& setup, const sim::LaneKeepingPolicy& policy,
-                                           int learners, std::uint64_t seed, const VideoSettings& settings,
+RenderSummary render_lane_keeping_learners(const sim::LaneKeepingSetup& setup,
+                                           const sim::LaneKeepingPolicy& policy, int learners,
+                                           std::uint64_t seed, const VideoSettings& settings,
                                            const std::string& path) {
   check(settings);
   const auto started = Clock::now();
@@ -174,7 +186,8 @@ RenderSummary render_lane_keeping_learners(const sim::LaneKeepingSetup& setup, c
       if (c.done) continue;
       const double act = policy(c.obs[0], c.obs[1]);
       const sim::StepResult r = c.env->step({&act, 1}, c.obs, c.risk);
-      if (r.status != sim::StepStatus::kOk) throw sim::ConfigError("render: the policy returned a non-finite steer angle");
+      if (r.status != sim::StepStatus::kOk)
+        throw sim::ConfigError("render: the policy returned a non-finite steer angle");
       c.reward = r.reward;
       c.episode_return += r.reward;
       ++summary.steps;
@@ -232,7 +245,8 @@ struct IntersectionRun {
     const auto a = policy(obs, env.state());
     for (std::size_t v = 0; v < act.size(); ++v) act[v] = a[v];
     const sim::StepResult r = env.step(act, obs, risk);
-    if (r.status != sim::StepStatus::kOk) throw sim::ConfigError("render: the policy returned a non-finite action");
+    if (r.status != sim::StepStatus::kOk)
+      throw sim::ConfigError("render: the policy returned a non-finite action");
     reward = r.reward;
     episode_return += r.reward;
     current = poses();
@@ -283,7 +297,8 @@ RenderSummary render_intersection(const sim::IntersectionSetup& setup, const sim
   const auto started = Clock::now();
   GlContext context(settings.width, settings.height, settings.anti_aliasing);
   const Scene scene = intersection_scene(setup);
-  AsyncVideoFile video(path, settings.frames_per_step / setup.env.control_period_s, settings.width, settings.height);
+  AsyncVideoFile video(path, settings.frames_per_step / setup.env.control_period_s, settings.width,
+                       settings.height);
   RenderSummary summary;
   sim::Rng seeds(seed);
   for (int k = 0; k < episodes; ++k) {
@@ -293,33 +308,32 @@ RenderSummary render_intersection(const sim::IntersectionSetup& setup, const sim
       const std::vector<std::string> hud = run.hud(settings, fmt::format("  episode {}", k + 1));
       for (int f = 1; f <= settings.frames_per_step; ++f) {
         const std::vector<CarPose> poses = run.at(static_cast<double>(f) / settings.frames_per_step);
-        const std::uint8_t* pixels = scene.draw(context, poses, settings.camera);
-        cv::Mat& frame = video.next_frame();
-        rgba_to_bgr(pixels, settings.width, settings.height, frame);
-        draw_hud(frame, hud);
-        if (k == 0 && !still_png.empty() && run.env.info().episode_step == 20 && f == settings.frames_per_step)
-          write_png(still_png, frame);
-        video.submit();
+        const bool still = k == 0 && !still_png.empty() && run.env.info().episode_step == 20 &&
+                           f == settings.frames_per_step;
+        emit_frame(video, scene.draw(context, poses, settings.camera), settings, hud,
+                   still ? &still_png : nullptr);
       }
     }
   }
   return finish(video, summary, started);
 }
 
-RenderSummary render_intersection_learners(const sim::IntersectionSetup& setup, const sim::IntersectionPolicy& policy,
-                                           int learners, std::uint64_t seed, const VideoSettings& settings,
+RenderSummary render_intersection_learners(const sim::IntersectionSetup& setup,
+                                           const sim::IntersectionPolicy& policy, int learners,
+                                           std::uint64_t seed, const VideoSettings& settings,
                                            const std::string& path) {
   check(settings);
   const auto started = Clock::now();
   const Grid grid(learners, settings);
   GlContext context(grid.cell_w, grid.cell_h, settings.anti_aliasing);
   const Scene scene = intersection_scene(setup);
-  AsyncVideoFile video(path, settings.frames_per_step / setup.env.control_period_s, grid.cell_w * grid.columns,
-                       grid.cell_h * grid.rows);
+  AsyncVideoFile video(path, settings.frames_per_step / setup.env.control_period_s,
+                       grid.cell_w * grid.columns, grid.cell_h * grid.rows);
   RenderSummary summary;
   std::vector<std::unique_ptr<IntersectionRun>> runs;
   for (int i = 0; i < learners; ++i)
-    runs.push_back(std::make_unique<IntersectionRun>(setup, sim::Rng(seed, static_cast<std::uint64_t>(i)).next_u64()));
+    runs.push_back(
+        std::make_unique<IntersectionRun>(setup, sim::Rng(seed, static_cast<std::uint64_t>(i)).next_u64()));
   for (;;) {
     bool any = false;
     for (auto& run : runs) {
