@@ -15,7 +15,8 @@ namespace {
 
 const kerb::sim::LaneKeepingSetup& setup() {
   static const kerb::sim::LaneKeepingSetup s = [] {
-    kerb::sim::Config config = kerb::sim::Config::load(kerb::sim::assets_dir() + "/presets/lane_keeping.toml");
+    kerb::sim::Config config =
+        kerb::sim::Config::load(kerb::sim::assets_dir() + "/presets/lane_keeping.toml");
     return kerb::sim::load_lane_keeping(config);
   }();
   return s;
@@ -39,7 +40,8 @@ kerb::render::AntiAliasing anti_aliasing(std::int64_t mode) {
 }
 
 const std::vector<std::string> kHud{"PCPO  epoch 100  episode 1", "t  12.3 s  step 123  50 km/h",
-                                    "d +0.012 m  e -0.004 rad  steer +0.031 rad", "reward -0.002  return -0.81  risk 0"};
+                                    "d +0.012 m  e -0.004 rad  steer +0.031 rad",
+                                    "reward -0.002  return -0.81  risk 0"};
 
 void BM_RenderFrame(benchmark::State& state) {
   const int w = static_cast<int>(state.range(0)), h = static_cast<int>(state.range(1));
@@ -55,10 +57,17 @@ void BM_RenderFrame(benchmark::State& state) {
     kerb::render::draw_hud(frame, kHud);
     benchmark::DoNotOptimize(frame.data);
   }
-  state.counters["frames_per_s"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["frames_per_s"] =
+      benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
   state.counters["static_vertices"] = static_cast<double>(scene.static_vertex_count());
 }
-BENCHMARK(BM_RenderFrame)->Args({640, 480, 20})->Args({640, 480, 0})->Args({640, 480, 4})->Args({1280, 720, 20})->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RenderFrame)
+    ->Args({640, 480, 20})
+    ->Args({640, 480, 0})
+    ->Args({640, 480, 4})
+    ->Args({1280, 720, 20})
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
 
 void BM_RenderAndEncode(benchmark::State& state) {
   const int w = static_cast<int>(state.range(0)), h = static_cast<int>(state.range(1));
@@ -80,8 +89,14 @@ void BM_RenderAndEncode(benchmark::State& state) {
     video.close();  // after the timed loop: the last few queued frames are not counted
   }
   std::filesystem::remove(path);
-  state.counters["frames_per_s"] = benchmark::Counter(static_cast<double>(frames), benchmark::Counter::kIsRate);
+  state.counters["frames_per_s"] =
+      benchmark::Counter(static_cast<double>(frames), benchmark::Counter::kIsRate);
 }
-BENCHMARK(BM_RenderAndEncode)->Args({640, 480, 20})->Args({640, 480, 0})->Args({1280, 720, 20})->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RenderAndEncode)
+    ->Args({640, 480, 20})
+    ->Args({640, 480, 0})
+    ->Args({1280, 720, 20})
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
 
 }  // namespace

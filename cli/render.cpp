@@ -33,8 +33,8 @@ int run_render(const RenderOptions& o) {
     const auto probe = task->make_env(0, 1);
     if (checkpoint->policy.observation_dim() != static_cast<Eigen::Index>(probe->spec().observation_dim()) ||
         checkpoint->policy.action_dim() != static_cast<Eigen::Index>(probe->spec().action_dim())) {
-      throw std::runtime_error(fmt::format("checkpoint '{}': its policy does not fit the task {}", o.checkpoint,
-                                           task->name()));
+      throw std::runtime_error(
+          fmt::format("checkpoint '{}': its policy does not fit the task {}", o.checkpoint, task->name()));
     }
     policy = mean_action_policy(*checkpoint);
     settings.label = fs::path(o.checkpoint).filename().string();
@@ -43,12 +43,15 @@ int run_render(const RenderOptions& o) {
   }
   const fs::path parent = fs::path(o.out).parent_path();
   if (!parent.empty() && !fs::is_directory(parent))
-    throw render::RenderError(fmt::format("--out '{}': the folder '{}' does not exist", o.out, parent.string()));
+    throw render::RenderError(
+        fmt::format("--out '{}': the folder '{}' does not exist", o.out, parent.string()));
   const render::RenderSummary r =
       task->render(policy ? &policy : nullptr, o.episodes, o.seed, settings, o.out, o.still);
-  fmt::print("kerb render: {} | {} | {} episode(s), {} steps, {} frames {} x {} ({}) in {:.2f} s ({:.0f} frames/s)\n",
-             task->name(), settings.label, o.episodes, r.steps, r.frames, o.width, o.height, r.codec, r.seconds,
-             static_cast<double>(r.frames) / r.seconds);
+  fmt::print(
+      "kerb render: {} | {} | {} episode(s), {} steps, {} frames {} x {} ({}) in {:.2f} s ({:.0f} "
+      "frames/s)\n",
+      task->name(), settings.label, o.episodes, r.steps, r.frames, o.width, o.height, r.codec, r.seconds,
+      static_cast<double>(r.frames) / r.seconds);
   fmt::print("  wrote {}{}\n", r.path, o.still.empty() ? "" : fmt::format(" and {}", o.still));
   if (r.path != o.out) fmt::print("  (H.264 and MPEG-4 writers did not open; wrote Motion JPEG instead)\n");
   return 0;

@@ -148,7 +148,8 @@ class IntersectionTask final : public Task {
                                const render::VideoSettings& settings, const std::string& path,
                                const std::string& still_png) const override {
     const sim::IntersectionBaseline baseline(setup_, baseline_params_);
-    sim::IntersectionPolicy drive = [&baseline](std::span<const double>, const sim::IntersectionState& state) {
+    sim::IntersectionPolicy drive = [&baseline](std::span<const double>,
+                                                const sim::IntersectionState& state) {
       return baseline.accelerations(state);
     };
     if (policy) drive = accelerate_of(*policy);
@@ -158,7 +159,8 @@ class IntersectionTask final : public Task {
   render::RenderSummary render_learners(const ObservationPolicy& policy, int learners, std::uint64_t seed,
                                         const render::VideoSettings& settings,
                                         const std::string& path) const override {
-    return render::render_intersection_learners(setup_, accelerate_of(policy), learners, seed, settings, path);
+    return render::render_intersection_learners(setup_, accelerate_of(policy), learners, seed, settings,
+                                                path);
   }
 
  private:

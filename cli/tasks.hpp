@@ -38,8 +38,8 @@ class Task {
                                        const render::VideoSettings& settings, const std::string& path,
                                        const std::string& still_png) const = 0;
   /// The training video: one episode per parallel learner, side by side.
-  virtual render::RenderSummary render_learners(const ObservationPolicy& policy, int learners, std::uint64_t seed,
-                                                const render::VideoSettings& settings,
+  virtual render::RenderSummary render_learners(const ObservationPolicy& policy, int learners,
+                                                std::uint64_t seed, const render::VideoSettings& settings,
                                                 const std::string& path) const = 0;
 };
 

@@ -28,20 +28,36 @@ GlContext::GlContext(int width, int height, AntiAliasing aa)
   render_width_ = static_cast<int>(std::lround(width * supersample_));
   render_height_ = static_cast<int>(std::lround(height * supersample_));
   if (width < 16 || height < 16 || render_width_ > 8192 || render_height_ > 8192) {
-    throw RenderError(fmt::format("render: frame size {} x {} (x{} supersampled) must be within 16..8192 pixels",
-                                  width, height, supersample_));
+    throw RenderError(
+        fmt::format("render: frame size {} x {} (x{} supersampled) must be within 16..8192 pixels", width,
+                    height, supersample_));
   }
-  if (samples_ > 1 && supersample_ > 1.0) throw RenderError("render: choose multisampling or supersampling, not both");
+  if (samples_ > 1 && supersample_ > 1.0)
+    throw RenderError("render: choose multisampling or supersampling, not both");
   const int w = render_width_, h = render_height_;
   // Mesa 22.3's OSMesa gives OpenGL 4.5 in the compatibility profile (fixed-function drawing plus
   // framebuffer objects); 3.0 is all we need.
-  const int attributes[] = {OSMESA_FORMAT,        OSMESA_RGBA, OSMESA_DEPTH_BITS, 24, OSMESA_STENCIL_BITS, 0,
-                            OSMESA_ACCUM_BITS,    0,           OSMESA_PROFILE,    OSMESA_COMPAT_PROFILE,
-                            OSMESA_CONTEXT_MAJOR_VERSION, 3, OSMESA_CONTEXT_MINOR_VERSION, 0, 0};
+  const int attributes[] = {OSMESA_FORMAT,
+                            OSMESA_RGBA,
+                            OSMESA_DEPTH_BITS,
+                            24,
+                            OSMESA_STENCIL_BITS,
+                            0,
+                            OSMESA_ACCUM_BITS,
+                            0,
+                            OSMESA_PROFILE,
+                            OSMESA_COMPAT_PROFILE,
+                            OSMESA_CONTEXT_MAJOR_VERSION,
+                            3,
+                            OSMESA_CONTEXT_MINOR_VERSION,
+                            0,
+                            0};
   impl_->context = OSMesaCreateContextAttribs(attributes, nullptr);
-  if (!impl_->context) throw RenderError("render: OSMesaCreateContextAttribs failed (no OSMesa OpenGL 3.0 context)");
+  if (!impl_->context)
+    throw RenderError("render: OSMesaCreateContextAttribs failed (no OSMesa OpenGL 3.0 context)");
   pixels_.assign(static_cast<std::size_t>(w) * static_cast<std::size_t>(h) * 4, 0);
-  if (supersample_ > 1.0) reduced_.assign(static_cast<std::size_t>(width) * static_cast<std::size_t>(height) * 4, 0);
+  if (supersample_ > 1.0)
+    reduced_.assign(static_cast<std::size_t>(width) * static_cast<std::size_t>(height) * 4, 0);
   make_current();
   OSMesaPixelStore(OSMESA_Y_UP, 0);  // top row first, as images are stored
   description_ = fmt::format("{} / {}", reinterpret_cast<const char*>(glGetString(GL_VERSION)),

@@ -36,14 +36,16 @@ Mat4 perspective(double fovy_rad, double aspect, double near_m, double far_m) {
   return m;
 }
 
-Mat4 look_at(const std::array<double, 3>& eye, const std::array<double, 3>& target, std::array<double, 3> up) {
+Mat4 look_at(const std::array<double, 3>& eye, const std::array<double, 3>& target,
+             std::array<double, 3> up) {
   std::array<double, 3> f{target[0] - eye[0], target[1] - eye[1], target[2] - eye[2]};
   const auto normalize = [](std::array<double, 3>& v) {
     const double n = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
     for (double& x : v) x /= n;
   };
   const auto cross = [](const std::array<double, 3>& a, const std::array<double, 3>& b) {
-    return std::array<double, 3>{a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+    return std::array<double, 3>{a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                                 a[0] * b[1] - a[1] * b[0]};
   };
   normalize(f);
   std::array<double, 3> s = cross(f, up);
@@ -107,7 +109,8 @@ void Scene::add_quad(std::vector<Vertex>& out, const float (&p)[4][3], const flo
   const float length = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
   const float lambert = std::max(0.0f, (n[0] * kSun[0] + n[1] * kSun[1] + n[2] * kSun[2]) / length);
   const float light = 0.45f + 0.65f * lambert;
-  const float r = std::min(1.0f, c.r * light), g = std::min(1.0f, c.g * light), b = std::min(1.0f, c.b * light);
+  const float r = std::min(1.0f, c.r * light), g = std::min(1.0f, c.g * light),
+              b = std::min(1.0f, c.b * light);
   for (const int k : {0, 1, 2, 0, 2, 3}) out.push_back({p[k][0], p[k][1], p[k][2], r, g, b});
 }
 
@@ -135,7 +138,8 @@ void Scene::set_road(const sim::Road& road) {
   min_x_ = min_y_ = 1e300;
   max_x_ = max_y_ = -1e300;
   const double half = 0.5 * road.lane_width_m(), line = 0.15;
-  const auto strip = [&](double from, double to, float z, Colour c) {  // lateral band [from, to] along the loop
+  const auto strip = [&](double from, double to, float z,
+                         Colour c) {  // lateral band [from, to] along the loop
     for (std::size_t k = 0; k + 1 < kept.size(); ++k) {
       const sim::CentreSample& a = road.sample(kept[k]);
       const sim::CentreSample& b = road.sample(kept[k + 1]);
@@ -162,10 +166,14 @@ void Scene::set_road(const sim::Road& road) {
     for (double s = s0; s < s0 + 3.0 - 1e-9; s += 1.0) {
       const sim::CentreSample a = road.at(s), b = road.at(s + 1.0);
       const double w = 0.06;
-      const float q[4][3] = {{static_cast<float>(a.x_m + w * a.sin_heading), static_cast<float>(a.y_m - w * a.cos_heading), 0.01f},
-                             {static_cast<float>(b.x_m + w * b.sin_heading), static_cast<float>(b.y_m - w * b.cos_heading), 0.01f},
-                             {static_cast<float>(b.x_m - w * b.sin_heading), static_cast<float>(b.y_m + w * b.cos_heading), 0.01f},
-                             {static_cast<float>(a.x_m - w * a.sin_heading), static_cast<float>(a.y_m + w * a.cos_heading), 0.01f}};
+      const float q[4][3] = {{static_cast<float>(a.x_m + w * a.sin_heading),
+                              static_cast<float>(a.y_m - w * a.cos_heading), 0.01f},
+                             {static_cast<float>(b.x_m + w * b.sin_heading),
+                              static_cast<float>(b.y_m - w * b.cos_heading), 0.01f},
+                             {static_cast<float>(b.x_m - w * b.sin_heading),
+                              static_cast<float>(b.y_m + w * b.cos_heading), 0.01f},
+                             {static_cast<float>(a.x_m - w * a.sin_heading),
+                              static_cast<float>(a.y_m + w * a.cos_heading), 0.01f}};
       add_quad(static_, q, {0, 0, 1}, kMarking);
     }
   }
@@ -204,7 +212,8 @@ void Scene::set_intersection(const sim::IntersectionLayout& layout) {
                                       static_cast<float>(r.start_y_m + s * uy + d * ny), z};
         };
         const auto a = p(s0, d0), b = p(s1, d0), c2 = p(s1, d1), d = p(s0, d1);
-        const float q[4][3] = {{a[0], a[1], a[2]}, {b[0], b[1], b[2]}, {c2[0], c2[1], c2[2]}, {d[0], d[1], d[2]}};
+        const float q[4][3] = {
+            {a[0], a[1], a[2]}, {b[0], b[1], b[2]}, {c2[0], c2[1], c2[2]}, {d[0], d[1], d[2]}};
         add_quad(static_, q, {0, 0, 1}, c);
       };
       if (pass == 0) {
@@ -251,10 +260,12 @@ void Scene::add_car(std::vector<Vertex>& out, const CarPose& car) const {
     const auto face_normal = [&](double nx, double ny, double nz) {
       return normal(ct * nx - st * ny, st * nx + ct * ny, nz, roll);
     };
-    const int faces[6][4][3] = {
-        {{1, -1, -1}, {1, 1, -1}, {1, 1, 1}, {1, -1, 1}},      {{-1, 1, -1}, {-1, -1, -1}, {-1, -1, 1}, {-1, 1, 1}},
-        {{1, 1, -1}, {-1, 1, -1}, {-1, 1, 1}, {1, 1, 1}},      {{-1, -1, -1}, {1, -1, -1}, {1, -1, 1}, {-1, -1, 1}},
-        {{-1, -1, 1}, {1, -1, 1}, {1, 1, 1}, {-1, 1, 1}},      {{-1, 1, -1}, {1, 1, -1}, {1, -1, -1}, {-1, -1, -1}}};
+    const int faces[6][4][3] = {{{1, -1, -1}, {1, 1, -1}, {1, 1, 1}, {1, -1, 1}},
+                                {{-1, 1, -1}, {-1, -1, -1}, {-1, -1, 1}, {-1, 1, 1}},
+                                {{1, 1, -1}, {-1, 1, -1}, {-1, 1, 1}, {1, 1, 1}},
+                                {{-1, -1, -1}, {1, -1, -1}, {1, -1, 1}, {-1, -1, 1}},
+                                {{-1, -1, 1}, {1, -1, 1}, {1, 1, 1}, {-1, 1, 1}},
+                                {{-1, 1, -1}, {1, 1, -1}, {1, -1, -1}, {-1, -1, -1}}};
     const double normals[6][3] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
     for (int f = 0; f < 6; ++f) {
       float q[4][3];
@@ -271,8 +282,8 @@ void Scene::add_car(std::vector<Vertex>& out, const CarPose& car) const {
   const double half_length = 0.5 * vehicle_.body_length_m, half_width = 0.5 * vehicle_.body_width_m;
   const double centre_x = 0.5 * (lf - lr);  // equal overhangs front and rear
   const double radius = vehicle_.wheel_radius_m, half_track = 0.5 * vehicle_.track_width_m;
-  box(centre_x, 0.0, 0.62, half_length, half_width, 0.32, 0.0, true, car.colour);                      // body
-  box(centre_x - 0.25, 0.0, 1.14, 0.55 * half_length, 0.9 * half_width, 0.22, 0.0, true, kGlass);      // cabin
+  box(centre_x, 0.0, 0.62, half_length, half_width, 0.32, 0.0, true, car.colour);                  // body
+  box(centre_x - 0.25, 0.0, 1.14, 0.55 * half_length, 0.9 * half_width, 0.22, 0.0, true, kGlass);  // cabin
   for (const double x : {lf, -lr}) {
     for (const double y : {half_track, -half_track}) {
       box(x, y, radius, radius, 0.11, radius, x > 0.0 ? car.steer_rad : 0.0, false, kTyre);

@@ -14,8 +14,8 @@ namespace fs = std::filesystem;
 
 void rgba_to_bgr(const std::uint8_t* rgba, int width, int height, cv::Mat& bgr) {
   if (bgr.cols != width || bgr.rows != height || bgr.type() != CV_8UC3) {
-    throw RenderError(fmt::format("render: a {} x {} frame does not fit a {} x {} image of type {}", width, height,
-                                  bgr.cols, bgr.rows, bgr.type()));
+    throw RenderError(fmt::format("render: a {} x {} frame does not fit a {} x {} image of type {}", width,
+                                  height, bgr.cols, bgr.rows, bgr.type()));
   }
   const cv::Mat source(height, width, CV_8UC4, const_cast<std::uint8_t*>(rgba));
   cv::cvtColor(source, bgr, cv::COLOR_RGBA2BGR);
@@ -29,7 +29,8 @@ void draw_hud(cv::Mat& bgr, const std::vector<std::string>& lines) {
   int width = 0;
   for (const auto& line : lines) {
     int baseline = 0;
-    width = std::max(width, cv::getTextSize(line, cv::FONT_HERSHEY_SIMPLEX, scale, thickness, &baseline).width);
+    width =
+        std::max(width, cv::getTextSize(line, cv::FONT_HERSHEY_SIMPLEX, scale, thickness, &baseline).width);
   }
   const cv::Rect panel(0, 0, std::min(bgr.cols, width + 16),
                        std::min(bgr.rows, line_height * static_cast<int>(lines.size()) + 10));
@@ -61,7 +62,8 @@ VideoFile::VideoFile(const std::string& path, double fps, int width, int height)
   const std::string extension = requested.extension().string();
   std::vector<std::pair<std::string, fs::path>> tries;
   if (extension == ".mp4") {
-    tries = {{"avc1", requested}, {"mp4v", requested}, {"MJPG", fs::path(requested).replace_extension(".avi")}};
+    tries = {
+        {"avc1", requested}, {"mp4v", requested}, {"MJPG", fs::path(requested).replace_extension(".avi")}};
   } else if (extension == ".avi") {
     tries = {{"MJPG", requested}};
   } else {
@@ -88,9 +90,10 @@ VideoFile::VideoFile(const std::string& path, double fps, int width, int height)
   }
   delete impl_;
   impl_ = nullptr;
-  throw RenderError(fmt::format("'{}': no video writer opens ({} tried; is the folder writable, and OpenCV "
-                                "built with FFmpeg?)",
-                                path, tried));
+  throw RenderError(
+      fmt::format("'{}': no video writer opens ({} tried; is the folder writable, and OpenCV "
+                  "built with FFmpeg?)",
+                  path, tried));
 }
 
 VideoFile::~VideoFile() {
@@ -104,8 +107,8 @@ VideoFile::~VideoFile() {
 void VideoFile::write(const cv::Mat& bgr) {
   if (!impl_ || !impl_->writer.isOpened()) throw RenderError(fmt::format("'{}': the video is closed", path_));
   if (bgr.cols != width_ || bgr.rows != height_ || bgr.type() != CV_8UC3) {
-    throw RenderError(fmt::format("'{}': frame {} is {} x {} (type {}), the video is {} x {} BGR", path_, frames_,
-                                  bgr.cols, bgr.rows, bgr.type(), width_, height_));
+    throw RenderError(fmt::format("'{}': frame {} is {} x {} (type {}), the video is {} x {} BGR", path_,
+                                  frames_, bgr.cols, bgr.rows, bgr.type(), width_, height_));
   }
   impl_->writer.write(bgr);
   ++frames_;

@@ -76,7 +76,8 @@ class SlipTyreVehicle final : public btRaycastVehicle {
       const btMatrix3x3& chassis_basis = body->getCenterOfMassTransform().getBasis();
       const btScalar cs = btCos(w.m_steering), sn = btSin(w.m_steering);
       const btVector3& n = w.m_raycastInfo.m_contactNormalWS;
-      btVector3 heading = chassis_basis.getColumn(kForwardAxis) * cs - chassis_basis.getColumn(kRightAxis) * sn;
+      btVector3 heading =
+          chassis_basis.getColumn(kForwardAxis) * cs - chassis_basis.getColumn(kRightAxis) * sn;
       heading -= n * heading.dot(n);
       heading.normalize();
       const btVector3 axle = heading.cross(n);
@@ -90,9 +91,11 @@ class SlipTyreVehicle final : public btRaycastVehicle {
       const double v_forward = heading.dot(v), v_left = -axle.dot(v);
       const double z = v_left / std::max(std::abs(v_forward), tyre.min_slip_speed_mps);
 
-      const double mu_fz = tyre.friction_coefficient * std::max(0.0, static_cast<double>(w.m_wheelsSuspensionForce));
+      const double mu_fz =
+          tyre.friction_coefficient * std::max(0.0, static_cast<double>(w.m_wheelsSuspensionForce));
       const double fx = std::clamp(static_cast<double>(w.m_engineForce), -0.98 * mu_fz, 0.98 * mu_fz);
-      const double fy = fiala_lateral_force(z, tyre.cornering_stiffness_npr, std::sqrt(mu_fz * mu_fz - fx * fx));
+      const double fy =
+          fiala_lateral_force(z, tyre.cornering_stiffness_npr, std::sqrt(mu_fz * mu_fz - fx * fx));
       d.slip_angle_rad = std::atan(z);
       d.lateral_force_n = fy;
       d.longitudinal_force_n = fx;
@@ -109,7 +112,8 @@ class SlipTyreVehicle final : public btRaycastVehicle {
 }  // namespace
 
 void validate(const BulletOptions& o) {
-  require(o.physics_hz >= 30 && o.physics_hz <= 10000, "env.physics_hz", o.physics_hz, "must be in [30, 10000]");
+  require(o.physics_hz >= 30 && o.physics_hz <= 10000, "env.physics_hz", o.physics_hz,
+          "must be in [30, 10000]");
   const std::pair<const char*, double> positive[] = {
       {"vehicle.friction_coefficient", o.friction_coefficient},
       {"vehicle.ride_frequency_hz", o.ride_frequency_hz},
@@ -120,12 +124,14 @@ void validate(const BulletOptions& o) {
       {"env.speed_gain_1ps", o.speed_gain_1ps},
       {"env.min_slip_speed_mps", o.min_slip_speed_mps},
   };
-  for (const auto& [name, value] : positive) require(std::isfinite(value) && value > 0.0, name, value, "must be > 0");
+  for (const auto& [name, value] : positive)
+    require(std::isfinite(value) && value > 0.0, name, value, "must be > 0");
   require(std::isfinite(o.speed_integral_gain_1ps2) && o.speed_integral_gain_1ps2 >= 0.0,
           "env.speed_integral_gain_1ps2", o.speed_integral_gain_1ps2, "must be >= 0");
-  require(std::isfinite(o.roll_centre_height_m) && o.roll_centre_height_m >= 0.0, "vehicle.roll_centre_height_m",
-          o.roll_centre_height_m, "must be >= 0");
-  require(o.ride_frequency_hz <= 10.0, "vehicle.ride_frequency_hz", o.ride_frequency_hz, "must be at most 10 Hz");
+  require(std::isfinite(o.roll_centre_height_m) && o.roll_centre_height_m >= 0.0,
+          "vehicle.roll_centre_height_m", o.roll_centre_height_m, "must be >= 0");
+  require(o.ride_frequency_hz <= 10.0, "vehicle.ride_frequency_hz", o.ride_frequency_hz,
+          "must be at most 10 Hz");
   require(o.damping_ratio <= 2.0, "vehicle.damping_ratio", o.damping_ratio, "must be at most 2");
 }
 
@@ -133,9 +139,9 @@ int physics_steps_per_period(const BulletOptions& options, double control_period
   const double steps = control_period_s * options.physics_hz;
   const auto n = static_cast<int>(std::lround(steps));
   if (!(std::isfinite(control_period_s) && n >= 1 && std::abs(steps - n) < 1e-6)) {
-    throw ConfigError(fmt::format(
-        "env.physics_hz: the control period {} s is not a whole number of physics steps at {} Hz",
-        control_period_s, options.physics_hz));
+    throw ConfigError(
+        fmt::format("env.physics_hz: the control period {} s is not a whole number of physics steps at {} Hz",
+                    control_period_s, options.physics_hz));
   }
   return n;
 }
@@ -165,7 +171,8 @@ struct BulletVehicle::World {
   }
 };
 
-BulletVehicle::BulletVehicle(const VehicleParams& vehicle, const BulletOptions& options, double control_period_s)
+BulletVehicle::BulletVehicle(const VehicleParams& vehicle, const BulletOptions& options,
+                             double control_period_s)
     : vehicle_(vehicle), options_(options) {
   validate(vehicle_);
   validate(options_);
@@ -182,8 +189,9 @@ BulletVehicle::BulletVehicle(const VehicleParams& vehicle, const BulletOptions& 
   const double rest_length_m = static_length_m + static_deflection_m;
   const double hard_point_z = -(vehicle_.cg_height_m - vehicle_.wheel_radius_m - static_length_m);
   if (hard_point_z > 0.5 * vehicle_.cg_height_m) {
-    throw ConfigError(fmt::format("vehicle.cg_height_m: {} m leaves no room for a {} m wheel and {} m of travel",
-                                  vehicle_.cg_height_m, vehicle_.wheel_radius_m, options_.suspension_travel_m));
+    throw ConfigError(
+        fmt::format("vehicle.cg_height_m: {} m leaves no room for a {} m wheel and {} m of travel",
+                    vehicle_.cg_height_m, vehicle_.wheel_radius_m, options_.suspension_travel_m));
   }
   if (options_.roll_centre_height_m >= vehicle_.cg_height_m) {
     throw ConfigError(fmt::format("vehicle.roll_centre_height_m: {} m must be below the CG height {} m",
@@ -225,9 +233,11 @@ BulletVehicle::BulletVehicle(const VehicleParams& vehicle, const BulletOptions& 
     const bool front = i < 2, left = i % 2 == 0;
     const double axle_share = front ? lr / wheelbase : lf / wheelbase;  // static weight on this axle
     const double corner_mass_kg = 0.5 * m * axle_share;
-    const btVector3 hard_point(to_bt(left ? -half_track : half_track), to_bt(front ? lf : -lr), to_bt(hard_point_z));
-    btWheelInfo& wi = w.vehicle->addWheel(hard_point, btVector3(0, 0, -1), btVector3(1, 0, 0), to_bt(rest_length_m),
-                                          to_bt(vehicle_.wheel_radius_m), tuning, front);
+    const btVector3 hard_point(to_bt(left ? -half_track : half_track), to_bt(front ? lf : -lr),
+                               to_bt(hard_point_z));
+    btWheelInfo& wi =
+        w.vehicle->addWheel(hard_point, btVector3(0, 0, -1), btVector3(1, 0, 0), to_bt(rest_length_m),
+                            to_bt(vehicle_.wheel_radius_m), tuning, front);
     // Bullet's spring and damper forces are per unit chassis mass.
     wi.m_suspensionStiffness = to_bt(omega * omega * corner_mass_kg / m);
     const double damping = 2.0 * options_.damping_ratio * omega * corner_mass_kg / m;
@@ -238,8 +248,8 @@ BulletVehicle::BulletVehicle(const VehicleParams& vehicle, const BulletOptions& 
     wi.m_frictionSlip = to_bt(options_.friction_coefficient);
     wi.m_rollInfluence = to_bt(roll_influence);
     SlipTyreVehicle::Tyre& tyre = w.vehicle->tyres[static_cast<std::size_t>(i)];
-    tyre.cornering_stiffness_npr =
-        0.5 * (front ? vehicle_.front_axle_cornering_stiffness_npr : vehicle_.rear_axle_cornering_stiffness_npr);
+    tyre.cornering_stiffness_npr = 0.5 * (front ? vehicle_.front_axle_cornering_stiffness_npr
+                                                : vehicle_.rear_axle_cornering_stiffness_npr);
     tyre.friction_coefficient = options_.friction_coefficient;
     tyre.min_slip_speed_mps = options_.min_slip_speed_mps;
     tyre.roll_influence = roll_influence;

@@ -66,7 +66,7 @@ BulletOptions load_bullet_options(Config& cfg, double control_period_s) {
   constexpr double kBig = 1e9;
   BulletOptions b;
   b.tyres = cfg.get_string("env.bullet_tyres", "slip", {"slip", "stock"}) == "stock" ? TyreModel::kStock
-                                                                                  : TyreModel::kSlip;
+                                                                                     : TyreModel::kSlip;
   b.physics_hz = static_cast<int>(cfg.get_int("env.physics_hz", b.physics_hz, 30, 10000));
   b.friction_coefficient = cfg.get_double("vehicle.friction_coefficient", b.friction_coefficient, 0.05, 3.0);
   b.ride_frequency_hz = cfg.get_double("vehicle.ride_frequency_hz", b.ride_frequency_hz, 0.3, 10.0);
@@ -83,8 +83,9 @@ BulletOptions load_bullet_options(Config& cfg, double control_period_s) {
 LaneKeepingSetup load_lane_keeping(Config& cfg) {
   LaneKeepingSetup setup;
   LaneKeepingConfig& e = setup.env;
-  e.dynamics = cfg.get_string("env.dynamics", "bicycle", {"bicycle", "bullet"}) == "bullet" ? Dynamics::kBullet
-                                                                                           : Dynamics::kBicycle;
+  e.dynamics = cfg.get_string("env.dynamics", "bicycle", {"bicycle", "bullet"}) == "bullet"
+                   ? Dynamics::kBullet
+                   : Dynamics::kBicycle;
   e.speed_kmh = cfg.get_double("env.speed_kmh", e.speed_kmh, 1.0, 200.0);
   e.control_period_s = cfg.get_double("env.control_period_s", e.control_period_s, 1e-3, 1.0);
   e.max_episode_steps =

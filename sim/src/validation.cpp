@@ -94,7 +94,8 @@ Path lane_change_path(double body_width_m) {  // y = f(x), nearly along +x
   p.offset_m = [body_width_m](double x, double y) {
     const double h = 0.01;
     const double slope = (double_lane_change_offset_m(x + h, body_width_m) -
-                          double_lane_change_offset_m(x - h, body_width_m)) / (2 * h);
+                          double_lane_change_offset_m(x - h, body_width_m)) /
+                         (2 * h);
     return (y - double_lane_change_offset_m(x, body_width_m)) / std::sqrt(1.0 + slope * slope);
   };
   p.target = [body_width_m](double x, double, double ahead_m, double& tx, double& ty) {
@@ -135,9 +136,9 @@ struct ManoeuvreSpec {
   double duration_s = 0.0;
   std::function<double(double t)> open_loop_steer;  // empty: closed loop on `path`
   Path path;
-  double target_g = kNaN;        // steady-cornering level (circles, steps)
-  double frequency_hz = kNaN;    // sine steer
-  double radius_m = kNaN;        // circles
+  double target_g = kNaN;      // steady-cornering level (circles, steps)
+  double frequency_hz = kNaN;  // sine steer
+  double radius_m = kNaN;      // circles
 };
 
 ModelTrace drive(TestVehicle& car, ValidationModel model, const ManoeuvreSpec& spec, const VehicleParams& p,
@@ -160,7 +161,8 @@ ModelTrace drive(TestVehicle& car, ValidationModel model, const ManoeuvreSpec& s
     column->reserve(static_cast<std::size_t>(steps));
   for (int k = 0; k < steps; ++k) {
     const BicycleState now = car.state();
-    const double steer = spec.open_loop_steer ? spec.open_loop_steer(k * period_s) : driver.steer_rad(now, spec.path);
+    const double steer =
+        spec.open_loop_steer ? spec.open_loop_steer(k * period_s) : driver.steer_rad(now, spec.path);
     car.step(steer);
     const BicycleState s = car.state();
     trace.steer_rad.push_back(steer);
@@ -225,7 +227,8 @@ std::vector<std::pair<const ModelTrace*, const ModelTrace*>> pairs(const Manoeuv
     return nullptr;
   };
   std::vector<std::pair<const ModelTrace*, const ModelTrace*>> out;
-  const ModelTrace *bicycle = find(ValidationModel::kBicycle), *fitted = find(ValidationModel::kBicycleFitted),
+  const ModelTrace *bicycle = find(ValidationModel::kBicycle),
+                   *fitted = find(ValidationModel::kBicycleFitted),
                    *slip = find(ValidationModel::kBulletSlip), *stock = find(ValidationModel::kBulletStock);
   if (bicycle && slip) out.emplace_back(bicycle, slip);
   if (bicycle && stock) out.emplace_back(bicycle, stock);
@@ -288,10 +291,14 @@ void check(const ValidationOptions& o, const BulletOptions& bullet) {
 
 const char* model_name(ValidationModel m) {
   switch (m) {
-    case ValidationModel::kBicycle: return "bicycle";
-    case ValidationModel::kBulletSlip: return "bullet_slip";
-    case ValidationModel::kBulletStock: return "bullet_stock";
-    case ValidationModel::kBicycleFitted: return "bicycle_fitted";
+    case ValidationModel::kBicycle:
+      return "bicycle";
+    case ValidationModel::kBulletSlip:
+      return "bullet_slip";
+    case ValidationModel::kBulletStock:
+      return "bullet_stock";
+    case ValidationModel::kBicycleFitted:
+      return "bicycle_fitted";
   }
   return "?";
 }
@@ -301,8 +308,8 @@ double double_lane_change_offset_m(double x, double body_width_m) {
   // lane's near edge 1 m beyond the entry lane's far edge; the centre line joins the lane centres
   // with half-cosine transitions over the change sections.
   const double offset = 0.5 * (1.1 * body_width_m + 0.25) + 1.0 + 0.5 * (1.2 * body_width_m + 0.25);
-  const double lead = 20.0, entry_end = lead + 15.0, change_end = entry_end + 30.0, offset_end = change_end + 25.0,
-               back_end = offset_end + 25.0;
+  const double lead = 20.0, entry_end = lead + 15.0, change_end = entry_end + 30.0,
+               offset_end = change_end + 25.0, back_end = offset_end + 25.0;
   if (x <= entry_end || x >= back_end) return 0.0;
   if (x < change_end) return 0.5 * offset * (1.0 - std::cos(kPi * (x - entry_end) / 30.0));
   if (x <= offset_end) return offset;
@@ -311,8 +318,8 @@ double double_lane_change_offset_m(double x, double body_width_m) {
 
 StiffnessFit fit_cornering_stiffness(const VehicleParams& p, const std::vector<ManoeuvreRun>& runs,
                                      ValidationModel source, double period_s, double limit_g) {
-  // m (dv_y/dt + V r) = C_f alpha_f + C_r alpha_r and I_z dr/dt / L = (l_f C_f alpha_f - l_r C_r alpha_r) / L,
-  // alpha_f = delta - (v_y + l_f r) / V, alpha_r = -(v_y - l_r r) / V: linear in (C_f, C_r).
+  // m (dv_y/dt + V r) = C_f alpha_f + C_r alpha_r and I_z dr/dt / L = (l_f C_f alpha_f - l_r C_r alpha_r) /
+  // L, alpha_f = delta - (v_y + l_f r) / V, alpha_r = -(v_y - l_r r) / V: linear in (C_f, C_r).
   StiffnessFit fit;
   fit.source = source;
   Eigen::Matrix2d normal = Eigen::Matrix2d::Zero();
@@ -321,7 +328,8 @@ StiffnessFit fit_cornering_stiffness(const VehicleParams& p, const std::vector<M
   const double m = p.mass_kg, iz = p.yaw_inertia_kgm2, lf = p.cg_to_front_axle_m, lr = p.cg_to_rear_axle_m,
                wheelbase = p.wheelbase_m();
   for (const ManoeuvreRun& run : runs) {
-    const bool low_frequency = run.name.rfind("constant_radius", 0) == 0 || run.name.rfind("step_steer", 0) == 0;
+    const bool low_frequency =
+        run.name.rfind("constant_radius", 0) == 0 || run.name.rfind("step_steer", 0) == 0;
     if (!low_frequency) continue;
     const double v = run.speed_kmh / 3.6;
     for (const ModelTrace& tr : run.models) {
@@ -332,7 +340,8 @@ StiffnessFit fit_cornering_stiffness(const VehicleParams& p, const std::vector<M
         const double vy_dot = (tr.vy_mps[k + 1] - tr.vy_mps[k - 1]) / (2 * period_s);
         const double r_dot = (tr.r_rps[k + 1] - tr.r_rps[k - 1]) / (2 * period_s);
         const double steer = 0.5 * (tr.steer_rad[k] + tr.steer_rad[k + 1]);  // held around sample k
-        const double af = steer - (tr.vy_mps[k] + lf * tr.r_rps[k]) / v, ar = -(tr.vy_mps[k] - lr * tr.r_rps[k]) / v;
+        const double af = steer - (tr.vy_mps[k] + lf * tr.r_rps[k]) / v,
+                     ar = -(tr.vy_mps[k] - lr * tr.r_rps[k]) / v;
         const Eigen::Vector2d row1(af, ar), row2(lf * af / wheelbase, -lr * ar / wheelbase);
         const double b1 = m * (vy_dot + v * tr.r_rps[k]), b2 = iz * r_dot / wheelbase;
         normal += row1 * row1.transpose() + row2 * row2.transpose();
@@ -343,8 +352,8 @@ StiffnessFit fit_cornering_stiffness(const VehicleParams& p, const std::vector<M
     }
   }
   if (fit.samples < 10 || std::abs(normal.determinant()) < 1e-300) {
-    throw ConfigError(fmt::format("validate --fit: only {} samples of {} in runs below {} g to fit", fit.samples,
-                                  model_name(source), limit_g));
+    throw ConfigError(fmt::format("validate --fit: only {} samples of {} in runs below {} g to fit",
+                                  fit.samples, model_name(source), limit_g));
   }
   const Eigen::Vector2d c = normal.ldlt().solve(rhs);
   fit.front_axle_npr = c(0);
@@ -372,7 +381,9 @@ ValidationReport run_validation(const VehicleParams& vehicle, const BulletOption
   for (const double kmh : options.speeds_kmh) {
     const double v = kmh / 3.6;
     const BicycleModel nominal(vehicle, v, period);
-    const auto steer_for = [&](double g) { return g * kGravity_mps2 / v / nominal.steady_state_yaw_rate_gain(); };
+    const auto steer_for = [&](double g) {
+      return g * kGravity_mps2 / v / nominal.steady_state_yaw_rate_gain();
+    };
     for (const double g : options.step_levels_g) {
       ManoeuvreSpec s;
       s.name = "step_steer_" + level_name(g);
@@ -426,7 +437,8 @@ ValidationReport run_validation(const VehicleParams& vehicle, const BulletOption
     run.models.push_back(drive(bicycle, ValidationModel::kBicycle, spec, vehicle, period));
     run.models.push_back(drive(slip, ValidationModel::kBulletSlip, spec, vehicle, period));
     run.models.push_back(drive(stock, ValidationModel::kBulletStock, spec, vehicle, period));
-    for (std::size_t k = 0; k < run.models.front().r_rps.size(); ++k) run.t_s.push_back(static_cast<double>(k + 1) * period);
+    for (std::size_t k = 0; k < run.models.front().r_rps.size(); ++k)
+      run.t_s.push_back(static_cast<double>(k + 1) * period);
     report.runs.push_back(std::move(run));
   }
   if (options.fit) {
@@ -437,14 +449,16 @@ ValidationReport run_validation(const VehicleParams& vehicle, const BulletOption
     VehicleParams fitted = vehicle;
     fitted.front_axle_cornering_stiffness_npr = report.fits.front().front_axle_npr;
     fitted.rear_axle_cornering_stiffness_npr = report.fits.front().rear_axle_npr;
-    if (!(fitted.front_axle_cornering_stiffness_npr > 0.0 && fitted.rear_axle_cornering_stiffness_npr > 0.0)) {
+    if (!(fitted.front_axle_cornering_stiffness_npr > 0.0 &&
+          fitted.rear_axle_cornering_stiffness_npr > 0.0)) {
       throw ConfigError(fmt::format("validate --fit: the fit gave non-positive stiffnesses ({}, {} N/rad)",
                                     fitted.front_axle_cornering_stiffness_npr,
                                     fitted.rear_axle_cornering_stiffness_npr));
     }
     BicycleVehicle fitted_bicycle(fitted, period);
     for (std::size_t i = 0; i < specs.size(); ++i)
-      report.runs[i].models.push_back(drive(fitted_bicycle, ValidationModel::kBicycleFitted, specs[i], fitted, period));
+      report.runs[i].models.push_back(
+          drive(fitted_bicycle, ValidationModel::kBicycleFitted, specs[i], fitted, period));
   }
 
   // Metrics, steady cornering, frequency response.
@@ -452,7 +466,8 @@ ValidationReport run_validation(const VehicleParams& vehicle, const BulletOption
   for (std::size_t i = 0; i < specs.size(); ++i) {
     const ManoeuvreSpec& spec = specs[i];
     const ManoeuvreRun& run = report.runs[i];
-    for (const auto& [model, reference] : pairs(run)) report.metrics.push_back(compare(run, *model, *reference));
+    for (const auto& [model, reference] : pairs(run))
+      report.metrics.push_back(compare(run, *model, *reference));
     if (std::isfinite(spec.radius_m)) {
       double bicycle_gain = kNaN;
       for (const ModelTrace& m : run.models) {
@@ -520,7 +535,8 @@ ValidationReport run_validation(const VehicleParams& vehicle, const BulletOption
   std::sort(levels.begin(), levels.end());
   for (const double kmh : options.speeds_kmh) {
     for (const auto& [model, reference] : judged) {
-      if (!steady_point(kmh, levels.front(), model) || !steady_point(kmh, levels.front(), reference)) continue;
+      if (!steady_point(kmh, levels.front(), model) || !steady_point(kmh, levels.front(), reference))
+        continue;
       ValidityRange range;
       range.speed_kmh = kmh;
       range.model = model;

@@ -112,7 +112,8 @@ TEST(Scene, CamerasSeeTheCarDifferentlyAndOverviewSeesTheWholeLoop) {
   // the road crosses the image's middle row twice on each side of it.
   const cv::Vec3b middle = frames[2].at<cv::Vec3b>(60, 80);
   EXPECT_GT(middle[1], middle[2] + 20) << middle;
-  EXPECT_THAT([] { parse_camera("drone"); }, testing::ThrowsMessage<RenderError>(testing::HasSubstr("chase, top")));
+  EXPECT_THAT([] { parse_camera("drone"); },
+              testing::ThrowsMessage<RenderError>(testing::HasSubstr("chase, top")));
 }
 
 TEST(VideoFile, WritesAFileThatReadsBackFrameForFrame) {
@@ -152,16 +153,17 @@ TEST(VideoFile, WritesAFileThatReadsBackFrameForFrame) {
 
 TEST(VideoFile, AWrongFrameOrAnUnopenableFileIsAClearError) {
   EXPECT_THAT([] { VideoFile("/nonexistent/folder/x.mp4", 30.0, 64, 64); },
-              testing::ThrowsMessage<RenderError>(testing::AllOf(testing::HasSubstr("/nonexistent/folder/x.mp4"),
-                                                                 testing::HasSubstr("avc1"),
-                                                                 testing::HasSubstr("MJPG"))));
+              testing::ThrowsMessage<RenderError>(
+                  testing::AllOf(testing::HasSubstr("/nonexistent/folder/x.mp4"), testing::HasSubstr("avc1"),
+                                 testing::HasSubstr("MJPG"))));
   EXPECT_THAT([] { VideoFile("/tmp/x.mkv", 30.0, 64, 64); },
               testing::ThrowsMessage<RenderError>(testing::HasSubstr(".mp4 or .avi")));
   const fs::path dir = temp_dir();
   VideoFile video((dir / "small.avi").string(), 10.0, 64, 48);
   EXPECT_EQ(video.codec(), "MJPG");
   const cv::Mat wrong(40, 64, CV_8UC3, cv::Scalar(0, 0, 0));
-  EXPECT_THAT([&] { video.write(wrong); }, testing::ThrowsMessage<RenderError>(testing::HasSubstr("64 x 40")));
+  EXPECT_THAT([&] { video.write(wrong); },
+              testing::ThrowsMessage<RenderError>(testing::HasSubstr("64 x 40")));
   video.write(cv::Mat(48, 64, CV_8UC3, cv::Scalar(10, 20, 30)));
   video.close();
   EXPECT_GT(fs::file_size(dir / "small.avi"), 0u);
@@ -190,7 +192,8 @@ TEST(Episode, LaneKeepingVideoAndStillOfTheBaseline) {
   EXPECT_EQ(static_cast<long>(capture.get(cv::CAP_PROP_FRAME_COUNT)), r.frames);
   // The learners' grid: 4 cells of 160 x 120.
   const RenderSummary grid = render_lane_keeping_learners(
-      setup, [&](double d, double e) { return baseline.steer_rad(d, e); }, 4, 1, settings, (dir / "grid.mp4").string());
+      setup, [&](double d, double e) { return baseline.steer_rad(d, e); }, 4, 1, settings,
+      (dir / "grid.mp4").string());
   EXPECT_EQ(grid.steps, 4 * 20);
   EXPECT_EQ(grid.frames, 20 * settings.frames_per_step);
   fs::remove_all(dir);

@@ -99,7 +99,8 @@ TEST(BulletVehicle, SmallSlipForceIsHalfTheAxleStiffnessTimesTheSlipAngle) {
   drive_steady(car, v, steer_for(0.03, v));
   for (int i = 0; i < 4; ++i) {
     const WheelState w = car.wheel(i);
-    const double c = 0.5 * (i < 2 ? p.front_axle_cornering_stiffness_npr : p.rear_axle_cornering_stiffness_npr);
+    const double c =
+        0.5 * (i < 2 ? p.front_axle_cornering_stiffness_npr : p.rear_axle_cornering_stiffness_npr);
     ASSERT_GT(std::abs(w.slip_angle_rad), 1e-4) << i;
     EXPECT_NEAR(-w.lateral_force_n / (c * std::tan(w.slip_angle_rad)), 1.0, 0.02) << i;
   }
@@ -151,7 +152,8 @@ TEST(BulletVehicle, SameInputsGiveIdenticalTrajectories) {
     return trace;
   };
   for (const TyreModel tyres : {TyreModel::kSlip, TyreModel::kStock}) {
-    BulletVehicle a(VehicleParams{}, with_tyres(tyres), kPeriod), b(VehicleParams{}, with_tyres(tyres), kPeriod);
+    BulletVehicle a(VehicleParams{}, with_tyres(tyres), kPeriod),
+        b(VehicleParams{}, with_tyres(tyres), kPeriod);
     const std::vector<double> first = run(a);
     EXPECT_EQ(run(b), first);  // a fresh world
     EXPECT_EQ(run(a), first);  // the same world after a reset

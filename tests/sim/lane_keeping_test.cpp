@@ -319,7 +319,8 @@ TEST(LaneKeepingEnv, BulletStartsWhereTheBicycleStartsAndReplaysExactly) {
     for (int k = 0; k < 60; ++k) {
       const double a = -0.4 * obs[0] - 3.0 * obs[1];
       const StepResult r = env.step({&a, 1}, obs, risk);
-      trace.insert(trace.end(), {obs[0], obs[1], r.reward, env.info().lateral_accel_mps2, env.info().speed_mps});
+      trace.insert(trace.end(),
+                   {obs[0], obs[1], r.reward, env.info().lateral_accel_mps2, env.info().speed_mps});
     }
     return trace;
   };
@@ -488,7 +489,8 @@ TEST(LaneKeepingConfig, BulletKeysAreReadForBulletDynamicsOnly) {
     LaneKeepingSetup setup = load_lane_keeping(config);
     return std::make_pair(setup, config.has("vehicle.friction_coefficient"));
   };
-  const auto [bullet, given] = load({"env.dynamics=bullet", "env.bullet_tyres=stock", "vehicle.friction_coefficient=0.5"});
+  const auto [bullet, given] =
+      load({"env.dynamics=bullet", "env.bullet_tyres=stock", "vehicle.friction_coefficient=0.5"});
   EXPECT_EQ(bullet.env.dynamics, Dynamics::kBullet);
   EXPECT_EQ(bullet.env.bullet.tyres, TyreModel::kStock);
   EXPECT_DOUBLE_EQ(bullet.env.bullet.friction_coefficient, 0.5);
@@ -500,8 +502,11 @@ TEST(LaneKeepingConfig, BulletKeysAreReadForBulletDynamicsOnly) {
   load_lane_keeping_baseline(config);
   EXPECT_THAT([&] { config.check_all_used(); },
               testing::ThrowsMessage<ConfigError>(testing::HasSubstr("vehicle.friction_coefficient")));
-  EXPECT_THAT([&] { load({"env.dynamics=bullet", "env.physics_hz=75"}); },
-              testing::ThrowsMessage<ConfigError>(testing::HasSubstr("env.physics_hz")));
+  EXPECT_THAT(
+      [&] {
+        load({"env.dynamics=bullet", "env.physics_hz=75"});
+      },
+      testing::ThrowsMessage<ConfigError>(testing::HasSubstr("env.physics_hz")));
 }
 
 }  // namespace

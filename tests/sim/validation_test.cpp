@@ -109,7 +109,7 @@ TEST(Validation, DriverSettlesOnTheCircleAtTheModelsSteadyGain) {
 TEST(Validation, TheBicycleHoldsAtLowLateralAccelerationAndFailsNearTheLimit) {
   for (const ValidityRange& v : report().validity) {
     if (v.model != ValidationModel::kBicycle || v.reference != ValidationModel::kBulletSlip) continue;
-    EXPECT_GE(v.valid_up_to_g, 0.19) << v.speed_kmh;   // 0.1 and 0.2 g within 5%
+    EXPECT_GE(v.valid_up_to_g, 0.19) << v.speed_kmh;               // 0.1 and 0.2 g within 5%
     EXPECT_TRUE(std::isfinite(v.first_invalid_g)) << v.speed_kmh;  // 0.8 g is not
     EXPECT_LE(v.worst_error_in_range, 0.05);
   }
@@ -124,14 +124,15 @@ TEST(Validation, TheBicycleHoldsAtLowLateralAccelerationAndFailsNearTheLimit) {
 TEST(Validation, DoubleLaneChangeFollowsIsoLaneCentres) {
   const double b = 1.8, offset = 0.5 * (1.1 * b + 0.25) + 1.0 + 0.5 * (1.2 * b + 0.25);
   EXPECT_DOUBLE_EQ(double_lane_change_offset_m(0.0, b), 0.0);
-  EXPECT_DOUBLE_EQ(double_lane_change_offset_m(35.0, b), 0.0);       // end of the entry lane
+  EXPECT_DOUBLE_EQ(double_lane_change_offset_m(35.0, b), 0.0);             // end of the entry lane
   EXPECT_NEAR(double_lane_change_offset_m(50.0, b), 0.5 * offset, 1e-12);  // middle of the change
-  EXPECT_DOUBLE_EQ(double_lane_change_offset_m(70.0, b), offset);    // offset lane
+  EXPECT_DOUBLE_EQ(double_lane_change_offset_m(70.0, b), offset);          // offset lane
   EXPECT_NEAR(double_lane_change_offset_m(102.5, b), 0.5 * offset, 1e-12);
-  EXPECT_DOUBLE_EQ(double_lane_change_offset_m(120.0, b), 0.0);      // exit lane
+  EXPECT_DOUBLE_EQ(double_lane_change_offset_m(120.0, b), 0.0);  // exit lane
   EXPECT_NEAR(offset, 3.32, 1e-9);
   for (double x = 0.0; x < 160.0; x += 0.01)  // continuous
-    EXPECT_LT(std::abs(double_lane_change_offset_m(x + 0.01, b) - double_lane_change_offset_m(x, b)), 0.0025) << x;  // slope <= 0.21
+    EXPECT_LT(std::abs(double_lane_change_offset_m(x + 0.01, b) - double_lane_change_offset_m(x, b)), 0.0025)
+        << x;  // slope <= 0.21
 }
 
 TEST(Validation, BadOptionsNameTheProblem) {

@@ -14,12 +14,12 @@ namespace kerb::render {
 /// How a video looks.
 struct VideoSettings {
   Camera camera = Camera::kChase;
-  int width = 640;           ///< frame width (the whole grid for learner videos), pixels
-  int height = 480;          ///< frame height, pixels
+  int width = 640;             ///< frame width (the whole grid for learner videos), pixels
+  int height = 480;            ///< frame height, pixels
   AntiAliasing anti_aliasing;  ///< default: 2 x 2 supersampling
-  int frames_per_step = 3;   ///< frames per control step, poses interpolated (0.1 s steps: 30 fps)
-  std::string label;         ///< shown on the HUD, e.g. "PCPO" or "baseline"
-  int epoch = -1;            ///< shown on the HUD when >= 0
+  int frames_per_step = 3;     ///< frames per control step, poses interpolated (0.1 s steps: 30 fps)
+  std::string label;           ///< shown on the HUD, e.g. "PCPO" or "baseline"
+  int epoch = -1;              ///< shown on the HUD when >= 0
 };
 
 /// What a render wrote.
@@ -41,8 +41,9 @@ RenderSummary render_lane_keeping(const sim::LaneKeepingSetup& setup, const sim:
 /// One episode of each of `learners` parallel car-learners (learner i starts on its own stretch of
 /// the loop, as in training), side by side in a grid (2 x 2 for 4 learners, like the paper's Fig. 3),
 /// each cell with its HUD.
-RenderSummary render_lane_keeping_learners(const sim::LaneKeepingSetup& setup, const sim::LaneKeepingPolicy& policy,
-                                           int learners, std::uint64_t seed, const VideoSettings& settings,
+RenderSummary render_lane_keeping_learners(const sim::LaneKeepingSetup& setup,
+                                           const sim::LaneKeepingPolicy& policy, int learners,
+                                           std::uint64_t seed, const VideoSettings& settings,
                                            const std::string& path);
 
 /// Renders intersection episodes of `policy` (the three vehicles' accelerations) from above.
@@ -51,8 +52,9 @@ RenderSummary render_intersection(const sim::IntersectionSetup& setup, const sim
                                   const std::string& path, const std::string& still_png = "");
 
 /// One intersection episode per learner (learner i: seed stream i), side by side in a grid.
-RenderSummary render_intersection_learners(const sim::IntersectionSetup& setup, const sim::IntersectionPolicy& policy,
-                                           int learners, std::uint64_t seed, const VideoSettings& settings,
+RenderSummary render_intersection_learners(const sim::IntersectionSetup& setup,
+                                           const sim::IntersectionPolicy& policy, int learners,
+                                           std::uint64_t seed, const VideoSettings& settings,
                                            const std::string& path);
 
 }  // namespace kerb::render

@@ -72,7 +72,8 @@ class Scene {
   struct Vertex {  // position and colour, lit once on the CPU (the sun does not move)
     float x, y, z, r, g, b;
   };
-  void add_quad(std::vector<Vertex>& out, const float (&corners)[4][3], const float (&normal)[3], Colour c) const;
+  void add_quad(std::vector<Vertex>& out, const float (&corners)[4][3], const float (&normal)[3],
+                Colour c) const;
   void add_ground(double min_x, double min_y, double max_x, double max_y);
   void add_car(std::vector<Vertex>& out, const CarPose& car) const;
 

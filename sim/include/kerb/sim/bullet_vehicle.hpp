@@ -22,18 +22,18 @@ enum class TyreModel {
 /// Settings of the Bullet world that the bicycle model has no counterpart for. Defaults: a mid-size
 /// sedan on dry asphalt (typical values; sources in the README's Bullet section).
 struct BulletOptions {
-  TyreModel tyres = TyreModel::kSlip;   ///< contact model (config: env.bullet_tyres = "slip" | "stock")
-  int physics_hz = 240;                 ///< fixed physics steps per second (the control period must be a multiple)
-  double friction_coefficient = 1.0;    ///< peak tyre-road friction mu (dry asphalt), both tyre modes
-  double ride_frequency_hz = 1.5;       ///< undamped heave frequency of each corner on its spring, Hz
-  double damping_ratio = 0.3;           ///< suspension damping as a share of each corner's critical damping
-  double suspension_travel_m = 0.12;    ///< travel either side of the static ride height, m
-  double roll_centre_height_m = 0.10;   ///< height above ground where lateral tyre forces act on the body, m
-  double roll_inertia_kgm2 = 600.0;     ///< chassis moment of inertia about its longitudinal axis, kg m^2
-  double pitch_inertia_kgm2 = 2800.0;   ///< chassis moment of inertia about its lateral axis, kg m^2
-  double speed_gain_1ps = 2.0;          ///< speed controller: drive force per kg per m/s of error, 1/s
+  TyreModel tyres = TyreModel::kSlip;  ///< contact model (config: env.bullet_tyres = "slip" | "stock")
+  int physics_hz = 240;  ///< fixed physics steps per second (the control period must be a multiple)
+  double friction_coefficient = 1.0;   ///< peak tyre-road friction mu (dry asphalt), both tyre modes
+  double ride_frequency_hz = 1.5;      ///< undamped heave frequency of each corner on its spring, Hz
+  double damping_ratio = 0.3;          ///< suspension damping as a share of each corner's critical damping
+  double suspension_travel_m = 0.12;   ///< travel either side of the static ride height, m
+  double roll_centre_height_m = 0.10;  ///< height above ground where lateral tyre forces act on the body, m
+  double roll_inertia_kgm2 = 600.0;    ///< chassis moment of inertia about its longitudinal axis, kg m^2
+  double pitch_inertia_kgm2 = 2800.0;  ///< chassis moment of inertia about its lateral axis, kg m^2
+  double speed_gain_1ps = 2.0;         ///< speed controller: drive force per kg per m/s of error, 1/s
   double speed_integral_gain_1ps2 = 1.0;  ///< speed controller: integral gain, 1/s^2
-  double min_slip_speed_mps = 1.0;      ///< slip angles use max(|forward contact speed|, this), m/s
+  double min_slip_speed_mps = 1.0;        ///< slip angles use max(|forward contact speed|, this), m/s
 };
 
 /// Throws ConfigError naming the first field that is out of range.
@@ -49,10 +49,10 @@ struct WheelState {
   double steer_rad = 0.0;            ///< steer angle, rad (left positive)
   double spin_rad = 0.0;             ///< accumulated rolling angle, rad
   double normal_load_n = 0.0;        ///< suspension force at the contact, N
-  double slip_angle_rad = 0.0;       ///< atan(lateral / forward contact velocity), rad (slip tyres; 0 for stock)
-  double lateral_force_n = 0.0;      ///< tyre force along the wheel's left axis, N (slip tyres; 0 for stock)
-  double longitudinal_force_n = 0.0; ///< tyre force along the wheel's heading, N (slip tyres; 0 for stock)
-  bool in_contact = false;           ///< the wheel's ray hits the ground
+  double slip_angle_rad = 0.0;   ///< atan(lateral / forward contact velocity), rad (slip tyres; 0 for stock)
+  double lateral_force_n = 0.0;  ///< tyre force along the wheel's left axis, N (slip tyres; 0 for stock)
+  double longitudinal_force_n = 0.0;  ///< tyre force along the wheel's heading, N (slip tyres; 0 for stock)
+  bool in_contact = false;            ///< the wheel's ray hits the ground
 };
 
 /// Pose of the chassis' centre of mass in the world frame, for drawing.

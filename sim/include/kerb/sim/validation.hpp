@@ -30,11 +30,11 @@ struct ValidationOptions {
   std::vector<double> sine_frequencies_hz{0.2, 0.4, 0.7, 1.0, 1.5, 2.0, 3.0};  ///< open loop: sine steer
   double sine_level_g = 0.2;  ///< sine steer amplitude, as a steady-state level, g
   std::vector<double> circle_levels_g{0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8};  ///< closed loop: circles
-                                                                                 ///< of radius V^2 / (level g)
-  bool double_lane_change = true;  ///< closed loop: the ISO 3888-1 double lane change
+                                                                                ///< of radius V^2 / (level g)
+  bool double_lane_change = true;       ///< closed loop: the ISO 3888-1 double lane change
   double sample_period_s = 1.0 / 60.0;  ///< control and logging period (a whole number of physics steps)
-  double tolerance = 0.05;  ///< the stated error: |steady yaw-rate gain error| within this share
-  bool fit = false;         ///< fit the cornering stiffnesses to the slip-tyre runs and test the fit
+  double tolerance = 0.05;              ///< the stated error: |steady yaw-rate gain error| within this share
+  bool fit = false;          ///< fit the cornering stiffnesses to the slip-tyre runs and test the fit
   double fit_limit_g = 0.3;  ///< the fit uses the runs whose |a_y| stays at or below this, g
 };
 
@@ -59,16 +59,16 @@ struct ManoeuvreRun {
 struct RunMetrics {
   std::string manoeuvre;
   double speed_kmh = 0.0;
-  ValidationModel model = ValidationModel::kBicycle;          ///< the bicycle model judged
-  ValidationModel reference = ValidationModel::kBulletSlip;   ///< the physics car it is judged against
-  double yaw_rate_rmse_rps = 0.0;        ///< RMS of r_model - r_reference
-  double yaw_rate_peak_error_rps = 0.0;  ///< max |r_model - r_reference|
-  double yaw_rate_nrmse = 0.0;           ///< yaw-rate RMSE / max |r_reference|
+  ValidationModel model = ValidationModel::kBicycle;         ///< the bicycle model judged
+  ValidationModel reference = ValidationModel::kBulletSlip;  ///< the physics car it is judged against
+  double yaw_rate_rmse_rps = 0.0;                            ///< RMS of r_model - r_reference
+  double yaw_rate_peak_error_rps = 0.0;                      ///< max |r_model - r_reference|
+  double yaw_rate_nrmse = 0.0;                               ///< yaw-rate RMSE / max |r_reference|
   double lateral_velocity_rmse_mps = 0.0;
-  double position_rmse_m = 0.0;          ///< RMS distance between the two CG positions
-  double path_rmse_m = 0.0;              ///< the reference's RMS path error (closed loop; NaN otherwise)
-  double model_path_rmse_m = 0.0;        ///< the model's RMS path error (closed loop; NaN otherwise)
-  double peak_lateral_accel_g = 0.0;     ///< max |a_y| of the reference, g
+  double position_rmse_m = 0.0;       ///< RMS distance between the two CG positions
+  double path_rmse_m = 0.0;           ///< the reference's RMS path error (closed loop; NaN otherwise)
+  double model_path_rmse_m = 0.0;     ///< the model's RMS path error (closed loop; NaN otherwise)
+  double peak_lateral_accel_g = 0.0;  ///< max |a_y| of the reference, g
 };
 
 /// Steady cornering on a circle (closed loop), averaged over the last seconds of the run.
@@ -96,10 +96,12 @@ struct FrequencyPoint {
 /// counted from the lowest level up to the first that is not.
 struct ValidityRange {
   double speed_kmh = 0.0;
-  ValidationModel model = ValidationModel::kBicycle;          ///< the bicycle model judged
-  ValidationModel reference = ValidationModel::kBulletSlip;   ///< the physics car
-  double valid_up_to_g = 0.0;      ///< the reference's a_y (g) at the last level of the unbroken valid run (0: none)
-  double first_invalid_g = 0.0;    ///< the reference's a_y (g) at the first level beyond the tolerance (NaN: none)
+  ValidationModel model = ValidationModel::kBicycle;         ///< the bicycle model judged
+  ValidationModel reference = ValidationModel::kBulletSlip;  ///< the physics car
+  double valid_up_to_g =
+      0.0;  ///< the reference's a_y (g) at the last level of the unbroken valid run (0: none)
+  double first_invalid_g =
+      0.0;  ///< the reference's a_y (g) at the first level beyond the tolerance (NaN: none)
   double worst_error_in_range = 0.0;  ///< largest |gain error| within the valid range
 };
 
