@@ -8,8 +8,9 @@ packages=(
   g++ cmake ninja-build pkg-config
   # simulation and numerics
   libeigen3-dev libbullet-dev
-  # headless rendering (Mesa's OSMesa on llvmpipe) and video files (OpenCV through FFmpeg)
-  libosmesa6-dev libopencv-dev
+  # headless rendering (Mesa's OSMesa on llvmpipe) and video files (FFmpeg with libx264 for H.264,
+  # OpenCV's VideoWriter for the fallback codecs)
+  libosmesa6-dev libopencv-dev libavcodec-dev libavformat-dev libswscale-dev
   # command line, configuration, formatting
   libcli11-dev libtomlplusplus-dev libfmt-dev
   # tests and benchmarks

@@ -11,6 +11,34 @@
 
 namespace kerb::render {
 
+namespace {
+
+// The mean of every K x K block of a `width`*K x `height`*K RGBA image, rounded to nearest (what
+// OpenCV's INTER_AREA gives for a whole factor), into a width x height one. Written out rather than
+// cv::resize: that one spreads over OpenCV's thread pool, whose spinning workers then compete with
+// llvmpipe's and x264's, and it allocates a buffer per call.
+template <int K>
+void box_average(const std::uint8_t* source, int width, int height, std::uint8_t* out) {
+  const std::size_t source_row = static_cast<std::size_t>(width) * K * 4;
+  for (int y = 0; y < height; ++y) {
+    const std::uint8_t* rows = source + static_cast<std::size_t>(y) * K * source_row;
+    std::uint8_t* o = out + static_cast<std::size_t>(y) * width * 4;
+    for (int x = 0; x < width; ++x) {
+      for (int c = 0; c < 4; ++c) {
+        unsigned sum = 0;
+        for (int dy = 0; dy < K; ++dy) {
+          const std::uint8_t* r =
+              rows + static_cast<std::size_t>(dy) * source_row + static_cast<std::size_t>(x) * K * 4;
+          for (int dx = 0; dx < K; ++dx) sum += r[4 * dx + c];
+        }
+        o[4 * x + c] = static_cast<std::uint8_t>((sum + K * K / 2) / (K * K));
+      }
+    }
+  }
+}
+
+}  // namespace
+
 struct GlContext::Impl {
   OSMesaContext context = nullptr;
   GLuint framebuffer = 0, colour = 0, depth = 0;  // the multisampled frame
@@ -133,9 +161,15 @@ const std::uint8_t* GlContext::finish_frame() {
   const GLenum error = glGetError();
   if (error != GL_NO_ERROR) throw RenderError(fmt::format("render: OpenGL error 0x{:x} in the frame", error));
   if (render_width_ == width_ && render_height_ == height_) return pixels_.data();
-  const cv::Mat large(render_height_, render_width_, CV_8UC4, pixels_.data());
-  cv::Mat small(height_, width_, CV_8UC4, reduced_.data());
-  cv::resize(large, small, small.size(), 0, 0, cv::INTER_AREA);  // area average over each output pixel
+  if (render_width_ == 2 * width_ && render_height_ == 2 * height_) {
+    box_average<2>(pixels_.data(), width_, height_, reduced_.data());
+  } else if (render_width_ == 4 * width_ && render_height_ == 4 * height_) {
+    box_average<4>(pixels_.data(), width_, height_, reduced_.data());
+  } else {  // a fractional factor
+    const cv::Mat large(render_height_, render_width_, CV_8UC4, pixels_.data());
+    cv::Mat small(height_, width_, CV_8UC4, reduced_.data());
+    cv::resize(large, small, small.size(), 0, 0, cv::INTER_AREA);  // area average over each output pixel
+  }
   return reduced_.data();
 }
 

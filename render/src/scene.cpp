@@ -62,6 +62,15 @@ Mat4 look_at(const std::array<double, 3>& eye, const std::array<double, 3>& targ
   return m;
 }
 
+// Lambert shading under a fixed sun from the south-west, high, plus ambient light.
+Colour lit(Colour c, const float (&n)[3]) {
+  constexpr float kSun[3] = {-0.331f, -0.414f, 0.848f};  // (-0.4, -0.5, 1) normalized
+  const float length = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+  const float lambert = std::max(0.0f, (n[0] * kSun[0] + n[1] * kSun[1] + n[2] * kSun[2]) / length);
+  const float light = 0.45f + 0.65f * lambert;
+  return {std::min(1.0f, c.r * light), std::min(1.0f, c.g * light), std::min(1.0f, c.b * light)};
+}
+
 }  // namespace
 
 Camera parse_camera(const std::string& name) {
@@ -79,7 +88,6 @@ Colour car_colour(std::size_t index) {
 }
 
 Scene::Scene(const sim::VehicleParams& vehicle) : vehicle_(vehicle) {
-  add_ground(min_x_, min_y_, max_x_, max_y_);
   dynamic_.reserve(8 * 7 * 36);
 }
 
@@ -104,22 +112,9 @@ Scene::Scene(Scene&& other) noexcept
 }
 
 void Scene::add_quad(std::vector<Vertex>& out, const float (&p)[4][3], const float (&n)[3], Colour c) const {
-  // Lambert shading under a fixed sun from the south-west, high, plus ambient light.
-  constexpr float kSun[3] = {-0.331f, -0.414f, 0.848f};  // (-0.4, -0.5, 1) normalized
-  const float length = std::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
-  const float lambert = std::max(0.0f, (n[0] * kSun[0] + n[1] * kSun[1] + n[2] * kSun[2]) / length);
-  const float light = 0.45f + 0.65f * lambert;
-  const float r = std::min(1.0f, c.r * light), g = std::min(1.0f, c.g * light),
-              b = std::min(1.0f, c.b * light);
-  for (const int k : {0, 1, 2, 0, 2, 3}) out.push_back({p[k][0], p[k][1], p[k][2], r, g, b});
-}
-
-void Scene::add_ground(double min_x, double min_y, double max_x, double max_y) {
-  const double margin = 0.5 * std::max(max_x - min_x, max_y - min_y) + 200.0;
-  const auto x0 = static_cast<float>(min_x - margin), x1 = static_cast<float>(max_x + margin);
-  const auto y0 = static_cast<float>(min_y - margin), y1 = static_cast<float>(max_y + margin);
-  const float corners[4][3] = {{x0, y0, -0.02f}, {x1, y0, -0.02f}, {x1, y1, -0.02f}, {x0, y1, -0.02f}};
-  add_quad(static_, corners, {0, 0, 1}, kGround);
+  const Colour shaded = lit(c, n);
+  for (const int k : {0, 1, 2, 0, 2, 3})
+    out.push_back({p[k][0], p[k][1], p[k][2], shaded.r, shaded.g, shaded.b});
 }
 
 void Scene::set_road(const sim::Road& road) {
@@ -157,7 +152,6 @@ void Scene::set_road(const sim::Road& road) {
     min_x_ = std::min(min_x_, s.x_m), max_x_ = std::max(max_x_, s.x_m);
     min_y_ = std::min(min_y_, s.y_m), max_y_ = std::max(max_y_, s.y_m);
   }
-  add_ground(min_x_, min_y_, max_x_, max_y_);
   strip(-half - 0.3, half + 0.3, 0.0f, kAsphalt);  // with a narrow shoulder beyond the lines
   strip(half - line, half, 0.01f, kMarking);
   strip(-half, -half + line, 0.01f, kMarking);
@@ -187,7 +181,6 @@ void Scene::set_intersection(const sim::IntersectionLayout& layout) {
     min_x_ = std::min({min_x_, r.start_x_m, r.end_x_m}), max_x_ = std::max({max_x_, r.start_x_m, r.end_x_m});
     min_y_ = std::min({min_y_, r.start_y_m, r.end_y_m}), max_y_ = std::max({max_y_, r.start_y_m, r.end_y_m});
   }
-  add_ground(min_x_, min_y_, max_x_, max_y_);
   // The overview frames where the vehicles drive: their paths up to the exits (the roads run on).
   if (!layout.paths.empty()) {
     min_x_ = min_y_ = 1e300;
@@ -297,9 +290,12 @@ const std::uint8_t* Scene::draw(GlContext& context, std::span<const CarPose> car
   for (const CarPose& car : cars) add_car(dynamic_, car);
 
   context.begin_frame();
-  glClearColor(kSky.r, kSky.g, kSky.b, 1.0f);
+  // The ground is endless: it is the colour the frame is cleared to (as the sun lights a level
+  // surface). Drawing it as a quad cost llvmpipe more than the whole road; the sky above the
+  // horizon, a smaller area, is drawn instead (below).
+  const Colour ground = lit(kGround, {0.0f, 0.0f, 1.0f});
+  glClearColor(ground.r, ground.g, ground.b, 1.0f);
   glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
-  glEnable(GL_DEPTH_TEST);
   glDisable(GL_LIGHTING);  // the vertices carry their lit colour
   glShadeModel(GL_FLAT);
   const double aspect = static_cast<double>(context.width()) / context.height();
@@ -326,6 +322,31 @@ const std::uint8_t* Scene::draw(GlContext& context, std::span<const CarPose> car
     }
   }
   const Mat4 projection = perspective(fovy, aspect, 0.5, far_m);
+
+  // The sky: everything above the horizon, a screen-wide band drawn first. The cameras never roll,
+  // so the horizon (the directions of zero elevation) is a level line at the height of
+  // cot(fovy / 2) tan(pitch) in normalized device coordinates, for a view pitched down by `pitch`.
+  // Cameras looking straight down see none.
+  const double sin_pitch = view[10];  // minus the view direction's z (look_at's third row is -forward)
+  if (sin_pitch < 0.999) {
+    const double horizon = sin_pitch / std::sqrt(1.0 - sin_pitch * sin_pitch) / std::tan(0.5 * fovy);
+    if (horizon < 1.0) {
+      const auto h = static_cast<float>(std::max(-1.0, horizon));
+      const Vertex band[6] = {{-1, h, 0, kSky.r, kSky.g, kSky.b}, {1, h, 0, kSky.r, kSky.g, kSky.b},
+                              {1, 1, 0, kSky.r, kSky.g, kSky.b},  {-1, h, 0, kSky.r, kSky.g, kSky.b},
+                              {1, 1, 0, kSky.r, kSky.g, kSky.b},  {-1, 1, 0, kSky.r, kSky.g, kSky.b}};
+      glMatrixMode(GL_PROJECTION);
+      glLoadIdentity();
+      glMatrixMode(GL_MODELVIEW);
+      glLoadIdentity();
+      glEnableClientState(GL_VERTEX_ARRAY);
+      glEnableClientState(GL_COLOR_ARRAY);
+      glVertexPointer(3, GL_FLOAT, sizeof(Vertex), &band[0].x);
+      glColorPointer(3, GL_FLOAT, sizeof(Vertex), &band[0].r);
+      glDisable(GL_DEPTH_TEST);
+      glDrawArrays(GL_TRIANGLES, 0, 6);
+    }
+  }
   glMatrixMode(GL_PROJECTION);
   glLoadMatrixd(projection.data());
   glMatrixMode(GL_MODELVIEW);
@@ -346,7 +367,13 @@ const std::uint8_t* Scene::draw(GlContext& context, std::span<const CarPose> car
   glBindBuffer(GL_ARRAY_BUFFER, static_buffer_);
   glVertexPointer(3, GL_FLOAT, sizeof(Vertex), reinterpret_cast<const void*>(offsetof(Vertex, x)));
   glColorPointer(3, GL_FLOAT, sizeof(Vertex), reinterpret_cast<const void*>(offsetof(Vertex, r)));
+  // The flat world (ground, asphalt, markings, all within 0.03 m of z = 0) is stored bottom layer
+  // first and drawn in that order without the depth test: no fighting between coplanar layers, and
+  // no depth reads or writes over most of the frame. Only the cars use the depth buffer; the world
+  // lies beneath them and never hides them.
+  glDisable(GL_DEPTH_TEST);
   glDrawArrays(GL_TRIANGLES, 0, static_cast<GLsizei>(static_.size()));
+  glEnable(GL_DEPTH_TEST);
   glBindBuffer(GL_ARRAY_BUFFER, 0);
   if (!dynamic_.empty()) {
     glVertexPointer(3, GL_FLOAT, sizeof(Vertex), &dynamic_.front().x);

@@ -2,8 +2,18 @@
 
 #include <fmt/format.h>
 
+extern "C" {
+#include <libavcodec/avcodec.h>
+#include <libavformat/avformat.h>
+#include <libavutil/error.h>
+#include <libavutil/log.h>
+#include <libavutil/opt.h>
+#include <libswscale/swscale.h>
+}
+
 #include <algorithm>
 #include <filesystem>
+#include <memory>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
@@ -12,13 +22,155 @@ namespace kerb::render {
 
 namespace fs = std::filesystem;
 
+namespace {
+
+std::string av_error(int code) {
+  char text[AV_ERROR_MAX_STRING_SIZE] = {};
+  av_strerror(code, text, sizeof text);
+  return text;
+}
+
+// H.264 in an .mp4 through FFmpeg's libraries and libx264, with the encoder's speed chosen here.
+// OpenCV 4.6's VideoWriter opens libx264 with its default preset (medium) and passes none of
+// OPENCV_FFMPEG_WRITER_OPTIONS to the encoder (cap_ffmpeg_impl.hpp calls avcodec_open2 with no
+// options), which costs twice the CPU of "veryfast" for frames of flat-shaded scenes and larger files
+// (measured in the closing note of issue 7). The muxing follows FFmpeg's doc/examples/muxing.c.
+class H264File {
+ public:
+  H264File(const std::string& path, double fps, int width, int height) : path_(path) {
+    try {
+      open(fps, width, height);
+    } catch (...) {
+      release();
+      if (created_) {
+        std::error_code ec;
+        fs::remove(path_, ec);  // no half-written file is left behind
+      }
+      throw;
+    }
+  }
+
+  ~H264File() { release(); }
+  H264File(const H264File&) = delete;
+  H264File& operator=(const H264File&) = delete;
+
+  // Encodes one BGR frame of the file's size.
+  void write(const cv::Mat& bgr) {
+    check(av_frame_make_writable(frame_), "frame buffer");
+    const std::uint8_t* source[1] = {bgr.data};
+    const int stride[1] = {static_cast<int>(bgr.step[0])};
+    sws_scale(scaler_, source, stride, 0, bgr.rows, frame_->data, frame_->linesize);
+    frame_->pts = next_pts_++;
+    check(avcodec_send_frame(context_, frame_), "libx264 refused a frame");
+    drain();
+  }
+
+  // Flushes the encoder's delayed frames and writes the index; the file is complete afterwards.
+  void close() {
+    check(avcodec_send_frame(context_, nullptr), "libx264 did not flush");
+    drain();
+    check(av_write_trailer(format_), "cannot write the index");
+    check(avio_closep(&format_->pb), "cannot close the file");
+  }
+
+ private:
+  void open(double fps, int width, int height) {
+    const std::string& path = path_;
+    check(avformat_alloc_output_context2(&format_, nullptr, "mp4", path.c_str()), "no mp4 muxer");
+    av_log_set_level(AV_LOG_ERROR);  // as OpenCV sets it: no encoder statistics on stderr
+    const AVCodec* codec = avcodec_find_encoder_by_name("libx264");
+    if (!codec) fail("FFmpeg has no libx264 encoder");
+    stream_ = avformat_new_stream(format_, nullptr);
+    context_ = avcodec_alloc_context3(codec);
+    frame_ = av_frame_alloc();
+    packet_ = av_packet_alloc();
+    if (!stream_ || !context_ || !frame_ || !packet_) fail("out of memory");
+    context_->width = width;
+    context_->height = height;
+    context_->framerate = av_d2q(fps, 100000);
+    context_->time_base = av_inv_q(context_->framerate);
+    context_->pix_fmt = AV_PIX_FMT_YUV420P;
+    context_->gop_size = -1;  // x264's own keyframe interval, as OpenCV leaves it
+    if (format_->oformat->flags & AVFMT_GLOBALHEADER) context_->flags |= AV_CODEC_FLAG_GLOBAL_HEADER;
+    AVDictionary* options = nullptr;
+    av_dict_set(&options, "preset", "veryfast", 0);
+    av_dict_set(&options, "crf", "23", 0);  // x264's default quality, as OpenCV sets it
+    // One thread, the writer's own: the renderer keeps the other core busy, and x264's frame threads
+    // (three on two cores) only added synchronization: 20% fewer frames per second drawn and encoded
+    // (BM_RenderAndEncode, five interleaved runs each).
+    av_dict_set(&options, "threads", "1", 0);
+    const int opened = avcodec_open2(context_, codec, &options);
+    av_dict_free(&options);
+    check(opened, "libx264 does not open");
+    check(avcodec_parameters_from_context(stream_->codecpar, context_), "stream parameters");
+    stream_->time_base = context_->time_base;
+    frame_->format = context_->pix_fmt;
+    frame_->width = width;
+    frame_->height = height;
+    check(av_frame_get_buffer(frame_, 0), "frame buffer");
+    scaler_ = sws_getContext(width, height, AV_PIX_FMT_BGR24, width, height, AV_PIX_FMT_YUV420P, SWS_BILINEAR,
+                             nullptr, nullptr, nullptr);
+    if (!scaler_) fail("no BGR to YUV 4:2:0 conversion");
+    check(avio_open(&format_->pb, path.c_str(), AVIO_FLAG_WRITE), "cannot create the file");
+    created_ = true;
+    check(avformat_write_header(format_, nullptr), "cannot write the header");
+  }
+
+  void release() {
+    if (format_ && format_->pb) avio_closep(&format_->pb);
+    sws_freeContext(scaler_);
+    scaler_ = nullptr;
+    av_packet_free(&packet_);
+    av_frame_free(&frame_);
+    avcodec_free_context(&context_);
+    avformat_free_context(format_);
+    format_ = nullptr;
+  }
+
+  [[noreturn]] void fail(const std::string& why) const { throw RenderError(why); }
+  void check(int code, const char* what) const {
+    if (code < 0) fail(fmt::format("{} ({})", what, av_error(code)));
+  }
+  void drain() {
+    for (;;) {
+      const int received = avcodec_receive_packet(context_, packet_);
+      if (received == AVERROR(EAGAIN) || received == AVERROR_EOF) return;
+      check(received, "libx264 failed");
+      av_packet_rescale_ts(packet_, context_->time_base, stream_->time_base);
+      packet_->stream_index = stream_->index;
+      const int written = av_interleaved_write_frame(format_, packet_);  // takes the packet's data
+      check(written, "cannot write a frame");
+    }
+  }
+
+  std::string path_;
+  AVFormatContext* format_ = nullptr;
+  AVStream* stream_ = nullptr;
+  AVCodecContext* context_ = nullptr;
+  AVFrame* frame_ = nullptr;
+  AVPacket* packet_ = nullptr;
+  SwsContext* scaler_ = nullptr;
+  std::int64_t next_pts_ = 0;
+  bool created_ = false;
+};
+
+}  // namespace
+
 void rgba_to_bgr(const std::uint8_t* rgba, int width, int height, cv::Mat& bgr) {
   if (bgr.cols != width || bgr.rows != height || bgr.type() != CV_8UC3) {
     throw RenderError(fmt::format("render: a {} x {} frame does not fit a {} x {} image of type {}", width,
                                   height, bgr.cols, bgr.rows, bgr.type()));
   }
-  const cv::Mat source(height, width, CV_8UC4, const_cast<std::uint8_t*>(rgba));
-  cv::cvtColor(source, bgr, cv::COLOR_RGBA2BGR);
+  // A plain loop, not cv::cvtColor: no thread pool competing with the renderer and the encoder.
+  for (int y = 0; y < height; ++y) {
+    const std::uint8_t* s = rgba + static_cast<std::size_t>(y) * width * 4;
+    std::uint8_t* d = bgr.ptr<std::uint8_t>(y);
+    for (int x = 0; x < width; ++x, s += 4, d += 3) {
+      d[0] = s[2];
+      d[1] = s[1];
+      d[2] = s[0];
+    }
+  }
 }
 
 void draw_hud(cv::Mat& bgr, const std::vector<std::string>& lines) {
@@ -53,7 +205,9 @@ void write_png(const std::string& path, const cv::Mat& bgr) {
 }
 
 struct VideoFile::Impl {
-  cv::VideoWriter writer;
+  std::unique_ptr<H264File> h264;  // H.264 through libx264 directly, or else
+  cv::VideoWriter writer;          // OpenCV's writer
+  bool is_open() const { return h264 || writer.isOpened(); }
 };
 
 VideoFile::VideoFile(const std::string& path, double fps, int width, int height)
@@ -74,7 +228,24 @@ VideoFile::VideoFile(const std::string& path, double fps, int width, int height)
     delete impl_;
     throw RenderError(fmt::format("'{}': bad video format ({} x {} at {} fps)", path, width, height, fps));
   }
+  if (width % 2 != 0 || height % 2 != 0) {  // OpenCV's writer would crop the frames silently
+    delete impl_;
+    throw RenderError(
+        fmt::format("'{}': a video's width and height must be even (every codec here stores colour "
+                    "at half resolution), not {} x {}",
+                    path, width, height));
+  }
   std::string tried;
+  if (extension == ".mp4") {
+    try {
+      impl_->h264 = std::make_unique<H264File>(path, fps, width, height);
+      path_ = path;
+      codec_ = "avc1";
+      return;
+    } catch (const RenderError& e) {
+      tried = fmt::format("avc1 through libx264 in {} ({})", path, e.what());
+    }
+  }
   for (const auto& [codec, file] : tries) {
     const int fourcc = cv::VideoWriter::fourcc(codec[0], codec[1], codec[2], codec[3]);
     try {
@@ -86,7 +257,7 @@ VideoFile::VideoFile(const std::string& path, double fps, int width, int height)
       codec_ = codec;
       return;
     }
-    tried += fmt::format("{}{} in {}", tried.empty() ? "" : ", ", codec, file.string());
+    tried += fmt::format("{}{} through OpenCV in {}", tried.empty() ? "" : ", ", codec, file.string());
   }
   delete impl_;
   impl_ = nullptr;
@@ -105,18 +276,35 @@ VideoFile::~VideoFile() {
 }
 
 void VideoFile::write(const cv::Mat& bgr) {
-  if (!impl_ || !impl_->writer.isOpened()) throw RenderError(fmt::format("'{}': the video is closed", path_));
+  if (!impl_ || !impl_->is_open()) throw RenderError(fmt::format("'{}': the video is closed", path_));
   if (bgr.cols != width_ || bgr.rows != height_ || bgr.type() != CV_8UC3) {
     throw RenderError(fmt::format("'{}': frame {} is {} x {} (type {}), the video is {} x {} BGR", path_,
                                   frames_, bgr.cols, bgr.rows, bgr.type(), width_, height_));
   }
-  impl_->writer.write(bgr);
+  if (impl_->h264) {
+    try {
+      impl_->h264->write(bgr);
+    } catch (const RenderError& e) {
+      throw RenderError(fmt::format("'{}': frame {}: {}", path_, frames_, e.what()));
+    }
+  } else {
+    impl_->writer.write(bgr);
+  }
   ++frames_;
 }
 
 void VideoFile::close() {
-  if (!impl_ || !impl_->writer.isOpened()) return;
-  impl_->writer.release();
+  if (!impl_ || !impl_->is_open()) return;
+  if (impl_->h264) {
+    const std::unique_ptr<H264File> h264 = std::move(impl_->h264);  // closed once, even when it fails
+    try {
+      h264->close();
+    } catch (const RenderError& e) {
+      throw RenderError(fmt::format("'{}': {}", path_, e.what()));
+    }
+  } else {
+    impl_->writer.release();
+  }
   std::error_code ec;
   if (!fs::exists(path_, ec) || fs::file_size(path_, ec) == 0) {
     throw RenderError(fmt::format("'{}': the video file is missing or empty after closing", path_));

@@ -12,6 +12,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
+#include <set>
 
 #include "kerb/render/episode.hpp"
 #include "kerb/render/gl_context.hpp"
@@ -92,6 +93,37 @@ TEST(Scene, TheCarIsWhereItIsAndTheRoadIsRoad) {
   EXPECT_LT(scene.static_vertex_count(), 20000u);
 }
 
+// 2 x 2 supersampling must be exactly the mean of each 2 x 2 block of the same scene drawn at twice
+// the size without anti-aliasing (the reference: OpenCV's area filter), and must really smooth:
+// pixels that are neither of the two colours across the car's and the markings' edges.
+TEST(Scene, SupersamplingIsTheBoxMeanOfTheFrameDrawnAtTwiceTheSize) {
+  Scene scene{sim::VehicleParams{}};
+  scene.set_road(circle_road());
+  CarPose car;
+  car.x_m = 100.0;
+  car.yaw_rad = std::numbers::pi / 2 + 0.3;  // edges at an angle to the pixel grid
+  GlContext large(320, 240, AntiAliasing{1, 1});
+  const cv::Mat drawn(240, 320, CV_8UC4,
+                      const_cast<std::uint8_t*>(scene.draw(large, {&car, 1}, Camera::kChase)));
+  cv::Mat expected;
+  cv::resize(drawn, expected, cv::Size(160, 120), 0, 0, cv::INTER_AREA);
+  GlContext supersampled(160, 120, AntiAliasing{1, 2});
+  const cv::Mat frame(120, 160, CV_8UC4,
+                      const_cast<std::uint8_t*>(scene.draw(supersampled, {&car, 1}, Camera::kChase)));
+  EXPECT_EQ(cv::norm(frame, expected, cv::NORM_INF), 0.0);
+  GlContext aliased(160, 120, AntiAliasing{1, 1});
+  const cv::Mat hard(120, 160, CV_8UC4,
+                     const_cast<std::uint8_t*>(scene.draw(aliased, {&car, 1}, Camera::kChase)));
+  // Colours in the frame: anti-aliasing adds the in-between shades along every edge.
+  const auto shades = [](const cv::Mat& rgba) {
+    std::set<std::uint32_t> seen;
+    for (int y = 0; y < rgba.rows; ++y)
+      for (int x = 0; x < rgba.cols; ++x) seen.insert(rgba.at<std::uint32_t>(y, x));
+    return seen.size();
+  };
+  EXPECT_GT(shades(frame), 2 * shades(hard));
+}
+
 TEST(Scene, CamerasSeeTheCarDifferentlyAndOverviewSeesTheWholeLoop) {
   GlContext context(160, 120, AntiAliasing{1, 1});
   Scene scene{sim::VehicleParams{}};
@@ -116,6 +148,8 @@ TEST(Scene, CamerasSeeTheCarDifferentlyAndOverviewSeesTheWholeLoop) {
               testing::ThrowsMessage<RenderError>(testing::HasSubstr("chase, top")));
 }
 
+const cv::Scalar kSky(219, 189, 158), kGrass(61, 117, 77);
+
 TEST(VideoFile, WritesAFileThatReadsBackFrameForFrame) {
   const fs::path dir = temp_dir();
   const fs::path path = dir / "counting.mp4";
@@ -124,6 +158,8 @@ TEST(VideoFile, WritesAFileThatReadsBackFrameForFrame) {
     for (int k = 0; k < 45; ++k) {
       cv::Mat& frame = video.next_frame();
       frame.setTo(cv::Scalar(0, 0, 0));
+      frame(cv::Rect(0, 0, 320, 60)).setTo(kSky);  // the renderer's sky and grass, as BGR
+      frame(cv::Rect(0, 180, 320, 60)).setTo(kGrass);
       cv::rectangle(frame, cv::Rect(5 * k, 100, 40, 40), cv::Scalar(255, 255, 255), cv::FILLED);  // moves
       video.submit();
     }
@@ -148,16 +184,25 @@ TEST(VideoFile, WritesAFileThatReadsBackFrameForFrame) {
   // The square is where it was drawn in the last frame (lossy, so roughly).
   EXPECT_GT(last.at<cv::Vec3b>(120, 5 * 44 + 20)[1], 200);
   EXPECT_LT(last.at<cv::Vec3b>(120, 10)[1], 50);
+  // Colours survive the trip through YUV 4:2:0 and back (BT.601, as players assume for video of
+  // this size): flat areas within a few levels per channel.
+  for (const auto& [row, colour] : {std::pair{30, kSky}, std::pair{210, kGrass}}) {
+    const cv::Vec3b got = last.at<cv::Vec3b>(row, 160);
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(got[c], colour[c], 4) << "row " << row << " BGR " << got;
+  }
   fs::remove_all(dir);
 }
 
 TEST(VideoFile, AWrongFrameOrAnUnopenableFileIsAClearError) {
   EXPECT_THAT([] { VideoFile("/nonexistent/folder/x.mp4", 30.0, 64, 64); },
-              testing::ThrowsMessage<RenderError>(
-                  testing::AllOf(testing::HasSubstr("/nonexistent/folder/x.mp4"), testing::HasSubstr("avc1"),
-                                 testing::HasSubstr("MJPG"))));
+              testing::ThrowsMessage<RenderError>(testing::AllOf(
+                  testing::HasSubstr("/nonexistent/folder/x.mp4"), testing::HasSubstr("avc1 through libx264"),
+                  testing::HasSubstr("mp4v through OpenCV"), testing::HasSubstr("MJPG"))));
   EXPECT_THAT([] { VideoFile("/tmp/x.mkv", 30.0, 64, 64); },
               testing::ThrowsMessage<RenderError>(testing::HasSubstr(".mp4 or .avi")));
+  // OpenCV's writer would crop an odd size without a word.
+  EXPECT_THAT([] { VideoFile("/tmp/odd.avi", 30.0, 65, 48); },
+              testing::ThrowsMessage<RenderError>(testing::HasSubstr("must be even")));
   const fs::path dir = temp_dir();
   VideoFile video((dir / "small.avi").string(), 10.0, 64, 48);
   EXPECT_EQ(video.codec(), "MJPG");

@@ -45,7 +45,8 @@ Colour car_colour(std::size_t index);
 /// The static world and how to draw cars in it.
 class Scene {
  public:
-  /// A scene with only the ground; the car's dimensions come from `vehicle`.
+  /// A scene with only the ground (which is endless: the colour the frame is cleared to); the car's
+  /// dimensions come from `vehicle`.
   explicit Scene(const sim::VehicleParams& vehicle);
   ~Scene();
   Scene(Scene&& other) noexcept;
@@ -65,7 +66,7 @@ class Scene {
   const std::uint8_t* draw(GlContext& context, std::span<const CarPose> cars, Camera camera,
                            std::size_t focus = 0) const;
 
-  /// Vertices of the static world (road, markings, ground), for tests and benchmarks.
+  /// Vertices of the static world (roads and markings), for tests and benchmarks.
   std::size_t static_vertex_count() const { return static_.size(); }
 
  private:
@@ -74,7 +75,6 @@ class Scene {
   };
   void add_quad(std::vector<Vertex>& out, const float (&corners)[4][3], const float (&normal)[3],
                 Colour c) const;
-  void add_ground(double min_x, double min_y, double max_x, double max_y);
   void add_car(std::vector<Vertex>& out, const CarPose& car) const;
 
   sim::VehicleParams vehicle_;

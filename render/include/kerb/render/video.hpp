@@ -1,5 +1,5 @@
-// Frames to files: the HUD drawn with OpenCV, still PNGs, and video files through OpenCV's
-// VideoWriter (FFmpeg), with a checked codec fallback and encoding on a thread of its own.
+// Frames to files: the HUD drawn with OpenCV, still PNGs, and video files (H.264 through FFmpeg's
+// libx264, the fallback codecs through OpenCV's VideoWriter), with encoding on a thread of its own.
 #pragma once
 
 #include <condition_variable>
@@ -25,13 +25,15 @@ void draw_hud(cv::Mat& bgr, const std::vector<std::string>& lines);
 /// Writes a PNG; throws RenderError naming the file when it cannot.
 void write_png(const std::string& path, const cv::Mat& bgr);
 
-/// A video file. ".mp4" tries H.264 (avc1), then MPEG-4 part 2 (mp4v) in .mp4, then Motion JPEG in
-/// an .avi beside it; ".avi" takes Motion JPEG. Every frame's size and type are checked (OpenCV
-/// would drop a mismatched frame silently), and the file is complete after close().
+/// A video file. ".mp4" tries H.264 (avc1) through FFmpeg's libx264 at preset "veryfast" and CRF 23,
+/// then through OpenCV's VideoWriter (preset "medium", half the speed), then MPEG-4 part 2 (mp4v) in
+/// .mp4, then Motion JPEG in an .avi beside it; ".avi" takes Motion JPEG. The width and height must
+/// be even. Every frame's size and type are checked (OpenCV would drop a mismatched frame silently),
+/// and the file is complete after close().
 class VideoFile {
  public:
   /// Opens `path` for frames of width x height at `fps`; throws RenderError naming the file and
-  /// every codec tried when none opens.
+  /// every codec tried (with the reason libx264 gave) when none opens.
   VideoFile(const std::string& path, double fps, int width, int height);
   ~VideoFile();
   VideoFile(const VideoFile&) = delete;
