@@ -1,6 +1,8 @@
 // Frames per second of the headless renderer on the shipped lane-keeping scene (the loop, a car,
-// the HUD, default anti-aliasing), for drawing alone and for drawing plus H.264 encoding on the
-// encoder's own thread. Args: width, height, anti-aliasing (0 none, 2 supersampling, 4 multisampling).
+// the HUD, default anti-aliasing), for drawing alone, for drawing plus H.264 encoding on the
+// encoder's own thread, and for encoding alone (kerb's writer against OpenCV's). Args of the first
+// two: width, height, anti-aliasing (0 none, 20 2 x 2 supersampling, 4 4 x multisampling).
+// cpu_ms_per_frame is the whole process's CPU time per frame, every thread included.
 #include <benchmark/benchmark.h>
 #include <sys/resource.h>
 

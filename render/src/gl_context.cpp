@@ -6,6 +6,7 @@
 #include <GL/osmesa.h>
 #include <fmt/format.h>
 
+#include <atomic>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 
@@ -39,6 +40,11 @@ void box_average(const std::uint8_t* source, int width, int height, std::uint8_t
 
 }  // namespace
 
+namespace {
+std::atomic<std::uint64_t> next_context_id{1};
+thread_local std::uint64_t current_context_id = 0;  // of the context made current on this thread
+}  // namespace
+
 struct GlContext::Impl {
   OSMesaContext context = nullptr;
   GLuint framebuffer = 0, colour = 0, depth = 0;  // the multisampled frame
@@ -50,7 +56,8 @@ GlContext::GlContext(int width, int height, AntiAliasing aa)
       width_(width),
       height_(height),
       samples_(aa.samples < 1 ? 1 : aa.samples),
-      supersample_(aa.supersample) {
+      supersample_(aa.supersample),
+      id_(next_context_id.fetch_add(1)) {
   if (!(supersample_ >= 1.0 && supersample_ <= 4.0))
     throw RenderError(fmt::format("render: supersampling {} must be 1 to 4", supersample_));
   render_width_ = static_cast<int>(std::lround(width * supersample_));
@@ -132,12 +139,18 @@ GlContext::~GlContext() {
   if (impl_->resolved) glDeleteFramebuffers(1, &impl_->resolved);
   if (impl_->resolved_colour) glDeleteRenderbuffers(1, &impl_->resolved_colour);
   OSMesaDestroyContext(impl_->context);
+  current_context_id = 0;  // it was made current above
 }
 
 void GlContext::make_current() {
   if (!OSMesaMakeCurrent(impl_->context, pixels_.data(), GL_UNSIGNED_BYTE, render_width_, render_height_)) {
     throw RenderError("render: OSMesaMakeCurrent failed");
   }
+  current_context_id = id_;
+}
+
+std::uint64_t GlContext::current_id() {
+  return current_context_id;
 }
 
 bool GlContext::is_current() const {

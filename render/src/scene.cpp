@@ -92,8 +92,10 @@ Scene::Scene(const sim::VehicleParams& vehicle) : vehicle_(vehicle) {
 }
 
 Scene::~Scene() {
-  // The buffer belongs to the context it was made in; it goes with that context if this one is gone.
-  if (static_buffer_ && uploaded_to_ && uploaded_to_->is_current()) glDeleteBuffers(1, &static_buffer_);
+  // The buffer belongs to the context it was made in, known by its id (the context may be gone, and
+  // another made at its address): deleted here if that context is current, else it goes with it.
+  if (static_buffer_ && uploaded_to_ != 0 && GlContext::current_id() == uploaded_to_)
+    glDeleteBuffers(1, &static_buffer_);
 }
 
 Scene::Scene(Scene&& other) noexcept
@@ -107,7 +109,7 @@ Scene::Scene(Scene&& other) noexcept
       min_y_(other.min_y_),
       max_x_(other.max_x_),
       max_y_(other.max_y_) {
-  other.uploaded_to_ = nullptr;
+  other.uploaded_to_ = 0;
   other.static_buffer_ = 0;
 }
 
@@ -356,12 +358,12 @@ const std::uint8_t* Scene::draw(GlContext& context, std::span<const CarPose> car
   glEnableClientState(GL_COLOR_ARRAY);
   // The static world lives in a vertex buffer of the context (uploaded once); the cars are sent
   // from client memory every frame (a few hundred vertices).
-  if (uploaded_to_ != &context || uploaded_count_ != static_.size()) {
-    if (!static_buffer_ || uploaded_to_ != &context) glGenBuffers(1, &static_buffer_);
+  if (uploaded_to_ != context.id() || uploaded_count_ != static_.size()) {
+    if (!static_buffer_ || uploaded_to_ != context.id()) glGenBuffers(1, &static_buffer_);
     glBindBuffer(GL_ARRAY_BUFFER, static_buffer_);
     glBufferData(GL_ARRAY_BUFFER, static_cast<GLsizeiptr>(static_.size() * sizeof(Vertex)), static_.data(),
                  GL_STATIC_DRAW);
-    uploaded_to_ = &context;
+    uploaded_to_ = context.id();
     uploaded_count_ = static_.size();
   }
   glBindBuffer(GL_ARRAY_BUFFER, static_buffer_);

@@ -12,6 +12,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
+#include <optional>
 #include <set>
 
 #include "kerb/render/episode.hpp"
@@ -122,6 +123,29 @@ TEST(Scene, SupersamplingIsTheBoxMeanOfTheFrameDrawnAtTwiceTheSize) {
     return seen.size();
   };
   EXPECT_GT(shades(frame), 2 * shades(hard));
+}
+
+// A scene outlives the context that drew it, and draws the same frame in a new context made at the
+// same address (its vertex buffer is uploaded again, not looked up by address).
+TEST(Scene, OutlivesItsContextAndDrawsInTheNextOne) {
+  Scene scene{sim::VehicleParams{}};
+  scene.set_road(circle_road());
+  CarPose car;
+  car.x_m = 100.0;
+  car.yaw_rad = std::numbers::pi / 2;
+  std::optional<GlContext> context;
+  context.emplace(160, 120, AntiAliasing{1, 1});
+  const std::uint64_t first_id = context->id();
+  const cv::Mat first =
+      cv::Mat(120, 160, CV_8UC4, const_cast<std::uint8_t*>(scene.draw(*context, {&car, 1}, Camera::kChase)))
+          .clone();
+  context.reset();
+  context.emplace(160, 120, AntiAliasing{1, 1});
+  EXPECT_NE(context->id(), first_id);
+  const cv::Mat second(120, 160, CV_8UC4,
+                       const_cast<std::uint8_t*>(scene.draw(*context, {&car, 1}, Camera::kChase)));
+  EXPECT_EQ(cv::norm(first, second, cv::NORM_INF), 0.0);
+  context.reset();  // before the scene, whose destructor must not touch it
 }
 
 TEST(Scene, CamerasSeeTheCarDifferentlyAndOverviewSeesTheWholeLoop) {

@@ -45,6 +45,10 @@ class GlContext {
 
   /// True when this context is current on the calling thread.
   bool is_current() const;
+  /// A number unique to this context in the process, never reused (addresses are).
+  std::uint64_t id() const { return id_; }
+  /// The id of the context current on the calling thread; 0 when none is.
+  static std::uint64_t current_id();
   /// Width, pixels.
   int width() const { return width_; }
   /// Height, pixels.
@@ -67,6 +71,7 @@ class GlContext {
   double supersample_ = 1.0;
   int render_width_ = 0, render_height_ = 0;  // the drawn size (supersampled)
   std::string description_;
+  std::uint64_t id_ = 0;
 };
 
 }  // namespace kerb::render

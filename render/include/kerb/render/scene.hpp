@@ -79,9 +79,9 @@ class Scene {
 
   sim::VehicleParams vehicle_;
   std::vector<Vertex> static_;
-  mutable std::vector<Vertex> dynamic_;  // the cars of the current frame (kept to avoid reallocating)
-  mutable const GlContext* uploaded_to_ = nullptr;  // the context holding static_ in a vertex buffer
-  mutable unsigned static_buffer_ = 0;              // that buffer's name
+  mutable std::vector<Vertex> dynamic_;    // the cars of the current frame (kept to avoid reallocating)
+  mutable std::uint64_t uploaded_to_ = 0;  // the id of the context holding static_ in a vertex buffer
+  mutable unsigned static_buffer_ = 0;     // that buffer's name
   mutable std::size_t uploaded_count_ = 0;
   double min_x_ = -50.0, min_y_ = -50.0, max_x_ = 50.0, max_y_ = 50.0;  // extent of the roads, m
 };
