@@ -293,8 +293,8 @@ const std::uint8_t* Scene::draw(GlContext& context, std::span<const CarPose> car
 
   context.begin_frame();
   // The ground is endless: it is the colour the frame is cleared to (as the sun lights a level
-  // surface). Drawing it as a quad cost llvmpipe more than the whole road; the sky above the
-  // horizon, a smaller area, is drawn instead (below).
+  // surface). Drawing it as a quad cost a fifth of the frame; the sky above the horizon, a smaller
+  // area, is drawn instead (below).
   const Colour ground = lit(kGround, {0.0f, 0.0f, 1.0f});
   glClearColor(ground.r, ground.g, ground.b, 1.0f);
   glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
