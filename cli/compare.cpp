@@ -143,9 +143,9 @@ int run_compare(const CompareOptions& o) {
     const std::string before((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
     if (before != settings)
       throw std::runtime_error(fmt::format(
-          "folder '{}' holds a comparison started with other settings ('{}' differs from this command's); "
-          "run "
-          "the same command with --resume, choose another --out, or pass --force to train every run again",
+          "folder '{}' holds a comparison started with other settings ('{}' differs from this "
+          "command's); run the same command with --resume, choose another --out, or pass --force to "
+          "train every run again",
           dir.string(), settings_file.string()));
   }
   fs::create_directories(dir / "runs");

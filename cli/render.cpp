@@ -48,8 +48,8 @@ int run_render(const RenderOptions& o) {
   const render::RenderSummary r =
       task->render(policy ? &policy : nullptr, o.episodes, o.seed, settings, o.out, o.still);
   fmt::print(
-      "kerb render: {} | {} | {} episode(s), {} steps, {} frames {} x {} ({}) in {:.2f} s ({:.0f} "
-      "frames/s)\n",
+      "kerb render: {} | {} | {} episode(s), {} steps, {} frames {} x {} ({}) "
+      "in {:.2f} s ({:.0f} frames/s)\n",
       task->name(), settings.label, o.episodes, r.steps, r.frames, o.width, o.height, r.codec, r.seconds,
       static_cast<double>(r.frames) / r.seconds);
   fmt::print("  wrote {}{}\n", r.path, o.still.empty() ? "" : fmt::format(" and {}", o.still));

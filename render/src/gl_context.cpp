@@ -38,11 +38,9 @@ void box_average(const std::uint8_t* source, int width, int height, std::uint8_t
   }
 }
 
-}  // namespace
-
-namespace {
 std::atomic<std::uint64_t> next_context_id{1};
 thread_local std::uint64_t current_context_id = 0;  // of the context made current on this thread
+
 }  // namespace
 
 struct GlContext::Impl {

@@ -135,8 +135,8 @@ void Scene::set_road(const sim::Road& road) {
   min_x_ = min_y_ = 1e300;
   max_x_ = max_y_ = -1e300;
   const double half = 0.5 * road.lane_width_m(), line = 0.15;
-  const auto strip = [&](double from, double to, float z,
-                         Colour c) {  // lateral band [from, to] along the loop
+  // A lateral band [from, to] along the loop.
+  const auto strip = [&](double from, double to, float z, Colour c) {
     for (std::size_t k = 0; k + 1 < kept.size(); ++k) {
       const sim::CentreSample& a = road.sample(kept[k]);
       const sim::CentreSample& b = road.sample(kept[k + 1]);
@@ -328,7 +328,11 @@ const std::uint8_t* Scene::draw(GlContext& context, std::span<const CarPose> car
   // The sky: everything above the horizon, a screen-wide band drawn first. The cameras never roll,
   // so the horizon (the directions of zero elevation) is a level line at the height of
   // cot(fovy / 2) tan(pitch) in normalized device coordinates, for a view pitched down by `pitch`.
-  // Cameras looking straight down see none.
+  // Cameras looking straight down see none. Like the flat world below, it is drawn without the
+  // depth test, in order.
+  glDisable(GL_DEPTH_TEST);
+  glEnableClientState(GL_VERTEX_ARRAY);
+  glEnableClientState(GL_COLOR_ARRAY);
   const double sin_pitch = view[10];  // minus the view direction's z (look_at's third row is -forward)
   if (sin_pitch < 0.999) {
     const double horizon = sin_pitch / std::sqrt(1.0 - sin_pitch * sin_pitch) / std::tan(0.5 * fovy);
@@ -341,11 +345,8 @@ const std::uint8_t* Scene::draw(GlContext& context, std::span<const CarPose> car
       glLoadIdentity();
       glMatrixMode(GL_MODELVIEW);
       glLoadIdentity();
-      glEnableClientState(GL_VERTEX_ARRAY);
-      glEnableClientState(GL_COLOR_ARRAY);
       glVertexPointer(3, GL_FLOAT, sizeof(Vertex), &band[0].x);
       glColorPointer(3, GL_FLOAT, sizeof(Vertex), &band[0].r);
-      glDisable(GL_DEPTH_TEST);
       glDrawArrays(GL_TRIANGLES, 0, 6);
     }
   }
@@ -354,8 +355,6 @@ const std::uint8_t* Scene::draw(GlContext& context, std::span<const CarPose> car
   glMatrixMode(GL_MODELVIEW);
   glLoadMatrixd(view.data());
 
-  glEnableClientState(GL_VERTEX_ARRAY);
-  glEnableClientState(GL_COLOR_ARRAY);
   // The static world lives in a vertex buffer of the context (uploaded once); the cars are sent
   // from client memory every frame (a few hundred vertices).
   if (uploaded_to_ != context.id() || uploaded_count_ != static_.size()) {
@@ -369,11 +368,10 @@ const std::uint8_t* Scene::draw(GlContext& context, std::span<const CarPose> car
   glBindBuffer(GL_ARRAY_BUFFER, static_buffer_);
   glVertexPointer(3, GL_FLOAT, sizeof(Vertex), reinterpret_cast<const void*>(offsetof(Vertex, x)));
   glColorPointer(3, GL_FLOAT, sizeof(Vertex), reinterpret_cast<const void*>(offsetof(Vertex, r)));
-  // The flat world (ground, asphalt, markings, all within 0.03 m of z = 0) is stored bottom layer
-  // first and drawn in that order without the depth test: no fighting between coplanar layers, and
-  // no depth reads or writes over most of the frame. Only the cars use the depth buffer; the world
+  // The flat world (asphalt and markings, all within 0.011 m of z = 0) is stored bottom layer first
+  // and drawn in that order without the depth test: no fighting between coplanar layers, and no
+  // depth reads or writes over most of the frame. Only the cars use the depth buffer; the world
   // lies beneath them and never hides them.
-  glDisable(GL_DEPTH_TEST);
   glDrawArrays(GL_TRIANGLES, 0, static_cast<GLsizei>(static_.size()));
   glEnable(GL_DEPTH_TEST);
   glBindBuffer(GL_ARRAY_BUFFER, 0);

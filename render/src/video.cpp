@@ -34,7 +34,7 @@ std::string av_error(int code) {
 // OpenCV 4.6's VideoWriter opens libx264 with its default preset (medium) and passes none of
 // OPENCV_FFMPEG_WRITER_OPTIONS to the encoder (cap_ffmpeg_impl.hpp calls avcodec_open2 with no
 // options), which costs twice the CPU of "veryfast" for frames of flat-shaded scenes and larger files
-// (measured in the closing note of issue 7). The muxing follows FFmpeg's doc/examples/muxing.c.
+// (BM_Encode in bench/render_bench.cpp). The muxing follows FFmpeg's doc/examples/muxing.c.
 class H264File {
  public:
   H264File(const std::string& path, double fps, int width, int height) : path_(path) {
@@ -75,8 +75,7 @@ class H264File {
 
  private:
   void open(double fps, int width, int height) {
-    const std::string& path = path_;
-    check(avformat_alloc_output_context2(&format_, nullptr, "mp4", path.c_str()), "no mp4 muxer");
+    check(avformat_alloc_output_context2(&format_, nullptr, "mp4", path_.c_str()), "no mp4 muxer");
     av_log_set_level(AV_LOG_ERROR);  // as OpenCV sets it: no encoder statistics on stderr
     const AVCodec* codec = avcodec_find_encoder_by_name("libx264");
     if (!codec) fail("FFmpeg has no libx264 encoder");
@@ -111,7 +110,7 @@ class H264File {
     scaler_ = sws_getContext(width, height, AV_PIX_FMT_BGR24, width, height, AV_PIX_FMT_YUV420P, SWS_BILINEAR,
                              nullptr, nullptr, nullptr);
     if (!scaler_) fail("no BGR to YUV 4:2:0 conversion");
-    check(avio_open(&format_->pb, path.c_str(), AVIO_FLAG_WRITE), "cannot create the file");
+    check(avio_open(&format_->pb, path_.c_str(), AVIO_FLAG_WRITE), "cannot create the file");
     created_ = true;
     check(avformat_write_header(format_, nullptr), "cannot write the header");
   }

@@ -19,8 +19,8 @@ class RenderError : public std::runtime_error {
 /// How a frame's edges are smoothed.
 struct AntiAliasing {
   int samples = 1;  ///< multisampling: frames drawn into a multisampled framebuffer, then blitted
-  double supersample =
-      2.0;  ///< supersampling: frames drawn at this many times the size (1 to 4), then averaged down
+  /// supersampling: frames drawn at this many times the size (1 to 4), then averaged down
+  double supersample = 2.0;
 };
 
 /// An OSMesa context with its own RGBA buffer, current on the thread that created it (one context
@@ -57,8 +57,8 @@ class GlContext {
   int samples() const { return samples_; }
   /// Supersampling factor (1: none).
   double supersample() const { return supersample_; }
-  /// GL_VERSION and GL_RENDERER, e.g. "4.5 (Compatibility Profile) Mesa 22.3.6 / llvmpipe (LLVM 15.0.6, 256
-  /// bits)".
+  /// GL_VERSION and GL_RENDERER, e.g.
+  /// "4.5 (Compatibility Profile) Mesa 22.3.6 / llvmpipe (LLVM 15.0.6, 256 bits)".
   const std::string& description() const { return description_; }
 
  private:

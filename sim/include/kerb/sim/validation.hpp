@@ -98,10 +98,10 @@ struct ValidityRange {
   double speed_kmh = 0.0;
   ValidationModel model = ValidationModel::kBicycle;         ///< the bicycle model judged
   ValidationModel reference = ValidationModel::kBulletSlip;  ///< the physics car
-  double valid_up_to_g =
-      0.0;  ///< the reference's a_y (g) at the last level of the unbroken valid run (0: none)
-  double first_invalid_g =
-      0.0;  ///< the reference's a_y (g) at the first level beyond the tolerance (NaN: none)
+  /// the reference's a_y (g) at the last level of the unbroken valid run (0: none)
+  double valid_up_to_g = 0.0;
+  /// the reference's a_y (g) at the first level beyond the tolerance (NaN: none)
+  double first_invalid_g = 0.0;
   double worst_error_in_range = 0.0;  ///< largest |gain error| within the valid range
 };
 
