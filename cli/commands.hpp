@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "kerb/agents/checkpoint.hpp"
+#include "kerb/algorithms/behaviour_cloning.hpp"
 #include "kerb/algorithms/trainer.hpp"
 #include "kerb/sim/config.hpp"
 #include "tasks.hpp"
@@ -64,6 +65,7 @@ struct TrainOptions {
   bool force = false;            ///< write into a run folder that already holds a run
   int video_every = 0;           ///< every K epochs (and the last) a video of all learners; 0: none
   std::string camera = "chase";  ///< the training videos' camera
+  std::string init_policy;       ///< a checkpoint whose policy parameters replace the initialization
 };
 
 /// `kerb train`: trains and writes the run folder. Returns the exit code.
@@ -121,6 +123,23 @@ struct ValidateOptions {
 
 /// `kerb validate`: the fidelity study and the transfer study. Returns the exit code.
 int run_validate(const ValidateOptions& options);
+
+/// Options of `kerb clone`.
+struct CloneOptions {
+  PresetOptions preset;
+  std::string out;              ///< folder to write (config.toml, clone.csv, checkpoints/final.kerbckpt)
+  int episodes = 200;           ///< episodes per round
+  int rounds = 10;              ///< DAgger rounds after the expert's own round (0: plain behaviour cloning)
+  algorithms::CloneConfig fit;  ///< the supervised fit after every round
+  std::uint64_t seed = 1;       ///< the network's initialization, the rounds' starts, the minibatches
+  int eval_episodes = 1000;     ///< evaluation episodes of the final policy (kerb eval's starts)
+  std::uint64_t eval_seed = 1;  ///< seed of the evaluation's starts (kerb eval's default)
+  bool force = false;           ///< overwrite a folder that already holds a cloned policy
+};
+
+/// `kerb clone`: behaviour cloning of the task's baseline controller with DAgger; writes a checkpoint
+/// that kerb eval, render and inspect read. Returns the exit code.
+int run_clone(const CloneOptions& options);
 
 /// Options of `kerb compare`.
 struct CompareOptions {

@@ -1,4 +1,4 @@
-// kerb: the command-line entry point. Verbs: eval, train, compare, inspect, render, validate.
+// kerb: the command-line entry point. Verbs: eval, train, compare, clone, inspect, render, validate.
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
@@ -83,6 +83,8 @@ int main(int argc, char** argv) {
           "--video-every", train.video_every,
           "Every K epochs (and at the end) write DIR/videos/epoch_NNNN.mp4: all learners side by side")
       ->check(CLI::Range(0, 1000000));
+  train_cmd->add_option("--init-policy", train.init_policy,
+                        "Start from this checkpoint's policy (e.g. kerb clone's) instead of a random one");
   train_cmd->add_option("--video-camera", train.camera, "Camera of the training videos: chase, top, overview")
       ->check(CLI::IsMember({"chase", "top", "overview"}))
       ->capture_default_str();
@@ -112,6 +114,34 @@ int main(int argc, char** argv) {
   bool compare_no_plots = false, compare_no_video = false;
   compare_cmd->add_flag("--no-plots", compare_no_plots, "Write the tables only (no matplotlib)");
   compare_cmd->add_flag("--no-video", compare_no_video, "No video of the final policy");
+
+  kerb::cli::CloneOptions clone;
+  CLI::App* clone_cmd = app.add_subcommand(
+      "clone",
+      "Behaviour cloning: fit a policy to the task's baseline controller (DAgger), then evaluate it");
+  add_preset_options(*clone_cmd, clone.preset);
+  clone_cmd->add_option("--out", clone.out, "Folder to write")->required();
+  clone_cmd->add_option("--episodes", clone.episodes, "Episodes per round")
+      ->check(CLI::Range(1, 1000000))
+      ->capture_default_str();
+  clone_cmd
+      ->add_option("--rounds", clone.rounds,
+                   "DAgger rounds after the baseline's own (the fitted policy drives, the baseline labels); "
+                   "0: plain behaviour cloning")
+      ->check(CLI::Range(0, 10000))
+      ->capture_default_str();
+  clone_cmd->add_option("--fit-epochs", clone.fit.epochs, "Passes of Adam over all samples after each round")
+      ->check(CLI::Range(1, 100000))
+      ->capture_default_str();
+  clone_cmd->add_option("--learning-rate", clone.fit.learning_rate, "Adam's step size")
+      ->check(CLI::Range(1e-9, 1.0))
+      ->capture_default_str();
+  clone_cmd->add_option("--seed", clone.seed, "Seed of the network, the rounds' starts and the minibatches")
+      ->capture_default_str();
+  clone_cmd->add_option("--eval-episodes", clone.eval_episodes, "Evaluation episodes of the final policy")
+      ->check(CLI::Range(1, 1000000))
+      ->capture_default_str();
+  clone_cmd->add_flag("--force", clone.force, "Overwrite a folder that already holds a cloned policy");
 
   kerb::cli::InspectOptions inspect;
   CLI::App* inspect_cmd =
@@ -201,6 +231,7 @@ int main(int argc, char** argv) {
       return kerb::cli::run_compare(compare);
     }
     if (inspect_cmd->parsed()) return kerb::cli::run_inspect(inspect);
+    if (clone_cmd->parsed()) return kerb::cli::run_clone(clone);
     if (render_cmd->parsed()) return kerb::cli::run_render(render);
     if (validate_cmd->parsed()) {
       validate.plots = !no_plots;

@@ -3,7 +3,9 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <array>
+#include <limits>
 #include <vector>
 
 #include "kerb/sim/intersection.hpp"
@@ -49,16 +51,24 @@ class LaneKeepingTask final : public Task {
     print(ev);
   }
 
+  void expert_action(const sim::Env&, std::span<const double> observation,
+                     std::span<double> action) const override {
+    action[0] = baseline_.steer_rad(observation[0], observation[1]);  // observation {d, e}
+  }
+
+  PolicyEvaluation evaluate(const ObservationPolicy& policy, int episodes,
+                            std::uint64_t seed) const override {
+    const sim::LaneKeepingEvaluation ev =
+        sim::evaluate_lane_keeping(setup_, steer_of(&policy), episodes, seed);
+    return {ev.episodes, ev.mean_return, ev.std_return,
+            ev.episodes > 0 ? static_cast<double>(ev.departures) / ev.episodes : 0.0,
+            std::numeric_limits<double>::quiet_NaN()};
+  }
+
   void print_policy(const std::string& header, const ObservationPolicy& policy, int episodes,
                     std::uint64_t seed) const override {
-    std::array<double, 2> observation{};
-    std::array<double, 1> action{};
-    const auto steer = [&](double d, double e) {
-      observation = {d, e};  // the environment's observation: lateral offset, heading error
-      policy(observation, action);
-      return action[0];
-    };
-    const sim::LaneKeepingEvaluation ev = sim::evaluate_lane_keeping(setup_, steer, episodes, seed);
+    const sim::LaneKeepingEvaluation ev =
+        sim::evaluate_lane_keeping(setup_, steer_of(&policy), episodes, seed);
     fmt::print("{} | {} episodes, seed {}\n", header, episodes, seed);
     print(ev);
   }
@@ -107,7 +117,9 @@ class LaneKeepingTask final : public Task {
 class IntersectionTask final : public Task {
  public:
   explicit IntersectionTask(sim::Config& config)
-      : setup_(sim::load_intersection(config)), baseline_params_(sim::load_intersection_baseline(config)) {}
+      : setup_(sim::load_intersection(config)),
+        baseline_params_(sim::load_intersection_baseline(config)),
+        baseline_(setup_, baseline_params_) {}
 
   const std::string& name() const override { return name_; }
 
@@ -122,9 +134,8 @@ class IntersectionTask final : public Task {
     }
     if (controller != "baseline")
       throw sim::ConfigError("--controller " + controller + ": the intersection has baseline and optimum");
-    const sim::IntersectionBaseline baseline(setup_, baseline_params_);
     const auto policy = [&](std::span<const double>, const sim::IntersectionState& state) {
-      return baseline.accelerations(state);
+      return baseline_.accelerations(state);
     };
     fmt::print(
         "kerb eval: task {} | controller baseline (reservation of the conflict zones, time gap {:g} s) | {} "
@@ -133,24 +144,32 @@ class IntersectionTask final : public Task {
     print(sim::evaluate_intersection(setup_, policy, episodes, seed));
   }
 
+  void expert_action(const sim::Env& env, std::span<const double>, std::span<double> action) const override {
+    const auto& crossing = dynamic_cast<const sim::IntersectionEnv&>(env);
+    const std::array<double, sim::kIntersectionVehicles> a = baseline_.accelerations(crossing.state());
+    std::copy(a.begin(), a.end(), action.begin());
+  }
+
+  PolicyEvaluation evaluate(const ObservationPolicy& policy, int episodes,
+                            std::uint64_t seed) const override {
+    const sim::IntersectionEvaluation ev =
+        sim::evaluate_intersection(setup_, accelerate_of(policy), episodes, seed);
+    const double n = std::max(ev.episodes, 1);
+    return {ev.episodes, ev.mean_return, ev.std_return, static_cast<double>(ev.collisions) / n,
+            static_cast<double>(ev.successes) / n};
+  }
+
   void print_policy(const std::string& header, const ObservationPolicy& policy, int episodes,
                     std::uint64_t seed) const override {
-    std::array<double, sim::kIntersectionVehicles> action{};
-    const auto accelerate = [&](std::span<const double> observation, const sim::IntersectionState&) {
-      policy(observation, action);
-      return action;
-    };
     fmt::print("{} | {} episodes, seed {}\n", header, episodes, seed);
-    print(sim::evaluate_intersection(setup_, accelerate, episodes, seed));
+    print(sim::evaluate_intersection(setup_, accelerate_of(policy), episodes, seed));
   }
 
   render::RenderSummary render(const ObservationPolicy* policy, int episodes, std::uint64_t seed,
                                const render::VideoSettings& settings, const std::string& path,
                                const std::string& still_png) const override {
-    const sim::IntersectionBaseline baseline(setup_, baseline_params_);
-    sim::IntersectionPolicy drive = [&baseline](std::span<const double>,
-                                                const sim::IntersectionState& state) {
-      return baseline.accelerations(state);
+    sim::IntersectionPolicy drive = [this](std::span<const double>, const sim::IntersectionState& state) {
+      return baseline_.accelerations(state);
     };
     if (policy) drive = accelerate_of(*policy);
     return render::render_intersection(setup_, drive, episodes, seed, settings, path, still_png);
@@ -205,6 +224,7 @@ class IntersectionTask final : public Task {
   std::string name_ = "intersection";
   sim::IntersectionSetup setup_;
   sim::IntersectionBaselineParams baseline_params_;
+  sim::IntersectionBaseline baseline_;
 };
 
 }  // namespace

@@ -17,6 +17,15 @@ namespace kerb::cli {
 /// A controller from an observation (as the environment gives it) to an action.
 using ObservationPolicy = std::function<void(std::span<const double> observation, std::span<double> action)>;
 
+/// A policy's headline evaluation numbers, comparable across tasks (kerb compare's final evaluation).
+struct PolicyEvaluation {
+  int episodes = 0;                     ///< episodes run
+  double mean_return = 0.0;             ///< mean undiscounted episode return
+  double std_return = 0.0;              ///< standard deviation of the episode returns
+  double violations_per_episode = 0.0;  ///< lane departures or collisions per episode
+  double success_rate = 0.0;            ///< share of episodes that succeeded; nan for a task without success
+};
+
 /// One task, loaded from a preset.
 class Task {
  public:
@@ -29,6 +38,13 @@ class Task {
   /// the search for the best collision-free plan of every start) and prints the metrics. Throws
   /// sim::ConfigError for a controller the task does not have.
   virtual void print_controller(const std::string& controller, int episodes, std::uint64_t seed) const = 0;
+  /// Writes the task's baseline controller's action for `env`'s current state (env made by
+  /// make_env(); observation the one it last wrote): the expert `kerb clone` imitates.
+  virtual void expert_action(const sim::Env& env, std::span<const double> observation,
+                             std::span<double> action) const = 0;
+  /// Evaluates `policy` (mean actions) on `episodes` starts from `seed`, as print_policy does.
+  virtual PolicyEvaluation evaluate(const ObservationPolicy& policy, int episodes,
+                                    std::uint64_t seed) const = 0;
   /// Evaluates `policy` and prints the metrics under `header`.
   virtual void print_policy(const std::string& header, const ObservationPolicy& policy, int episodes,
                             std::uint64_t seed) const = 0;

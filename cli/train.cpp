@@ -147,6 +147,19 @@ int run_train(const TrainOptions& o) {
   auto make_env = [&](std::size_t i, std::size_t n) { return task_runtime->make_env(i, n); };
   const int threads = o.threads > 0 ? o.threads : agents::ThreadPool::hardware_threads();
   algorithms::Trainer trainer(train, make_env, std::move(algorithm), threads);
+  if (!o.init_policy.empty()) {
+    const agents::Checkpoint start = agents::load_checkpoint(o.init_policy);
+    if (start.normalizer || train.normalize_observations)
+      throw std::runtime_error(fmt::format(
+          "--init-policy '{}': starting from a policy needs train.normalize_observations = false and a "
+          "checkpoint without a normalizer",
+          o.init_policy));
+    try {
+      trainer.set_initial_policy(start.policy);
+    } catch (const std::invalid_argument& e) {
+      throw std::runtime_error(fmt::format("--init-policy '{}': {}", o.init_policy, e.what()));
+    }
+  }
 
   write_file(dir / "config.toml",
              fmt::format("# The fully resolved configuration of this run (defaults included).\n{}",
@@ -158,15 +171,17 @@ int run_train(const TrainOptions& o) {
       dir / "run.toml",
       fmt::format("kerb_version = \"{}\"\ngit_commit = \"{}\"\ncompiler = \"{}\"\nbuild_type = \"{}\"\n"
                   "cxx_flags = \"{}\"\nthreads = {}\nalgorithm = \"{}\"\ntask = \"{}\"\nseed = {}\n"
-                  "started = \"{}\"\n",
+                  "started = \"{}\"\ninit_policy = \"{}\"\n",
                   KERB_VERSION, KERB_GIT_COMMIT, KERB_COMPILER, KERB_BUILD_TYPE, KERB_CXX_FLAGS, threads,
-                  o.algo, task, train.seed, started));
+                  o.algo, task, train.seed, started, o.init_policy));
 
   std::ofstream progress(dir / "progress.csv", std::ios::trunc);
   if (!progress) throw std::runtime_error(fmt::format("cannot write '{}'", (dir / "progress.csv").string()));
   progress << "epoch,env_steps,episodes,mean_return,risk_estimate,violations,risk_per_episode,successes,eval_"
               "return,"
-              "eval_risk_estimate,eval_violations,kl,entropy,value_loss,risk_loss,seconds,steps_per_s";
+              "eval_risk_estimate,eval_violations,eval_return_se,eval_success_rate,kl,entropy,value_loss,"
+              "risk_loss,"
+              "seconds,steps_per_s";
   for (const auto& name : trainer.metric_names()) progress << ",eval_" << name;  // task-specific columns
   progress << "\n";
   fmt::print(
@@ -193,11 +208,12 @@ int run_train(const TrainOptions& o) {
     iterations << ",\"" << note << "\"\n";
   });
   trainer.run([&](const algorithms::EpochStats& s, const algorithms::Trainer& t) {
-    progress << fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}", s.epoch, s.env_steps,
+    progress << fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}", s.epoch, s.env_steps,
                             s.episodes, format_number(s.mean_return), format_number(s.risk_estimate),
                             s.violations, format_number(s.risk_per_episode), s.successes,
                             format_number(s.eval_return), format_number(s.eval_risk_estimate),
-                            format_number(s.eval_violations), format_number(s.kl), format_number(s.entropy),
+                            format_number(s.eval_violations), format_number(s.eval_return_se),
+                            format_number(s.eval_success_rate), format_number(s.kl), format_number(s.entropy),
                             format_number(s.value_loss), format_number(s.risk_loss), format_number(s.seconds),
                             format_number(s.steps_per_second));
     for (const double v : s.eval_metrics) progress << "," << format_number(v);  // the task's own columns

@@ -260,6 +260,30 @@ double GaussianPolicy::kl_gradient(const Eigen::Ref<const Eigen::MatrixXd>& stat
   return mean;
 }
 
+double GaussianPolicy::mean_regression_gradient(const Eigen::Ref<const Eigen::MatrixXd>& states,
+                                                const Eigen::Ref<const Eigen::MatrixXd>& targets,
+                                                PolicyWorkspace& ws, Eigen::Ref<Eigen::VectorXd> grad) const {
+  require_samples(states.cols(), "mean_regression_gradient");
+  if (targets.rows() != action_dim() || targets.cols() != states.cols())
+    throw std::invalid_argument("GaussianPolicy::mean_regression_gradient: targets must be act_dim x B");
+  forward(states, ws);
+  // dL/dmean_k = (mean_k - target_k) / (B half_range_k^2); dL/dstd = 0.
+  const Index a = action_dim(), batch = states.cols();
+  const double inv_batch = 1.0 / static_cast<double>(batch);
+  double loss = 0.0;
+  for (Index i = 0; i < batch; ++i) {
+    for (Index k = 0; k < a; ++k) {
+      const double inv_range_sq = 1.0 / (half_range_(k) * half_range_(k));
+      const double err = ws.mean(k, i) - targets(k, i);
+      loss += 0.5 * inv_batch * inv_range_sq * err * err;
+      ws.d_out(k, i) = inv_batch * inv_range_sq * err;
+      ws.d_out(a + k, i) = 0.0;
+    }
+  }
+  backward_from_distribution(ws, grad);
+  return loss;
+}
+
 double GaussianPolicy::entropy_gradient(const Eigen::Ref<const Eigen::MatrixXd>& states, PolicyWorkspace& ws,
                                         Eigen::Ref<Eigen::VectorXd> grad) const {
   require_samples(states.cols(), "entropy_gradient");

@@ -1,5 +1,6 @@
 #include "kerb/algorithms/trainer.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -123,6 +124,15 @@ Trainer::Trainer(const TrainerConfig& config, const EnvFactory& make_env,
   batches_.resize(learners_.size());
 }
 
+void Trainer::set_initial_policy(const agents::GaussianPolicy& start) {
+  if (start.observation_dim() != policy_.observation_dim() || start.action_dim() != policy_.action_dim() ||
+      start.config().hidden != policy_.config().hidden || start.action_low() != policy_.action_low() ||
+      start.action_high() != policy_.action_high())
+    throw std::invalid_argument(
+        "the initial policy's sizes, hidden layers or action bounds differ from the task's policy");
+  policy_.params() = start.params();
+}
+
 Trainer::IterationStats Trainer::iteration() {
   learners_.collect(policy_, normalizer_ ? &*normalizer_ : nullptr, pool_);
   IterationStats stats;
@@ -204,11 +214,13 @@ void Trainer::evaluate(EpochStats& stats) {
   agents::PolicyWorkspace ws;
   std::vector<double> episode_risks;
   std::vector<double> info(spec.metric_names.size()), info_sum(spec.metric_names.size(), 0.0);
-  double total_return = 0.0, risk_to_go_sum = 0.0, violations = 0.0;
+  double total_return = 0.0, squared_returns = 0.0, risk_to_go_sum = 0.0, violations = 0.0, successes = 0.0;
   std::int64_t steps = 0;
   for (int k = 0; k < config_.eval_episodes; ++k) {
     eval_env_->reset(seeds.next_u64(), {obs.data(), static_cast<std::size_t>(obs.size())});
     episode_risks.clear();
+    double episode_return = 0.0;
+    bool episode_violated = false, terminated = false;
     for (;;) {
       if (normalizer_) {
         normalizer_->normalize(obs, state);
@@ -224,13 +236,18 @@ void Trainer::evaluate(EpochStats& stats) {
             "training stopped: the policy's mean action is not finite (evaluation, epoch " +
             std::to_string(epoch_) + ")");
       }
-      total_return += r.reward;
+      episode_return += r.reward;
       eval_env_->task_metrics(info);
       for (std::size_t k2 = 0; k2 < info.size(); ++k2) info_sum[k2] += info[k2];
       episode_risks.push_back(risk(0));
       violations += risk(0) > 0.0 ? 1.0 : 0.0;
+      episode_violated = episode_violated || risk(0) > 0.0;
+      terminated = r.terminated;
       if (r.terminated || r.truncated) break;
     }
+    total_return += episode_return;
+    squared_returns += episode_return * episode_return;
+    successes += terminated && !episode_violated ? 1.0 : 0.0;  // the learners' definition of a success
     // Discounted risk-to-go at every step of the episode (the risk estimate's definition).
     double to_go = 0.0;
     for (std::size_t t = episode_risks.size(); t-- > 0;) {
@@ -243,6 +260,12 @@ void Trainer::evaluate(EpochStats& stats) {
   stats.eval_return = episodes > 0 ? total_return / episodes : std::numeric_limits<double>::quiet_NaN();
   stats.eval_risk_estimate = steps > 0 ? risk_to_go_sum / static_cast<double>(steps) : 0.0;
   stats.eval_violations = episodes > 0 ? violations / episodes : 0.0;
+  stats.eval_success_rate = episodes > 0 ? successes / episodes : 0.0;
+  if (config_.eval_episodes > 1) {  // sample std of the episode returns / sqrt(n)
+    const double mean = total_return / episodes;
+    const double variance = std::max(0.0, (squared_returns - episodes * mean * mean) / (episodes - 1.0));
+    stats.eval_return_se = std::sqrt(variance / episodes);
+  }
   stats.eval_metrics.resize(info_sum.size());
   for (std::size_t k = 0; k < info_sum.size(); ++k) {
     stats.eval_metrics[k] =

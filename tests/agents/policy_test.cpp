@@ -203,6 +203,37 @@ TEST(GaussianPolicy, EntropyGradientMatchesCentralDifferences) {
   EXPECT_LT(relative_error(grad, numeric_gradient(policy, f)), 1e-7);
 }
 
+TEST(GaussianPolicy, MeanRegressionGradientMatchesCentralDifferencesAndLeavesTheStdAlone) {
+  sim::Rng rng(29);
+  GaussianPolicy policy = small_policy(rng);
+  const MatrixXd states = random_matrix(3, 5, rng);
+  const MatrixXd targets = random_matrix(2, 5, rng, 0.5);
+  PolicyWorkspace ws;
+  VectorXd grad = VectorXd::Zero(policy.param_count());
+  const double loss = policy.mean_regression_gradient(states, targets, ws, grad);
+  // The loss by hand: squared errors in units of each entry's half range (1.5 and 0.5 here).
+  auto f = [&] {
+    policy.forward(states, ws);
+    const Eigen::Array2d half_range(1.5, 0.5);
+    return 0.5 * ((ws.mean - targets).array().colwise() / half_range).square().sum() / 5.0;
+  };
+  EXPECT_NEAR(loss, f(), 1e-14);
+  EXPECT_GT(loss, 1e-3);
+  EXPECT_LT(relative_error(grad, numeric_gradient(policy, f)), 1e-7);
+  // Parameters that move only the std (the output layer's sigma rows) get no gradient at all.
+  const VectorXd moves_mean = numeric_gradient(policy, [&] {
+    policy.forward(states, ws);
+    return ws.mean.sum();
+  });
+  int std_only = 0;
+  for (Eigen::Index p = 0; p < policy.param_count(); ++p) {
+    if (moves_mean(p) != 0.0) continue;
+    ++std_only;
+    EXPECT_EQ(grad(p), 0.0) << "parameter " << p;
+  }
+  EXPECT_GT(std_only, 0);
+}
+
 // The explicit Fisher matrix F = mean_s J_s^T M_s J_s, J_s from central differences of (mean, std).
 MatrixXd explicit_fisher(GaussianPolicy& policy, const MatrixXd& states) {
   const Eigen::Index n = policy.param_count(), a = policy.action_dim(), batch = states.cols();

@@ -126,6 +126,13 @@ class GaussianPolicy {
                      const Eigen::Ref<const Eigen::MatrixXd>& old_mean,
                      const Eigen::Ref<const Eigen::MatrixXd>& old_std, PolicyWorkspace& ws,
                      Eigen::Ref<Eigen::VectorXd> grad) const;
+  /// ADDS d/dparams of the behaviour-cloning loss L = 1/(2B) sum_i sum_k ((mean_k(s_i) - target_k,i) /
+  /// half_range_k)^2 into grad: the squared error of the mean action against target actions (act_dim x
+  /// B, in action units), each entry measured in units of its half range. Returns L. The std is not
+  /// part of the loss (its parameters get no gradient).
+  double mean_regression_gradient(const Eigen::Ref<const Eigen::MatrixXd>& states,
+                                  const Eigen::Ref<const Eigen::MatrixXd>& targets, PolicyWorkspace& ws,
+                                  Eigen::Ref<Eigen::VectorXd> grad) const;
   /// ADDS d/dparams of the mean entropy into grad. Returns the mean entropy, nats.
   double entropy_gradient(const Eigen::Ref<const Eigen::MatrixXd>& states, PolicyWorkspace& ws,
                           Eigen::Ref<Eigen::VectorXd> grad) const;

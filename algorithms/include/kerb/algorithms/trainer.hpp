@@ -65,6 +65,8 @@ struct EpochStats {
   double eval_return = 0.0;  ///< mean return of the mean-action evaluation episodes
   double eval_risk_estimate = 0.0;   ///< J_risk of the evaluation episodes (mean discounted risk-to-go)
   double eval_violations = 0.0;      ///< violations per evaluation episode
+  double eval_return_se = 0.0;       ///< standard error of eval_return over the episodes (0 with one)
+  double eval_success_rate = 0.0;    ///< share of evaluation episodes that succeeded (as `successes`)
   std::vector<double> eval_metrics;  ///< mean over evaluation steps of each task metric (metric_names())
   double kl = 0.0;                   ///< mean KL(old || new) of the epoch's updates
   double entropy = 0.0;              ///< mean policy entropy of the epoch's updates, nats
@@ -100,6 +102,11 @@ class Trainer {
 
   /// Runs one epoch and returns its statistics.
   EpochStats run_epoch();
+
+  /// Starts from another policy's parameters (e.g. a behaviour-cloned one) instead of the seeded
+  /// initialization. Throws std::invalid_argument unless `start` has this policy's sizes, hidden
+  /// layers and action bounds.
+  void set_initial_policy(const agents::GaussianPolicy& start);
 
   /// The policy.
   const agents::GaussianPolicy& policy() const { return policy_; }
