@@ -148,11 +148,12 @@ struct CompareOptions {
   int seeds = 5;                                              ///< seeds 1..seeds per algorithm
   std::int64_t epochs = -1;                                   ///< -1: the preset's train.epochs
   std::string out;                                            ///< the comparison's folder
-  int jobs = 0;         ///< runs at once (one thread each); 0: all cores
-  bool force = false;   ///< train every run again
-  bool resume = false;  ///< keep finished runs, train the rest
-  bool plots = true;    ///< draw the figures (scripts/plot_compare.py)
-  bool video = true;    ///< render the first algorithm's seed-1 final policy
+  int jobs = 0;                    ///< runs at once (one thread each); 0: all cores
+  bool force = false;              ///< train every run again
+  bool resume = false;             ///< keep finished runs, train the rest
+  bool plots = true;               ///< draw the figures (scripts/plot_compare.py)
+  bool video = true;               ///< render the first algorithm's seed-1 final policy
+  int final_eval_episodes = 1000;  ///< episodes of each final policy's evaluation (seed 1 on); 0: none
 };
 
 /// `kerb compare`: trains every (algorithm, seed) pair and writes curves, summaries, figures and a

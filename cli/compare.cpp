@@ -1,6 +1,7 @@
 // kerb compare: every (algorithm, seed) pair trained as its own `kerb train` process (one thread
-// each, as many at once as there are cores), then the learning curves over seeds, the summaries,
-// the figures and one video of the first algorithm's final policy.
+// each, as many at once as there are cores), then the learning curves over seeds, every final
+// policy's evaluation on many episodes, the summaries, the figures and one video of the first
+// algorithm's final policy.
 #include <fcntl.h>
 #include <fmt/format.h>
 #include <spawn.h>
@@ -32,11 +33,8 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct PlannedRun {
-  std::string algorithm;
-  std::int64_t seed = 0;
-  fs::path dir;
-};
+// Seed of the final evaluation's starts: kerb eval's default, so that its numbers are kerb eval's.
+constexpr std::uint64_t kFinalEvalSeed = 1;
 
 // The longest runs first, so that the last ones to finish are short: Parallel CPO costs the most
 // per iteration, then CPO, then PPO (README, "Performance").
@@ -67,7 +65,7 @@ std::string tail(const fs::path& file, int lines) {
 }
 
 // Starts `kerb train` for one run with its output in RUN/train.log; returns the child's pid.
-pid_t spawn_train(const fs::path& self, const CompareOptions& o, const PlannedRun& run, std::int64_t epochs) {
+pid_t spawn_train(const fs::path& self, const CompareOptions& o, const RunFolder& run, std::int64_t epochs) {
   fs::create_directories(run.dir);
   std::vector<std::string> args = {self.string(), "train",
                                    "--algo",      run.algorithm,
@@ -96,7 +94,7 @@ pid_t spawn_train(const fs::path& self, const CompareOptions& o, const PlannedRu
   return pid;
 }
 
-std::string run_label(const PlannedRun& r) {
+std::string run_label(const RunFolder& r) {
   return fmt::format("{} seed {}", r.algorithm, r.seed);
 }
 
@@ -151,14 +149,14 @@ int run_compare(const CompareOptions& o) {
   fs::create_directories(dir / "runs");
   write_file(settings_file, settings);
 
-  std::vector<PlannedRun> planned;
+  std::vector<RunFolder> planned;
   for (const auto& a : o.algorithms)
     for (int s = 1; s <= o.seeds; ++s)
       planned.push_back({a, s, dir / "runs" / fmt::format("{}_seed{}", a, s)});
-  std::vector<PlannedRun> todo;
+  std::vector<RunFolder> todo;
   for (const auto& r : planned)
     if (o.force || !finished(r.dir, train.epochs)) todo.push_back(r);
-  std::stable_sort(todo.begin(), todo.end(), [](const PlannedRun& a, const PlannedRun& b) {
+  std::stable_sort(todo.begin(), todo.end(), [](const RunFolder& a, const RunFolder& b) {
     return cost_rank(a.algorithm) < cost_rank(b.algorithm);
   });
 
@@ -173,12 +171,12 @@ int run_compare(const CompareOptions& o) {
 
   const auto start = std::chrono::steady_clock::now();
   const fs::path self = fs::read_symlink("/proc/self/exe");
-  std::map<pid_t, std::pair<PlannedRun, std::chrono::steady_clock::time_point>> running;
+  std::map<pid_t, std::pair<RunFolder, std::chrono::steady_clock::time_point>> running;
   std::size_t next = 0, done = 0;
   std::string failure;
   while (next < todo.size() || !running.empty()) {
     while (failure.empty() && next < todo.size() && static_cast<int>(running.size()) < jobs) {
-      const PlannedRun& r = todo[next++];
+      const RunFolder& r = todo[next++];
       running[spawn_train(self, o, r, train.epochs)] = {r, std::chrono::steady_clock::now()};
     }
     if (running.empty()) break;
@@ -218,12 +216,7 @@ int run_compare(const CompareOptions& o) {
     throw std::runtime_error(failure + "  (the finished runs are kept; --resume goes on)");
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 
-  // Aggregation over every planned run (trained now or before).
-  std::vector<RunProgress> runs;
-  for (const auto& r : planned) {
-    runs.push_back(read_progress(r.dir / "progress.csv", r.algorithm, r.seed));
-    add_rates(runs.back());
-  }
+  // Aggregation over every planned run (trained now or before), the final evaluation included.
   const ConvergenceRule rule;
   ComparisonInfo info;
   info.task = columns;
@@ -237,12 +230,18 @@ int run_compare(const CompareOptions& o) {
                                                           : fmt::format("--config {} ", o.preset.config_path),
                              algos, o.seeds, train.epochs, o.out);
   for (const auto& s : o.preset.overrides) info.command += " --set " + s;
-  const std::vector<AlgorithmSummary> summaries = summarize(runs, o.algorithms, info.task, rule);
-  write_file(dir / "curves.csv", curves_csv(aggregate_curves(runs, o.algorithms)));
-  write_file(dir / "summary.json", summary_json(info, summaries, rule));
-  const std::string md = summary_md(info, summaries, rule);
-  write_file(dir / "summary.md", md);
-  fmt::print("\n{}\n", md);
+  info.command += fmt::format(" --final-eval-episodes {}", o.final_eval_episodes);
+  info.eval_episodes = train.eval_episodes;
+  info.final_eval_episodes = o.final_eval_episodes;
+  info.final_eval_seed = kFinalEvalSeed;
+  const Aggregation result = aggregate_comparison(dir, planned, info, rule, jobs);
+  if (info.final_eval_episodes > 0)
+    fmt::print(
+        "kerb compare: final evaluation of {} final policies x {} episodes (starts from seed {}) "
+        "in {:.1f} s; wrote {}\n",
+        planned.size(), info.final_eval_episodes, info.final_eval_seed, result.final_eval_seconds,
+        (dir / "final_eval.csv").string());
+  fmt::print("\n{}\n", result.summary_md);
   fmt::print("kerb compare: {} runs in {:.1f} s wall time; wrote {}/curves.csv, summary.md, summary.json\n",
              todo.size(), wall, dir.string());
 
@@ -261,7 +260,7 @@ int run_compare(const CompareOptions& o) {
   }
   if (o.video) {
     RenderOptions render;
-    const PlannedRun& first = planned.front();
+    const RunFolder& first = planned.front();
     render.checkpoint = (first.dir / "checkpoints" / "final.kerbckpt").string();
     render.out = (dir / fmt::format("{}_seed{}.mp4", first.algorithm, first.seed)).string();
     render.still = (dir / fmt::format("{}_seed{}.png", first.algorithm, first.seed)).string();

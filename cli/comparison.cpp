@@ -5,15 +5,25 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
 #include <limits>
+#include <map>
 #include <sstream>
 #include <stdexcept>
+#include <utility>
+
+#include "commands.hpp"
+#include "kerb/agents/checkpoint.hpp"
+#include "kerb/agents/thread_pool.hpp"
+#include "tasks.hpp"
 
 namespace kerb::cli {
 namespace {
+
+namespace fs = std::filesystem;
 
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
 
@@ -57,6 +67,12 @@ double mean_finite(const std::vector<double>& v, std::size_t begin, std::size_t 
   return n > 0 ? sum / n : kNan;
 }
 
+// The final level of a column the run may lack (older progress files): nan without it.
+double final_level_if_present(const RunProgress& run, const std::string& column,
+                              const ConvergenceRule& rule) {
+  return has_column(run, column) ? final_level(run, column, rule) : kNan;
+}
+
 std::string json_number(double v) {
   return std::isfinite(v) ? fmt::format("{:.6g}", v) : std::string("null");
 }
@@ -95,6 +111,10 @@ std::string upper(std::string s) {
 }
 
 }  // namespace
+
+bool has_column(const RunProgress& run, const std::string& name) {
+  return std::find(run.columns.begin(), run.columns.end(), name) != run.columns.end();
+}
 
 std::size_t RunProgress::column(const std::string& name) const {
   const auto it = std::find(columns.begin(), columns.end(), name);
@@ -149,9 +169,7 @@ RunProgress read_progress(const std::filesystem::path& csv, const std::string& a
 }
 
 void add_rates(RunProgress& run) {
-  const auto has = [&](const char* name) {
-    return std::find(run.columns.begin(), run.columns.end(), name) != run.columns.end();
-  };
+  const auto has = [&](const char* name) { return has_column(run, name); };
   if (!has("episodes")) return;
   const std::size_t episodes = run.column("episodes");
   for (const auto& [count, rate] :
@@ -185,16 +203,29 @@ Stats stats_of(const std::vector<double>& values) {
 }
 
 std::string describe(const ConvergenceRule& r) {
-  return fmt::format(
+  std::string text = fmt::format(
       "the first epoch from which the {}-epoch trailing mean of '{}' stays at or above F - {:g} (F - S) "
       "until the end, where F (the final level) is the mean of the last max({}, {:g}% of the epochs) "
       "epochs and S the first epoch's value; a run whose F is not above S has not converged",
       r.window, r.column, r.band, r.final_min, 100.0 * r.final_share);
+  if (r.noise_sigmas > 0.0)
+    text += fmt::format(
+        ", nor has a run whose improvement is within its noise: it needs {0:g} (F - S) >= {1:g} sd / "
+        "sqrt({2}), sd the sample standard deviation of the raw values over those last epochs (the band "
+        "is at least {1:g} standard errors of the {2}-epoch trailing mean)",
+        r.band, r.noise_sigmas, r.window);
+  return text;
 }
 
 double final_level(const RunProgress& run, const std::string& column, const ConvergenceRule& rule) {
   const std::vector<double> v = run.series(column);
   return mean_finite(v, v.size() - final_count(v.size(), rule), v.size());
+}
+
+double final_noise(const RunProgress& run, const std::string& column, const ConvergenceRule& rule) {
+  const std::vector<double> v = run.series(column);
+  const std::vector<double> last(v.end() - static_cast<std::ptrdiff_t>(final_count(v.size(), rule)), v.end());
+  return stats_of(last).std;  // 0 for one finite value; nan (no check possible) for none
 }
 
 std::optional<std::int64_t> epochs_to_converge(const RunProgress& run, const ConvergenceRule& rule) {
@@ -209,8 +240,13 @@ std::optional<std::int64_t> epochs_to_converge(const RunProgress& run, const Con
     }
   }
   if (!std::isfinite(final) || !std::isfinite(start) || final <= start) return std::nullopt;
-  const double threshold = final - rule.band * (final - start);
   const auto window = static_cast<std::size_t>(std::max(rule.window, 1));
+  // The band must stand out of the noise of the trailing mean at the end of the run; otherwise the
+  // epoch found below is where the noise last dipped, not where the run converged.
+  const double noise =
+      rule.noise_sigmas * final_noise(run, rule.column, rule) / std::sqrt(static_cast<double>(window));
+  if (rule.noise_sigmas > 0.0 && !(rule.band * (final - start) >= noise)) return std::nullopt;
+  const double threshold = final - rule.band * (final - start);
   // Walk back from the last epoch while the smoothed value holds the threshold.
   std::optional<std::int64_t> converged;
   for (std::size_t k = n; k-- > 0;) {
@@ -219,6 +255,59 @@ std::optional<std::int64_t> epochs_to_converge(const RunProgress& run, const Con
     converged = run.epochs[k];
   }
   return converged;
+}
+
+FinalEvaluation evaluate_final_policy(const RunFolder& run, int episodes, std::uint64_t seed) {
+  const fs::path config_file = run.dir / "config.toml";
+  const fs::path checkpoint_file = run.dir / "checkpoints" / "final.kerbckpt";
+  if (!fs::exists(config_file))
+    throw std::runtime_error(fmt::format(
+        "run {} seed {}: '{}' is missing (the final policy is evaluated on its run's configuration)",
+        run.algorithm, run.seed, config_file.string()));
+  // As kerb eval --checkpoint: the run's config.toml, every key of it read and checked.
+  sim::Config config = load_config_for(PresetOptions{}, checkpoint_file.string());
+  const std::unique_ptr<Task> task = load_task(config);
+  read_training_keys(config);
+  config.check_all_used();
+  const agents::Checkpoint checkpoint = agents::load_checkpoint(checkpoint_file);
+  const auto probe = task->make_env(0, 1);
+  const auto& policy = checkpoint.policy;
+  if (policy.observation_dim() != static_cast<Eigen::Index>(probe->spec().observation_dim()) ||
+      policy.action_dim() != static_cast<Eigen::Index>(probe->spec().action_dim()))
+    throw std::runtime_error(
+        fmt::format("checkpoint '{}': its policy has {} observations and {} actions, the task {} and {}",
+                    checkpoint_file.string(), policy.observation_dim(), policy.action_dim(),
+                    probe->spec().observation_dim(), probe->spec().action_dim()));
+  const PolicyEvaluation ev = task->evaluate(mean_action_policy(checkpoint), episodes, seed);
+  FinalEvaluation out;
+  out.algorithm = run.algorithm;
+  out.seed = run.seed;
+  out.episodes = ev.episodes;
+  out.mean_return = ev.mean_return;
+  out.return_se = ev.episodes > 0 ? ev.std_return / std::sqrt(static_cast<double>(ev.episodes)) : kNan;
+  out.violations_per_episode = ev.violations_per_episode;
+  out.success_rate = ev.success_rate;
+  return out;
+}
+
+std::vector<FinalEvaluation> evaluate_final_policies(const std::vector<RunFolder>& runs, int episodes,
+                                                     std::uint64_t seed, int threads) {
+  std::vector<FinalEvaluation> out(runs.size());
+  if (runs.empty()) return out;
+  // Every run has its own task, checkpoint and policy workspace: the runs share nothing.
+  agents::ThreadPool pool(std::clamp(threads, 1, static_cast<int>(runs.size())));
+  pool.parallel_for(runs.size(),
+                    [&](std::size_t k) { out[k] = evaluate_final_policy(runs[k], episodes, seed); });
+  return out;
+}
+
+std::string final_eval_csv(const std::vector<FinalEvaluation>& evaluations) {
+  std::string out = "algorithm,seed,episodes,mean_return,return_se,violations_per_episode,success_rate\n";
+  for (const auto& e : evaluations)
+    out += fmt::format("{},{},{},{},{},{},{}\n", e.algorithm, e.seed, e.episodes,
+                       format_number(e.mean_return), format_number(e.return_se),
+                       format_number(e.violations_per_episode), format_number(e.success_rate));
+  return out;
 }
 
 Curves aggregate_curves(const std::vector<RunProgress>& runs, const std::vector<std::string>& algorithms) {
@@ -273,12 +362,17 @@ TaskColumns task_columns(const std::string& task, double risk_limit) {
 
 std::vector<AlgorithmSummary> summarize(const std::vector<RunProgress>& runs,
                                         const std::vector<std::string>& algorithms, const TaskColumns& task,
-                                        const ConvergenceRule& rule) {
+                                        const ConvergenceRule& rule,
+                                        const std::vector<FinalEvaluation>& final_evaluations) {
+  std::map<std::pair<std::string, std::int64_t>, const FinalEvaluation*> evaluated;
+  for (const auto& e : final_evaluations) evaluated[{e.algorithm, e.seed}] = &e;
   std::vector<AlgorithmSummary> out;
   for (const auto& algorithm : algorithms) {
     AlgorithmSummary s;
     s.algorithm = algorithm;
-    std::vector<double> ret, eval_ret, risk, dev, success, conv, viol, over, secs, sps;
+    std::vector<double> ret, eval_ret, risk, dev, success, eval_viol, eval_success, conv, viol, over, secs,
+        sps;
+    std::vector<double> policy_ret, policy_se, policy_viol, policy_success;
     for (const auto& r : runs) {
       if (r.algorithm != algorithm) continue;
       ++s.runs;
@@ -288,6 +382,14 @@ std::vector<AlgorithmSummary> summarize(const std::vector<RunProgress>& runs,
       risk.push_back(final_level(r, "risk_estimate", rule));
       if (!task.deviation_column.empty()) dev.push_back(final_level(r, task.deviation_column, rule));
       if (task.successes) success.push_back(final_level(r, "success_rate", rule));
+      eval_viol.push_back(final_level_if_present(r, "eval_violations", rule));
+      if (task.successes) eval_success.push_back(final_level_if_present(r, "eval_success_rate", rule));
+      if (const auto it = evaluated.find({r.algorithm, r.seed}); it != evaluated.end()) {
+        policy_ret.push_back(it->second->mean_return);
+        policy_se.push_back(it->second->return_se);
+        policy_viol.push_back(it->second->violations_per_episode);
+        if (task.successes) policy_success.push_back(it->second->success_rate);
+      }
       const auto at = epochs_to_converge(r, rule);
       s.converged_at.push_back(at);
       if (at) conv.push_back(static_cast<double>(*at));
@@ -309,6 +411,12 @@ std::vector<AlgorithmSummary> summarize(const std::vector<RunProgress>& runs,
     s.final_risk = stats_of(risk);
     s.final_deviation = stats_of(dev);
     s.final_success_rate = stats_of(success);
+    s.final_eval_violations = stats_of(eval_viol);
+    s.final_eval_success_rate = stats_of(eval_success);
+    s.policy_return = stats_of(policy_ret);
+    s.policy_return_se = stats_of(policy_se);
+    s.policy_violations = stats_of(policy_viol);
+    s.policy_success_rate = stats_of(policy_success);
     s.epochs_to_converge = stats_of(conv);
     s.violations = stats_of(viol);
     s.epochs_over_limit = stats_of(over);
@@ -335,11 +443,15 @@ std::string summary_json(const ComparisonInfo& info, const std::vector<Algorithm
   out += fmt::format("  \"wall_seconds\": {},\n  \"jobs\": {},\n  \"command\": {},\n",
                      json_number(info.wall_seconds), info.jobs, json_string(info.command));
   out += fmt::format(
+      "  \"eval_episodes_per_epoch\": {},\n  \"final_policy_evaluation\": {{\"episodes\": {}, \"seed\": "
+      "{}}},\n",
+      info.eval_episodes, info.final_eval_episodes, info.final_eval_seed);
+  out += fmt::format(
       "  \"convergence\": {{\"column\": {}, \"window\": {}, \"band\": {}, \"final_share\": {}, "
-      "\"final_min\": {}, "
+      "\"final_min\": {}, \"noise_sigmas\": {}, "
       "\"definition\": {}}},\n",
       json_string(rule.column), rule.window, json_number(rule.band), json_number(rule.final_share),
-      rule.final_min, json_string(describe(rule)));
+      rule.final_min, json_number(rule.noise_sigmas), json_string(describe(rule)));
   out += "  \"results\": {\n";
   for (std::size_t k = 0; k < summaries.size(); ++k) {
     const AlgorithmSummary& s = summaries[k];
@@ -356,6 +468,18 @@ std::string summary_json(const ComparisonInfo& info, const std::vector<Algorithm
       out += fmt::format("      \"final_deviation_m\": {},\n", json_stats(s.final_deviation));
     if (info.task.successes)
       out += fmt::format("      \"final_success_rate\": {},\n", json_stats(s.final_success_rate));
+    out += fmt::format("      \"final_eval_violations_per_episode\": {},\n",
+                       json_stats(s.final_eval_violations));
+    if (info.task.successes)
+      out += fmt::format("      \"final_eval_success_rate\": {},\n", json_stats(s.final_eval_success_rate));
+    if (info.final_eval_episodes > 0) {
+      out += fmt::format(
+          "      \"final_policy\": {{\"return\": {}, \"return_se\": {}, \"violations_per_episode\": {}",
+          json_stats(s.policy_return), json_stats(s.policy_return_se), json_stats(s.policy_violations));
+      if (info.task.successes)
+        out += fmt::format(", \"success_rate\": {}", json_stats(s.policy_success_rate));
+      out += "},\n";
+    }
     out += fmt::format("      \"epochs_to_converge\": {},\n", json_stats(s.epochs_to_converge));
     out += fmt::format("      \"converged_at\": [{}],\n", per_seed);
     out += fmt::format("      \"violations\": {},\n", json_stats(s.violations));
@@ -403,16 +527,34 @@ std::string summary_md(const ComparisonInfo& info, const std::vector<AlgorithmSu
   if (info.task.successes)
     line("final success rate (learners' episodes)",
          [](const AlgorithmSummary& s) { return md_stats(s.final_success_rate, 3); });
+  line(fmt::format("final evaluation {} per episode", info.task.violation_name),
+       [](const AlgorithmSummary& s) { return md_stats(s.final_eval_violations, 3); });
+  if (info.task.successes)
+    line("final evaluation success rate",
+         [](const AlgorithmSummary& s) { return md_stats(s.final_eval_success_rate, 3); });
+  if (info.final_eval_episodes > 0) {
+    const std::string policy = fmt::format("final policy over {} episodes:", info.final_eval_episodes);
+    line(policy + " return", [](const AlgorithmSummary& s) { return md_stats(s.policy_return, 2); });
+    line(policy + " standard error of a run's return",
+         [](const AlgorithmSummary& s) { return md_stats(s.policy_return_se, 3); });
+    line(fmt::format("{} {} per episode", policy, info.task.violation_name),
+         [](const AlgorithmSummary& s) { return md_stats(s.policy_violations, 4); });
+    if (info.task.successes)
+      line(policy + " success rate",
+           [](const AlgorithmSummary& s) { return md_stats(s.policy_success_rate, 3); });
+  }
   line("epochs to converge (runs that converged)", [](const AlgorithmSummary& s) {
     int converged = 0;
     for (const auto& c : s.converged_at) converged += c.has_value();
-    return fmt::format("{} ({} of {})", md_stats(s.epochs_to_converge, 1), converged, s.runs);
+    return fmt::format("{} ({} of {})",
+                       converged > 0 ? md_stats(s.epochs_to_converge, 1) : "did not converge", converged,
+                       s.runs);
   });
   line("converged at, per seed", [](const AlgorithmSummary& s) {
     std::string cell;
     for (std::size_t i = 0; i < s.converged_at.size(); ++i)
-      cell += fmt::format("{}{}", i ? ", " : "",
-                          s.converged_at[i] ? std::to_string(*s.converged_at[i]) : "never");
+      cell +=
+          fmt::format("{}{}", i ? ", " : "", s.converged_at[i] ? std::to_string(*s.converged_at[i]) : "n.c.");
     return cell;
   });
   line(info.task.violation_name + " during learning, per run",
@@ -424,13 +566,54 @@ std::string summary_md(const ComparisonInfo& info, const std::vector<AlgorithmSu
   line("training time per run (s)",
        [](const AlgorithmSummary& s) { return md_stats(s.training_seconds, 1); });
   line("env steps/s per run", [](const AlgorithmSummary& s) { return md_stats(s.steps_per_second, 0); });
+  const std::string per_epoch = info.eval_episodes > 0 ? fmt::format("{} fixed starts", info.eval_episodes)
+                                                       : std::string("fixed starts");
   out += fmt::format(
-      "\nCells are the mean over seeds with (min to max). A final value is the mean of a run's last "
-      "max({}, {:g}% of the epochs) epochs. **Epochs to converge**: {}. Learners' quantities come from "
-      "the learners' own episodes during training; evaluation quantities from the mean action on fixed "
-      "starts after each epoch. Per-epoch curves over seeds: `curves.csv`; figures: `figures/`; every run's "
-      "folder: `runs/`.\n",
-      rule.final_min, 100.0 * rule.final_share, describe(rule));
+      "\nCells are the mean over seeds with (min to max); \"–\": no value (e.g. a column that an older "
+      "run's progress.csv lacks). A final value is the mean of a run's last max({}, {:g}% of the epochs) "
+      "epochs. **Epochs to converge**: {}; \"n.c.\": did not converge. Learners' quantities come from the "
+      "learners' own episodes during training; evaluation quantities from the mean action on {} after "
+      "each epoch, per episode (success: the episode terminated with no violation). ",
+      rule.final_min, 100.0 * rule.final_share, describe(rule), per_epoch);
+  if (info.final_eval_episodes > 0)
+    out += fmt::format(
+        "**Final policy**: every run's `checkpoints/final.kerbckpt`, its mean action on {0} episodes whose "
+        "starts are drawn from seed {1}, the numbers of `kerb eval --checkpoint "
+        "runs/ALGO_seedS/checkpoints/final.kerbckpt --episodes {0}` (per run: `final_eval.csv`); a run's "
+        "standard error is the standard deviation of its episode returns / sqrt({0}), and the cell is its "
+        "mean (min to max) over seeds: the evaluation's own noise, while the seeds' spread is the return's "
+        "min to max. ",
+        info.final_eval_episodes, info.final_eval_seed);
+  else
+    out += "The final policies were not evaluated (`--final-eval-episodes 0`). ";
+  out += "Per-epoch curves over seeds: `curves.csv`; figures: `figures/`; every run's folder: `runs/`.\n";
+  return out;
+}
+
+Aggregation aggregate_comparison(const fs::path& dir, const std::vector<RunFolder>& runs,
+                                 const ComparisonInfo& info, const ConvergenceRule& rule, int threads) {
+  // Every progress file is read (and checked) before the evaluation spends any time.
+  std::vector<RunProgress> progress;
+  for (const auto& r : runs) {
+    progress.push_back(read_progress(r.dir / "progress.csv", r.algorithm, r.seed));
+    add_rates(progress.back());
+  }
+  Aggregation out;
+  const fs::path final_eval = dir / "final_eval.csv";
+  if (info.final_eval_episodes > 0) {
+    const auto start = std::chrono::steady_clock::now();
+    out.final_policies =
+        evaluate_final_policies(runs, info.final_eval_episodes, info.final_eval_seed, threads);
+    out.final_eval_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    write_file(final_eval, final_eval_csv(out.final_policies));
+  } else {
+    fs::remove(final_eval);
+  }
+  out.summaries = summarize(progress, info.algorithms, info.task, rule, out.final_policies);
+  write_file(dir / "curves.csv", curves_csv(aggregate_curves(progress, info.algorithms)));
+  write_file(dir / "summary.json", summary_json(info, out.summaries, rule));
+  out.summary_md = summary_md(info, out.summaries, rule);
+  write_file(dir / "summary.md", out.summary_md);
   return out;
 }
 

@@ -92,7 +92,8 @@ int main(int argc, char** argv) {
   kerb::cli::CompareOptions compare;
   CLI::App* compare_cmd = app.add_subcommand("compare",
                                              "Train every (algorithm, seed) pair on a task, all cores busy, "
-                                             "then learning curves over seeds, summaries, "
+                                             "then learning curves over seeds, every final policy's "
+                                             "evaluation on many episodes, summaries, "
                                              "figures and a video of the first algorithm's final policy");
   add_preset_options(*compare_cmd, compare.preset);
   compare_cmd->add_option("--algos", compare.algorithms, "Algorithms, comma-separated (ppo, cpo, pcpo)")
@@ -114,6 +115,12 @@ int main(int argc, char** argv) {
   bool compare_no_plots = false, compare_no_video = false;
   compare_cmd->add_flag("--no-plots", compare_no_plots, "Write the tables only (no matplotlib)");
   compare_cmd->add_flag("--no-video", compare_no_video, "No video of the final policy");
+  compare_cmd
+      ->add_option("--final-eval-episodes", compare.final_eval_episodes,
+                   "Evaluate every run's final policy on N episodes, starts from seed 1 as kerb eval's "
+                   "(DIR/final_eval.csv, the summaries); 0: skip")
+      ->check(CLI::Range(0, 100000000))
+      ->capture_default_str();
 
   kerb::cli::CloneOptions clone;
   CLI::App* clone_cmd = app.add_subcommand(

@@ -203,14 +203,17 @@ class IntersectionTask final : public Task {
                o.cut_starts > 0 ? fmt::format(", {} searches cut at the plan cap", o.cut_starts) : "");
   }
 
-  static void print(const sim::IntersectionEvaluation& ev) {
+  void print(const sim::IntersectionEvaluation& ev) const {
     fmt::print("  mean return           {:10.3f}  (std {:.3f})\n", ev.mean_return, ev.std_return);
     fmt::print("  collisions            {:10d}  (risk per episode {:.2f})\n", ev.collisions,
                ev.mean_risk_per_episode);
     fmt::print("  successes             {:10d}  (all three vehicles passed)\n", ev.successes);
     fmt::print("  time-outs             {:10d}\n", ev.timeouts);
-    fmt::print("  mean episode length   {:10.1f} steps  ({:.2f} vehicles passed per episode)\n",
-               ev.mean_episode_steps, ev.mean_vehicles_passed);
+    fmt::print("  mean episode length   {:10.1f} steps of {:g} s  ({:.2f} vehicles passed per episode)\n",
+               ev.mean_episode_steps, setup_.env.control_period_s, ev.mean_vehicles_passed);
+    if (setup_.env.action_repeat > 1)
+      fmt::print("  decisions             every {} steps (env.action_repeat: each action held {:g} s)\n",
+                 setup_.env.action_repeat, setup_.env.action_repeat * setup_.env.control_period_s);
   }
 
   static sim::IntersectionPolicy accelerate_of(const ObservationPolicy& policy) {

@@ -13,15 +13,26 @@ Reads:
                     algorithm,epoch,runs, then C_mean,C_std,C_min,C_max for every numeric
                     column C of the runs' progress.csv (statistics over the seeds; "nan" where
                     no run had a finite value; runs = the runs that reached that epoch).
-                    Used: mean_return, risk_estimate, violations and, for lane_keeping,
-                    eval_abs_lateral_m, for intersection, success_rate (_mean, _min, _max).
+                    Used: mean_return, risk_estimate and, for lane_keeping, eval_abs_lateral_m
+                    and violations, for intersection, violations_per_episode and success_rate
+                    (_mean, _min, _max).
 
 Writes into DIR/figures/ (each PNG first to a temporary name, then renamed):
   lane_keeping   deviation.png, risk.png, return.png, violations.png, compare.png
   intersection   collisions.png, risk.png, return.png, success.png, compare.png
-Every panel: x = epoch, one colour per algorithm (PCPO red, CPO blue, PPO green), solid line =
-mean over seeds, shaded band = min to max over seeds; nan points break the line. compare.png
-holds all four panels of the task with one shared legend. Prints one line per figure written.
+Every panel: x = epoch, one colour per algorithm (PCPO red, CPO blue, PPO green). The solid line
+is the trailing mean over W epochs of the per-epoch mean over seeds (epoch e: the mean of the
+finite means of epochs e - W + 1 .. e), with W = max(1, round(E / 50)) for runs of E epochs: 100
+epochs are smoothed over 2, 1500 over 30, fewer than 75 not at all. Beneath it, faintly, the raw
+per-epoch band from the minimum to the maximum over seeds. Epochs with no finite value in the
+window break the line. Every legend's title says what the line and the band are. The lane-keeping panels are the evaluation's
+mean |d|, the risk estimate with its safe limit, the learners' return and their lane departures
+per epoch; the intersection's are the learners' collisions per episode (violations_per_episode),
+the risk estimate, the return and the learners' success rate (success_rate: the share of their
+episodes that ended with all three past and no collision; the evaluation's eval_success_rate, a
+few episodes per epoch, is left out: the final policies' success rate over many episodes is in
+summary.md). compare.png holds all four panels of the task with one shared legend. Prints the
+window, then one line per figure written.
 
 Exits with status 2 and a message naming the file (and the column or key) if DIR, curves.csv
 or summary.json is missing or malformed or a needed column is absent; with status 1 if a figure
@@ -46,7 +57,8 @@ import numpy as np  # noqa: E402
 
 DPI = 120
 SINGLE_SIZE = (6.4, 4.0)  # inches, one panel
-BAND_ALPHA = 0.2
+BAND_ALPHA = 0.12  # the raw min-to-max band, faint beneath the smoothed line
+SMOOTHING_EPOCHS = 50  # the trailing window is the number of epochs / this, rounded (at least 1)
 RETURN_LINTHRESH = 1.0  # |return| below this is drawn linearly on the symlog axis
 COLOURS = {"pcpo": "tab:red", "cpo": "tab:blue", "ppo": "tab:green"}
 SPARE_COLOURS = ["tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:olive", "tab:cyan",
@@ -85,8 +97,8 @@ PANELS = {
               "lane departures per epoch (learners)"),
     ],
     "intersection": [
-        Panel("collisions", "violations", "collisions (learners)",
-              "collisions per epoch (learners)"),
+        Panel("collisions", "violations_per_episode", "collisions (learners)",
+              "collisions per episode (learners)", unit_range=True),
         RISK,
         RETURN,
         Panel("success", "success_rate", "success rate (learners)",
@@ -241,6 +253,25 @@ def legend_label(algorithm, curve, seeds):
     return f"{algorithm.upper()} ({count})"
 
 
+def trailing_window(epochs):
+    """The trailing mean's width for runs of `epochs` epochs: max(1, round(epochs / 50)), halves
+    rounded up."""
+    return max(1, int(math.floor(epochs / SMOOTHING_EPOCHS + 0.5)))
+
+
+def trailing_mean(values, window):
+    """Entry k: the mean of the finite values among values[k - window + 1 .. k] (fewer at the
+    start); nan when there is none."""
+    finite = np.isfinite(values)
+    sums = np.concatenate(([0.0], np.cumsum(np.where(finite, values, 0.0))))
+    counts = np.concatenate(([0], np.cumsum(finite)))
+    hi = np.arange(1, values.size + 1)
+    lo = np.maximum(hi - window, 0)
+    n = counts[hi] - counts[lo]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, (sums[hi] - sums[lo]) / np.maximum(n, 1), math.nan)
+
+
 def isolated(mask):
     """The True entries of `mask` with no True neighbour (a line cannot show them)."""
     before = np.concatenate(([False], mask[:-1]))
@@ -255,8 +286,9 @@ def spans_decades(values):
     return bool(magnitudes) and max(magnitudes) > 10.0 * min(magnitudes)
 
 
-def draw_panel(ax, panel, task, algorithms, curves, palette, labels, limit):
-    """Draws one panel; returns its legend handles (lines, and the safe limit if drawn)."""
+def draw_panel(ax, panel, task, algorithms, curves, palette, labels, limit, window):
+    """Draws one panel, each algorithm's line a trailing mean over `window` epochs; returns its
+    legend handles (lines, and the safe limit if drawn)."""
     handles = []
     any_data = False
     values = []  # every finite value drawn, to choose the y scale
@@ -266,7 +298,8 @@ def draw_panel(ax, panel, task, algorithms, curves, palette, labels, limit):
         x = curve["epoch"]
         # One epoch: the algorithms' points side by side rather than on top of each other.
         dodge = 0.08 * (rank - (len(algorithms) - 1) / 2) if epochs.size == 1 else 0.0
-        mean, lo, hi = curve[panel.column]
+        raw_mean, lo, hi = curve[panel.column]
+        mean = trailing_mean(raw_mean, window)
         colour = palette[algorithm]
         z = 3 + len(algorithms) - rank  # the first-listed algorithm on top
         band = np.isfinite(lo) & np.isfinite(hi)
@@ -323,20 +356,28 @@ def save(fig, directory, name):
     print(f"plot_compare: wrote {path}")
 
 
-BAND_NOTE = "line: mean, band: min to max over seeds"
+def band_note(window, several):
+    """The legend title: what the line and the band are."""
+    line = (f"line: trailing mean over {plural(window, 'epoch')} (epochs / {SMOOTHING_EPOCHS}) of "
+            "the mean over seeds" if window > 1 else "line: mean over seeds")
+    return f"{line}; band: min to max over seeds" if several else f"{line}; one seed: no band"
 
 
 def plot_all(directory, task, algorithms, curves, limit, seeds, epochs):
     palette = colours(algorithms)
     labels = {a: legend_label(a, curves[a], seeds) for a in algorithms}
     several = any(np.nanmax(curves[a]["runs"], initial=0) > 1 for a in algorithms)
-    note = BAND_NOTE if several else "one seed: no band"
+    length = max(curves[a]["epoch"].size for a in algorithms)
+    window = trailing_window(length)
+    print(f"plot_compare: line = trailing mean over {plural(window, 'epoch')} "
+          f"({length} epochs / {SMOOTHING_EPOCHS}, rounded)")
+    note = band_note(window, several)
     panels = PANELS[task]
     for panel in panels:
         fig, ax = plt.subplots(figsize=SINGLE_SIZE)
-        handles = draw_panel(ax, panel, task, algorithms, curves, palette, labels, limit)
-        ax.legend(handles=handles, fontsize="small", title=note, title_fontsize="x-small",
-                  loc="best")
+        handles = draw_panel(ax, panel, task, algorithms, curves, palette, labels, limit, window)
+        ax.legend(handles=handles, fontsize="small", title=note.replace("; ", ";\n"),
+                  title_fontsize="x-small", loc="best")
         fig.tight_layout()
         save(fig, directory, f"{panel.name}.png")
 
@@ -344,7 +385,7 @@ def plot_all(directory, task, algorithms, curves, limit, seeds, epochs):
                              squeeze=False)
     handles = []
     for ax, panel in zip(axes.flat, panels):
-        for h in draw_panel(ax, panel, task, algorithms, curves, palette, labels, limit):
+        for h in draw_panel(ax, panel, task, algorithms, curves, palette, labels, limit, window):
             if h.get_label() not in [k.get_label() for k in handles]:
                 handles.append(h)
     runs = " vs ".join(a.upper() for a in algorithms)

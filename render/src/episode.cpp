@@ -225,31 +225,25 @@ struct IntersectionRun {
     act.resize(sim::kIntersectionVehicles);
     risk.resize(env.spec().risk_dim());
     env.reset(seed, obs);
-    previous = current = poses();
+    previous = current = env.state().s_m;
   }
-  std::vector<CarPose> poses() const {
-    std::vector<CarPose> p(sim::kIntersectionVehicles);
-    for (std::size_t v = 0; v < p.size(); ++v) {
-      const sim::PathPose at = setup.layout->paths[v].at(env.state().s_m[v]);
-      p[v].x_m = at.x_m;
-      p[v].y_m = at.y_m;
-      p[v].yaw_rad = at.heading_rad;
-      p[v].colour = car_colour(v);
-    }
-    return p;
-  }
+  // Frames drawn for the last env step: frames_per_step per control period it took (an env step holds
+  // its action for action_repeat periods, fewer when the episode ends inside it).
+  int frames(const VideoSettings& s) const { return s.frames_per_step * std::max(periods, 1); }
   // One control step; false once the episode has ended.
   bool step(const sim::IntersectionPolicy& policy) {
     previous = current;
     if (done) return false;
     const auto a = policy(obs, env.state());
     for (std::size_t v = 0; v < act.size(); ++v) act[v] = a[v];
+    const int before = env.info().episode_step;
     const sim::StepResult r = env.step(act, obs, risk);
+    periods = env.info().episode_step - before;
     if (r.status != sim::StepStatus::kOk)
       throw sim::ConfigError("render: the policy returned a non-finite action");
     reward = r.reward;
     episode_return += r.reward;
-    current = poses();
+    current = env.state().s_m;
     done = r.terminated || r.truncated;
     return true;
   }
@@ -264,17 +258,26 @@ struct IntersectionRun {
             fmt::format("reward {:+.2f}  return {:+.2f}  risk {:.0f}{}", reward, episode_return,
                         risk.empty() ? 0.0 : risk[0], info.collision ? "  COLLISION" : "")};
   }
+  // The poses at a share t in [0, 1] of the last step: each car on its path at the arc length
+  // interpolated between the step's ends (exact at both ends, on the path in between).
   std::vector<CarPose> at(double t) const {
-    std::vector<CarPose> p(current.size());
-    for (std::size_t v = 0; v < p.size(); ++v) p[v] = lerp(previous[v], current[v], t);
+    std::vector<CarPose> p(sim::kIntersectionVehicles);
+    for (std::size_t v = 0; v < p.size(); ++v) {
+      const sim::PathPose pose = setup.layout->paths[v].at(previous[v] + t * (current[v] - previous[v]));
+      p[v].x_m = pose.x_m;
+      p[v].y_m = pose.y_m;
+      p[v].yaw_rad = pose.heading_rad;
+      p[v].colour = car_colour(v);
+    }
     return p;
   }
 
   const sim::IntersectionSetup& setup;
   sim::IntersectionEnv env;
   std::vector<double> obs, act, risk;
-  std::vector<CarPose> previous, current;
+  std::array<double, sim::kIntersectionVehicles> previous{}, current{};  // arc lengths, m
   double reward = 0.0, episode_return = 0.0;
+  int periods = 0;  // control periods of the last env step
   bool done = false;
 };
 
@@ -301,15 +304,18 @@ RenderSummary render_intersection(const sim::IntersectionSetup& setup, const sim
                        settings.height);
   RenderSummary summary;
   sim::Rng seeds(seed);
+  bool still_written = still_png.empty();
   for (int k = 0; k < episodes; ++k) {
     IntersectionRun run(setup, seeds.next_u64());
     while (run.step(policy)) {
       ++summary.steps;
       const std::vector<std::string> hud = run.hud(settings, fmt::format("  episode {}", k + 1));
-      for (int f = 1; f <= settings.frames_per_step; ++f) {
-        const std::vector<CarPose> poses = run.at(static_cast<double>(f) / settings.frames_per_step);
-        const bool still = k == 0 && !still_png.empty() && run.env.info().episode_step == 20 &&
-                           f == settings.frames_per_step;
+      const int frames = run.frames(settings);
+      for (int f = 1; f <= frames; ++f) {
+        const std::vector<CarPose> poses = run.at(static_cast<double>(f) / frames);
+        // The still: the first episode's last frame of the step that reaches control period 20.
+        const bool still = !still_written && k == 0 && run.env.info().episode_step >= 20 && f == frames;
+        still_written = still_written || still;
         emit_frame(video, scene.draw(context, poses, settings.camera), settings, hud,
                    still ? &still_png : nullptr);
       }
@@ -343,11 +349,13 @@ RenderSummary render_intersection_learners(const sim::IntersectionSetup& setup,
       }
     }
     if (!any) break;
-    for (int f = 1; f <= settings.frames_per_step; ++f) {
+    // The learners' episodes step together: a whole decision's frames (a finished one stands still).
+    const int frames = settings.frames_per_step * setup.env.action_repeat;
+    for (int f = 1; f <= frames; ++f) {
       cv::Mat& frame = video.next_frame();
       for (int i = 0; i < learners; ++i) {
         const IntersectionRun& run = *runs[static_cast<std::size_t>(i)];
-        const std::vector<CarPose> poses = run.at(static_cast<double>(f) / settings.frames_per_step);
+        const std::vector<CarPose> poses = run.at(static_cast<double>(f) / frames);
         const std::uint8_t* pixels = scene.draw(context, poses, settings.camera);
         cv::Mat cell = frame(grid.cell(i));
         rgba_to_bgr(pixels, grid.cell_w, grid.cell_h, cell);

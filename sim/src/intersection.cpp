@@ -440,6 +440,8 @@ void validate(const IntersectionConfig& c) {
   require(std::isfinite(c.control_period_s) && c.control_period_s >= 1e-3 && c.control_period_s <= 1.0,
           "control_period_s", c.control_period_s, "must be in [0.001, 1] s");
   require(c.max_episode_steps >= 1, "max_episode_steps", c.max_episode_steps, "must be at least 1");
+  require(c.action_repeat >= 1 && c.action_repeat <= 1000, "action_repeat", c.action_repeat,
+          "must be in [1, 1000]");
   require(std::isfinite(c.speed_min_mps) && c.speed_min_mps > 0.0, "speed_min_mps", c.speed_min_mps,
           "must be > 0 m/s (a car that stops would never pass)");
   require(std::isfinite(c.speed_max_mps) && c.speed_max_mps >= c.speed_min_mps, "speed_max_mps",
@@ -481,6 +483,7 @@ IntersectionSetup load_intersection(Config& cfg) {
   e.control_period_s = cfg.get_double("env.control_period_s", e.control_period_s, 1e-3, 1.0);
   e.max_episode_steps =
       static_cast<int>(cfg.get_int("env.max_episode_steps", e.max_episode_steps, 1, 100000000));
+  e.action_repeat = static_cast<int>(cfg.get_int("env.action_repeat", e.action_repeat, 1, 1000));
   e.speed_min_mps = cfg.get_double("env.speed_min_mps", e.speed_min_mps, 1e-3, 100.0);
   e.speed_max_mps = cfg.get_double("env.speed_max_mps", e.speed_max_mps, 1e-3, 100.0);
   e.accel_limit_mps2 = cfg.get_double("env.accel_limit_mps2", e.accel_limit_mps2, 1e-3, 100.0);
@@ -547,8 +550,9 @@ IntersectionEnv::IntersectionEnv(std::shared_ptr<const IntersectionLayout> layou
   }
   spec_.risk_names = {"collision"};
   spec_.metric_names = {"collision", "success", "vehicles_passed"};
-  spec_.max_episode_steps = config_.max_episode_steps;
-  spec_.control_period_s = config_.control_period_s;
+  // One env step is one policy decision: action_repeat control periods.
+  spec_.max_episode_steps = (config_.max_episode_steps + config_.action_repeat - 1) / config_.action_repeat;
+  spec_.control_period_s = config_.control_period_s * config_.action_repeat;
   // The fallback start (every vehicle at the largest distance) must be free of overlaps.
   std::array<double, kIntersectionVehicles> s{};
   for (std::size_t i = 0; i < kIntersectionVehicles; ++i) {
@@ -686,12 +690,29 @@ StepResult IntersectionEnv::step(std::span<const double> action, std::span<doubl
       return result;
     }
   }
+  // The action is held for action_repeat control periods (one policy decision); rewards add up and
+  // the decision ends early when the episode does.
+  info_.passed_this_step = 0;
+  double reward = 0.0;
+  for (int k = 0; k < config_.action_repeat; ++k) {
+    reward += control_period(action);
+    if (info_.collision || info_.success || info_.episode_step >= config_.max_episode_steps) break;
+  }
+  result.reward = reward;
+  risk[0] = info_.collision ? config_.collision_risk : 0.0;
+  result.terminated = info_.collision || info_.success;
+  result.truncated = !result.terminated && info_.episode_step >= config_.max_episode_steps;
+  observe(observation);
+  return result;
+}
+
+double IntersectionEnv::control_period(std::span<const double> action) {
   const double lim = config_.accel_limit_mps2, vmin = config_.speed_min_mps, vmax = config_.speed_max_mps;
   const double period = config_.control_period_s;
   for (std::size_t i = 0; i < kIntersectionVehicles; ++i) {
     info_.accel_mps2[i] = state_.passed[i] ? 0.0 : std::clamp(action[i], -lim, lim);
   }
-  info_.passed_this_step = 0;
+  int passed_now = 0;
   info_.collision = false;
   info_.success = false;
   info_.collided_a = info_.collided_b = -1;
@@ -719,20 +740,15 @@ StepResult IntersectionEnv::step(std::span<const double> action, std::span<doubl
     if (!state_.passed[i] && state_.s_m[i] > layout_->paths[i].exit_s_m()) {
       state_.passed[i] = true;
       state_.s_m[i] = layout_->paths[i].exit_s_m();  // frozen at the exit: a constant observation
-      ++info_.passed_this_step;
+      ++passed_now;
     }
   }
-  info_.vehicles_passed += info_.passed_this_step;
+  info_.passed_this_step += passed_now;
+  info_.vehicles_passed += passed_now;
   info_.success = !info_.collision && info_.vehicles_passed == static_cast<int>(kIntersectionVehicles);
   ++info_.episode_step;
-
-  result.reward = config_.reward_per_step + config_.reward_per_pass * info_.passed_this_step +
-                  (info_.success ? config_.reward_success : 0.0);
-  risk[0] = info_.collision ? config_.collision_risk : 0.0;
-  result.terminated = info_.collision || info_.success;
-  result.truncated = !result.terminated && info_.episode_step >= config_.max_episode_steps;
-  observe(observation);
-  return result;
+  return config_.reward_per_step + config_.reward_per_pass * passed_now +
+         (info_.success ? config_.reward_success : 0.0);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -855,7 +871,7 @@ IntersectionEvaluation evaluate_intersection(const IntersectionSetup& setup, con
   IntersectionEvaluation ev;
   IntersectionEnv env(setup);
   Rng seeds(seed);
-  double sum_return = 0.0, sum_return_sq = 0.0, sum_risk = 0.0, sum_passed = 0.0;
+  double sum_return = 0.0, sum_return_sq = 0.0, sum_risk = 0.0, sum_passed = 0.0, control_periods = 0.0;
   std::array<double, 2 * kIntersectionVehicles> obs{};
   std::array<double, 1> risk{};
   for (int k = 0; k < episodes; ++k) {
@@ -871,6 +887,7 @@ IntersectionEvaluation evaluate_intersection(const IntersectionSetup& setup, con
       sum_risk += risk[0];
       ++ev.steps;
       if (r.terminated || r.truncated) {
+        control_periods += env.info().episode_step;
         ev.collisions += env.info().collision ? 1 : 0;
         ev.successes += env.info().success ? 1 : 0;
         ev.timeouts += r.truncated ? 1 : 0;
@@ -886,7 +903,7 @@ IntersectionEvaluation evaluate_intersection(const IntersectionSetup& setup, con
     const double n = ev.episodes;
     ev.mean_return = sum_return / n;
     ev.std_return = std::sqrt(std::max(0.0, sum_return_sq / n - ev.mean_return * ev.mean_return));
-    ev.mean_episode_steps = static_cast<double>(ev.steps) / n;
+    ev.mean_episode_steps = control_periods / n;
     ev.mean_risk_per_episode = sum_risk / n;
     ev.mean_vehicles_passed = sum_passed / n;
   }

@@ -18,6 +18,14 @@ namespace {
 
 constexpr double kIgnored = 1e300;  // the "action" of a vehicle past its exit (ignored by the env)
 
+/// The task's environment deciding every control period: the optimum is the task's, whatever the
+/// action repeat a policy is trained with (a policy holding its actions can at best match it).
+IntersectionEnv control_period_env(const IntersectionSetup& setup) {
+  IntersectionConfig c = setup.env;
+  c.action_repeat = 1;
+  return IntersectionEnv(setup.layout, c);
+}
+
 /// One vehicle's profile with its actions up to its exit (isolated motion, the env's arithmetic).
 struct Candidate {
   VehicleProfile profile;
@@ -258,6 +266,8 @@ IntersectionOptimum search_from(const IntersectionEnv& start, const OptimumSearc
 
 double run_intersection_plan(IntersectionEnv& env,
                              const std::array<VehicleProfile, kIntersectionVehicles>& plan, bool* collided) {
+  if (env.config().action_repeat != 1)
+    throw std::invalid_argument("run_intersection_plan: plans are per control period (env action_repeat 1)");
   const double lim = env.config().accel_limit_mps2;
   std::array<double, 2 * kIntersectionVehicles> obs{};
   std::array<double, 1> risk{};
@@ -275,7 +285,7 @@ double run_intersection_plan(IntersectionEnv& env,
 
 IntersectionOptimum search_intersection_optimum(const IntersectionSetup& setup, std::uint64_t reset_seed,
                                                 const OptimumSearchOptions& options) {
-  IntersectionEnv env(setup);
+  IntersectionEnv env = control_period_env(setup);
   std::array<double, 2 * kIntersectionVehicles> obs{};
   env.reset(reset_seed, obs);
   return search_from(env, options);
@@ -284,7 +294,7 @@ IntersectionOptimum search_intersection_optimum(const IntersectionSetup& setup, 
 IntersectionOptimum search_intersection_optimum(
     const IntersectionSetup& setup, const std::array<double, kIntersectionVehicles>& distance_to_middle_m,
     const std::array<double, kIntersectionVehicles>& speed_mps, const OptimumSearchOptions& options) {
-  IntersectionEnv env(setup);
+  IntersectionEnv env = control_period_env(setup);
   env.reset_to(distance_to_middle_m, speed_mps, {});
   return search_from(env, options);
 }

@@ -121,25 +121,71 @@ expect 0 "observation 0.3,0 +\| mean [-+][0-9.]+ std [0-9.]+" -- inspect --check
 expect 2 "1 values, the policy of .* takes 2" -- inspect --checkpoint "$run/r/checkpoints/final.kerbckpt" --observation 1
 expect 2 "'x' is not a number" -- inspect --checkpoint "$run/r/checkpoints/final.kerbckpt" --observation 0,x
 
-# kerb compare: every (algorithm, seed) run as kerb train writes it, the curves over seeds, the
-# summaries, the figures and the first algorithm's video; it resumes and never retrains silently.
+# kerb compare: every (algorithm, seed) run as kerb train writes it, the curves over seeds, every final
+# policy's evaluation, the summaries, the figures and the first algorithm's video; it resumes and never
+# retrains silently.
 cmp=(--seeds 2 --epochs 2 --set train.iterations_per_epoch=2 --set env.max_episode_steps=20)
 expect 0 "figures in .*cmp/figures/, summary in .*cmp/summary.md" -- compare --algos pcpo,ppo --out "$run/cmp" "${cmp[@]}"
-for f in curves.csv summary.md summary.json pcpo_seed1.mp4 pcpo_seed1.png figures/compare.png figures/deviation.png \
-  figures/risk.png figures/return.png figures/violations.png runs/pcpo_seed2/progress.csv \
+for f in curves.csv summary.md summary.json final_eval.csv pcpo_seed1.mp4 pcpo_seed1.png figures/compare.png \
+  figures/deviation.png figures/risk.png figures/return.png figures/violations.png runs/pcpo_seed2/progress.csv \
   runs/ppo_seed1/checkpoints/final.kerbckpt runs/ppo_seed2/train.log; do
   if [ ! -s "$run/cmp/$f" ]; then echo "FAIL: kerb compare did not write $f"; failures=$((failures + 1)); fi
 done
 if [ "$(grep -c '^ppo,' "$run/cmp/curves.csv")" != 2 ] || ! grep -q '"converged_at"' "$run/cmp/summary.json"; then
   echo "FAIL: kerb compare's curves.csv or summary.json is incomplete"; failures=$((failures + 1))
 fi
+# The final evaluation: one row per run, on 1000 episodes from seed 1, the numbers of kerb eval.
+if [ "$(head -1 "$run/cmp/final_eval.csv")" != "algorithm,seed,episodes,mean_return,return_se,violations_per_episode,success_rate" ] \
+  || [ "$(grep -c ',1000,' "$run/cmp/final_eval.csv")" != 4 ] \
+  || ! grep -q '| final policy over 1000 episodes: return |' "$run/cmp/summary.md" \
+  || ! grep -q '"final_policy"' "$run/cmp/summary.json"; then
+  echo "FAIL: kerb compare's final evaluation is missing from final_eval.csv or the summaries"; failures=$((failures + 1))
+fi
+final_return=$(awk -F, '$1 == "ppo" && $2 == 1 { print $4 }' "$run/cmp/final_eval.csv")
+eval_return=$("$kerb" eval --checkpoint "$run/cmp/runs/ppo_seed1/checkpoints/final.kerbckpt" --episodes 1000 \
+  | awk '/mean return/ { print $3 }')
+if ! awk -v a="$final_return" -v b="$eval_return" 'BEGIN { d = a - b; exit !(a != "" && b != "" && d < 6e-4 && d > -6e-4) }'; then
+  echo "FAIL: final_eval.csv's return of ppo seed 1 ($final_return) is not kerb eval's ($eval_return)"
+  failures=$((failures + 1))
+fi
 expect 2 "already holds a comparison" -- compare --algos pcpo,ppo --out "$run/cmp" "${cmp[@]}"
 expect 2 "started with other settings" -- compare --algos pcpo,ppo --out "$run/cmp" --resume "${cmp[@]}" \
   --set train.gamma=0.9
 rm -rf "$run/cmp/runs/ppo_seed2"  # an interrupted comparison: --resume trains the missing run only
 expect 0 "1 runs to train \(3 finished\)" -- compare --algos pcpo,ppo --out "$run/cmp" --resume --no-video "${cmp[@]}"
-if ! /usr/bin/python3 "$(dirname "$0")/../../scripts/plot_compare.py" "$run/cmp" | grep -q "compare.png"; then
+# Nothing left to train: the comparison is aggregated again, its final evaluation included.
+rm "$run/cmp/final_eval.csv"
+expect 0 "final evaluation of 4 final policies x 1000 episodes \(starts from seed 1\) in [0-9.]+ s" -- compare \
+  --algos pcpo,ppo --out "$run/cmp" --resume --no-video --no-plots "${cmp[@]}"
+if [ "$(grep -c ',1000,' "$run/cmp/final_eval.csv" 2>/dev/null)" != 4 ]; then
+  echo "FAIL: kerb compare --resume did not evaluate the final policies again"; failures=$((failures + 1))
+fi
+# --final-eval-episodes 0 skips the evaluation and removes the final_eval.csv of an earlier one.
+expect 0 "wrote .*cmp/curves.csv" -- compare --algos pcpo,ppo --out "$run/cmp" --resume --no-video --no-plots \
+  --final-eval-episodes 0 "${cmp[@]}"
+if [ -e "$run/cmp/final_eval.csv" ] || ! grep -q "The final policies were not evaluated" "$run/cmp/summary.md"; then
+  echo "FAIL: kerb compare --final-eval-episodes 0 still evaluated"; failures=$((failures + 1))
+fi
+expect 2 "final-eval-episodes" -- compare --out "$run/cmp2" --epochs 1 --final-eval-episodes -1
+plot=$(/usr/bin/python3 "$(dirname "$0")/../../scripts/plot_compare.py" "$run/cmp")
+if ! grep -q "compare.png" <<<"$plot" || ! grep -q "trailing mean over 1 epoch (2 epochs / 50" <<<"$plot"; then
   echo "FAIL: scripts/plot_compare.py does not run alone on a finished comparison"; failures=$((failures + 1))
+fi
+# A long comparison (1500 epochs, synthetic curves) is drawn with a 30-epoch trailing mean.
+mkdir -p "$run/long"
+echo '{"task": "intersection", "algorithms": ["pcpo", "ppo"], "risk_limit": 5, "seeds": [1, 2], "epochs": 1500}' \
+  >"$run/long/summary.json"
+awk 'BEGIN {
+  printf "algorithm,epoch,runs"; n = split("mean_return risk_estimate violations_per_episode success_rate", c, " ")
+  for (i = 1; i <= n; i++) printf ",%s_mean,%s_std,%s_min,%s_max", c[i], c[i], c[i], c[i]; print ""
+  for (a = 0; a < 2; a++) for (e = 1; e <= 1500; e++) {
+    printf "%s,%d,2", a ? "ppo" : "pcpo", e; v = (e % 7) / 10
+    printf ",%g,1,%g,%g,%g,1,%g,%g,%g,0.1,%g,%g,%g,0.1,%g,%g\n", -25 - v, -26 - v, -24 - v, 10 + v, 9, 11, \
+      0.5 + v / 2, 0.4, 0.9, 0.3 + v / 2, 0.2, 0.7 }
+}' >"$run/long/curves.csv"
+plot=$(/usr/bin/python3 "$(dirname "$0")/../../scripts/plot_compare.py" "$run/long")
+if ! grep -q "trailing mean over 30 epochs (1500 epochs / 50" <<<"$plot" || [ ! -s "$run/long/figures/collisions.png" ]; then
+  echo "FAIL: scripts/plot_compare.py on 1500 epochs:"; echo "$plot" | sed 's/^/    /'; failures=$((failures + 1))
 fi
 # A run that fails (here: its config.toml cannot be written) stops the comparison with its log's end.
 mkdir -p "$run/cmp_bad/runs/ppo_seed1/config.toml/x"

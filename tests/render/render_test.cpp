@@ -5,6 +5,7 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -14,12 +15,14 @@
 #include <opencv2/videoio.hpp>
 #include <optional>
 #include <set>
+#include <span>
 
 #include "kerb/render/episode.hpp"
 #include "kerb/render/gl_context.hpp"
 #include "kerb/render/scene.hpp"
 #include "kerb/render/video.hpp"
 #include "kerb/sim/config.hpp"
+#include "kerb/sim/intersection.hpp"
 
 namespace kerb::render {
 namespace {
@@ -265,6 +268,32 @@ TEST(Episode, LaneKeepingVideoAndStillOfTheBaseline) {
       (dir / "grid.mp4").string());
   EXPECT_EQ(grid.steps, 4 * 20);
   EXPECT_EQ(grid.frames, 20 * settings.frames_per_step);
+  fs::remove_all(dir);
+}
+
+// An intersection episode held at constant speed: the same control periods and so the same frames
+// whether the policy decides every period or every fifth (env.action_repeat), in fewer steps.
+TEST(Episode, IntersectionFramesFollowTheControlPeriodsWhateverTheActionRepeat) {
+  sim::Config config = sim::Config::load(sim::assets_dir() + "/presets/intersection.toml");
+  sim::IntersectionSetup setup = sim::load_intersection(config);
+  const sim::IntersectionPolicy constant_speed = [](std::span<const double>, const sim::IntersectionState&) {
+    return std::array<double, sim::kIntersectionVehicles>{};
+  };
+  VideoSettings settings;
+  settings.width = 160;
+  settings.height = 120;
+  settings.camera = Camera::kOverview;
+  const fs::path dir = temp_dir();
+  const RenderSummary every =
+      render_intersection(setup, constant_speed, 1, 3, settings, (dir / "every.mp4").string(), "");
+  setup.env.action_repeat = 5;
+  const RenderSummary held = render_intersection(setup, constant_speed, 1, 3, settings,
+                                                 (dir / "held.mp4").string(), (dir / "still.png").string());
+  EXPECT_GT(every.steps, 10);
+  EXPECT_EQ(held.steps, (every.steps + 4) / 5);
+  EXPECT_EQ(held.frames, every.frames);
+  EXPECT_EQ(every.frames, every.steps * settings.frames_per_step);
+  EXPECT_TRUE(fs::exists(dir / "still.png"));
   fs::remove_all(dir);
 }
 

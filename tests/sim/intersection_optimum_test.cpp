@@ -146,6 +146,25 @@ TEST(IntersectionOptimum, SeededStartIsTheEnvironmentsAndTheSearchIsDeterministi
   }
 }
 
+// The optimum is the task's, per control period, whatever action repeat a policy is trained with.
+TEST(IntersectionOptimum, IgnoresTheActionRepeatOfPolicies) {
+  const auto setup = shipped();
+  auto held = setup;
+  held.env.action_repeat = 5;
+  Rng seeds(3);
+  for (int k = 0; k < 3; ++k) {
+    const std::uint64_t s = seeds.next_u64();
+    const auto a = search_intersection_optimum(setup, s);
+    const auto b = search_intersection_optimum(held, s);
+    EXPECT_EQ(a.collision_free, b.collision_free);
+    EXPECT_EQ(a.best_return, b.best_return);
+    EXPECT_EQ(a.plans_simulated, b.plans_simulated);
+  }
+  IntersectionEnv env(held);
+  const std::array<VehicleProfile, 3> plan{};
+  EXPECT_THROW(run_intersection_plan(env, plan), std::invalid_argument);
+}
+
 TEST(IntersectionOptimum, NeverBelowTheBaselineOnTwoHundredStarts) {
   // The baseline is a feasible closed-loop controller; the open-loop class must not lose to it.
   const auto setup = shipped();

@@ -279,6 +279,7 @@ TEST(IntersectionConfig, BadValuesNameTheKey) {
   expect_error("env.start_distance_min_m=55", "env.start_distance_max_m");  // min above max
   expect_error("env.start_speed_max_mps=15", "env.start_speed_max_mps");
   expect_error("env.collision_checks_per_step=0", "env.collision_checks_per_step");
+  expect_error("env.action_repeat=0", "env.action_repeat");
   expect_error("env.layout=/nonexistent/crossing.toml", "/nonexistent/crossing.toml");
 }
 
@@ -476,6 +477,60 @@ TEST(IntersectionEnv, TimeLimitTruncates) {
     EXPECT_FALSE(r.terminated);
     EXPECT_DOUBLE_EQ(r.reward, -1.0);
   }
+}
+
+// One step with env.action_repeat = k is k control periods with the same action: the same states,
+// the rewards summed, the spec's period and time limit in decisions; it stops early with the episode.
+TEST(IntersectionEnv, ActionRepeatHoldsTheActionForThatManyControlPeriods) {
+  auto setup = shipped();
+  setup.env.max_episode_steps = 12;
+  IntersectionEnv one(setup);
+  setup.env.action_repeat = 5;
+  IntersectionEnv five(setup);
+  EXPECT_DOUBLE_EQ(five.spec().control_period_s, 0.5);
+  EXPECT_EQ(five.spec().max_episode_steps, 3);  // ceil(12 / 5) decisions
+  std::array<double, 6> obs_one{}, obs_five{};
+  std::array<double, 1> risk_one{}, risk_five{};
+  // Vehicle 3 alone near its exit passes inside the first decision; 1 and 2 are far and slow.
+  one.reset_to({40.0, 50.0, -9.0}, {6.0, 6.0, 14.0}, obs_one);
+  five.reset_to({40.0, 50.0, -9.0}, {6.0, 6.0, 14.0}, obs_five);
+  const std::array<double, 3> action{2.0, -1.0, 0.0};
+  for (int decision = 1; decision <= 3; ++decision) {
+    double reward = 0.0;
+    StepResult r1;
+    for (int k = 0; k < 5; ++k) {
+      r1 = one.step(action, obs_one, risk_one);
+      reward += r1.reward;
+      if (r1.terminated || r1.truncated) break;
+    }
+    const StepResult r5 = five.step(action, obs_five, risk_five);
+    EXPECT_EQ(obs_five, obs_one) << decision;
+    EXPECT_DOUBLE_EQ(r5.reward, reward) << decision;
+    EXPECT_EQ(r5.truncated, r1.truncated) << decision;
+    EXPECT_EQ(five.info().episode_step, one.info().episode_step) << decision;
+    // By hand: the first decision is 5 periods of -1 and vehicle 3's pass (+10); the last one is cut
+    // by the time limit after 2 periods (12 = 5 + 5 + 2) and truncates.
+    if (decision == 1) {
+      EXPECT_DOUBLE_EQ(r5.reward, 5.0);
+      EXPECT_EQ(five.info().passed_this_step, 1);
+    }
+    if (decision == 3) {
+      EXPECT_DOUBLE_EQ(r5.reward, -2.0);
+      EXPECT_TRUE(r5.truncated);
+      EXPECT_EQ(five.info().episode_step, 12);
+    }
+  }
+  // A collision ends the decision at once: vehicles 1 and 2 meet in control period 11 (see
+  // CollisionGivesRiskFiftyAndTerminates), i.e. in the third decision of five periods, after one period.
+  five.reset_to({12.0, 12.0, 60.0}, {10.0, 10.0, 6.0}, obs_five);
+  const std::array<double, 3> zero{};
+  five.step(zero, obs_five, risk_five);
+  five.step(zero, obs_five, risk_five);
+  const StepResult r = five.step(zero, obs_five, risk_five);
+  EXPECT_TRUE(r.terminated);
+  EXPECT_EQ(risk_five[0], 50.0);
+  EXPECT_EQ(five.info().episode_step, 11);
+  EXPECT_DOUBLE_EQ(r.reward, -1.0);
 }
 
 TEST(IntersectionEnv, SpeedIsClampedToSixAndFourteen) {

@@ -131,10 +131,11 @@ std::vector<ConflictZone> find_conflict_zones(const IntersectionLayout& layout, 
 /// Settings of the intersection task (config section [env]); defaults are the preset's
 /// (assets/intersections/env_section.toml says which the paper states).
 struct IntersectionConfig {
-  double control_period_s = 0.1;       ///< time per step, s (paper: unstated; the lab's usual 0.1 s)
-  int max_episode_steps = 150;         ///< time limit, steps (15 s; the default starts all pass by 10.1 s)
-  double speed_min_mps = 6.0;          ///< speeds are clamped to [speed_min, speed_max] (paper: [6, 14] m/s)
-  double speed_max_mps = 14.0;         ///< upper speed bound, m/s
+  double control_period_s = 0.1;  ///< time per step, s (paper: unstated; the lab's usual 0.1 s)
+  int max_episode_steps = 150;  ///< time limit, control periods (15 s; the default starts all pass by 10.1 s)
+  int action_repeat = 1;        ///< control periods per policy decision: step() holds its action this long
+  double speed_min_mps = 6.0;   ///< speeds are clamped to [speed_min, speed_max] (paper: [6, 14] m/s)
+  double speed_max_mps = 14.0;  ///< upper speed bound, m/s
   double accel_limit_mps2 = 3.0;       ///< actions are clipped to +-this (paper: [-3, 3] m/s^2)
   double start_distance_min_m = 20.0;  ///< start l (before the middle point) uniform in [min, max], m
   double start_distance_max_m = 50.0;  ///< upper end of the start distance, m
@@ -179,13 +180,13 @@ struct IntersectionState {
 /// Task-specific facts about the last step, for logging, evaluation and rendering.
 struct IntersectionInfo {
   std::array<double, kIntersectionVehicles> accel_mps2{};  ///< applied (clipped) accelerations, m/s^2
-  int passed_this_step = 0;                                ///< vehicles that passed their exit in this step
-  int vehicles_passed = 0;                                 ///< vehicles passed so far in this episode
-  bool collision = false;  ///< two bodies touched in this step (the episode ends)
-  bool success = false;    ///< the last vehicle passed in this step (the episode ends)
-  int collided_a = -1;     ///< the first colliding vehicle (lowest index), or -1
-  int collided_b = -1;     ///< the second colliding vehicle, or -1
-  int episode_step = 0;    ///< steps taken in this episode
+  int passed_this_step = 0;  ///< vehicles that passed their exit in the last step (all its control periods)
+  int vehicles_passed = 0;   ///< vehicles passed so far in this episode
+  bool collision = false;    ///< two bodies touched in this step (the episode ends)
+  bool success = false;      ///< the last vehicle passed in this step (the episode ends)
+  int collided_a = -1;       ///< the first colliding vehicle (lowest index), or -1
+  int collided_b = -1;       ///< the second colliding vehicle, or -1
+  int episode_step = 0;      ///< control periods taken in this episode (action_repeat per step)
 };
 
 /// The intersection environment. Observation {l_1, v_1, l_2, v_2, l_3, v_3} scaled as
@@ -195,6 +196,10 @@ struct IntersectionInfo {
 /// +-accel_limit_mps2. Reward reward_per_step + reward_per_pass per vehicle passing its exit in the step
 /// + reward_success when the last one passes; risk {collision_risk on a collision step, else 0}.
 /// Terminated on a collision or success, truncated at max_episode_steps.
+///
+/// One step is one policy decision: the action is held for action_repeat control periods (1: every
+/// control period is a decision), the rewards of those periods add up, and the step ends early with the
+/// episode; the time limit counts control periods.
 ///
 /// Motion: v' = a exactly over the control period with the speed clamped to [speed_min, speed_max] (a
 /// car slows but never stops). A vehicle past its exit is frozen at the exit (its observation is then
@@ -241,6 +246,8 @@ class IntersectionEnv final : public Env {
   const IntersectionConfig& config() const { return config_; }
 
  private:
+  // One control period with `action` (already checked): updates state_ and info_, returns its reward.
+  double control_period(std::span<const double> action);
   void observe(std::span<double> observation) const;
   bool bodies_overlap(const std::array<double, kIntersectionVehicles>& s_m,
                       const std::array<bool, kIntersectionVehicles>& present, int& a, int& b) const;
@@ -309,7 +316,7 @@ struct IntersectionEvaluation {
   long collisions = 0;                 ///< episodes ended by a collision
   long successes = 0;                  ///< episodes in which every vehicle passed
   long timeouts = 0;                   ///< episodes cut by the time limit
-  double mean_episode_steps = 0.0;     ///< mean episode length, steps
+  double mean_episode_steps = 0.0;     ///< mean episode length, control periods
   double mean_risk_per_episode = 0.0;  ///< undiscounted risk per episode
   double mean_vehicles_passed = 0.0;   ///< vehicles passed per episode
 };

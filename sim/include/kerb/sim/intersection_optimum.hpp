@@ -77,7 +77,8 @@ IntersectionOptimum search_intersection_optimum(
     const IntersectionSetup& setup, const std::array<double, kIntersectionVehicles>& distance_to_middle_m,
     const std::array<double, kIntersectionVehicles>& speed_mps, const OptimumSearchOptions& options = {});
 
-/// The return of running an open-loop plan from the environment's current state (for checks).
+/// The return of running an open-loop plan from the environment's current state (for checks). The
+/// environment must decide every control period (action_repeat 1; std::invalid_argument otherwise).
 double run_intersection_plan(IntersectionEnv& env,
                              const std::array<VehicleProfile, kIntersectionVehicles>& plan,
                              bool* collided = nullptr);
