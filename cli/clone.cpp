@@ -141,7 +141,7 @@ int run_clone(const CloneOptions& o) {
                           agents::Checkpoint{policy, std::nullopt, {}});
   const agents::Checkpoint saved{policy, std::nullopt, {}};
   task->print_policy(fmt::format("kerb clone: the fitted policy's mean action, task {}", task->name()),
-                     mean_action_policy(saved), o.eval_episodes, o.eval_seed);
+                     mean_action_policy(saved), o.eval_episodes, o.eval_seed, "");
   fmt::print("kerb clone: done; checkpoint {}\n", (dir / "checkpoints" / "final.kerbckpt").string());
   return 0;
 }

@@ -77,6 +77,7 @@ struct CheckpointEvalOptions {
   std::string checkpoint;
   int episodes = 10;
   std::uint64_t seed = 1;
+  std::string episodes_csv;  ///< also one row per episode here (intersection); empty: none
 };
 
 /// `kerb eval --checkpoint`: evaluates a trained policy's mean action. Returns the exit code.

@@ -29,12 +29,13 @@ void add_preset_options(CLI::App& cmd, PresetOptions& o) {
       ->type_name("KEY=VALUE");
 }
 
-int run_eval(const PresetOptions& preset, const std::string& controller, int episodes, std::uint64_t seed) {
+int run_eval(const PresetOptions& preset, const std::string& controller, int episodes, std::uint64_t seed,
+             const std::string& episodes_csv) {
   Config config = kerb::cli::load_config_for(preset, "");
   const std::unique_ptr<kerb::cli::Task> task = kerb::cli::load_task(config);
   kerb::cli::read_training_keys(config);  // part of every preset: read so that each one is checked
   config.check_all_used();
-  task->print_controller(controller, episodes, seed);
+  task->print_controller(controller, episodes, seed, episodes_csv);
   return 0;
 }
 
@@ -63,6 +64,9 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 1000000))
       ->capture_default_str();
   eval->add_option("--seed", seed, "Seed of the episodes' random starts")->capture_default_str();
+  std::string episodes_csv;
+  eval->add_option("--episodes-csv", episodes_csv,
+                   "Also write one row per episode (its start and how it ended) to this CSV (intersection)");
 
   kerb::cli::TrainOptions train;
   CLI::App* train_cmd =
@@ -228,9 +232,9 @@ int main(int argc, char** argv) {
   }
   try {
     if (eval->parsed() && !checkpoint.empty()) {
-      return kerb::cli::run_checkpoint_eval({eval_preset, checkpoint, episodes, seed});
+      return kerb::cli::run_checkpoint_eval({eval_preset, checkpoint, episodes, seed, episodes_csv});
     }
-    if (eval->parsed()) return run_eval(eval_preset, controller, episodes, seed);
+    if (eval->parsed()) return run_eval(eval_preset, controller, episodes, seed, episodes_csv);
     if (train_cmd->parsed()) return kerb::cli::run_train(train);
     if (compare_cmd->parsed()) {
       compare.plots = !compare_no_plots;

@@ -8,6 +8,7 @@
 #include <limits>
 #include <vector>
 
+#include "commands.hpp"
 #include "kerb/sim/intersection.hpp"
 #include "kerb/sim/intersection_optimum.hpp"
 #include "kerb/sim/lane_keeping.hpp"
@@ -32,9 +33,11 @@ class LaneKeepingTask final : public Task {
     return std::make_unique<sim::LaneKeepingEnv>(setup_.road, setup_.vehicle, c);
   }
 
-  void print_controller(const std::string& controller, int episodes, std::uint64_t seed) const override {
+  void print_controller(const std::string& controller, int episodes, std::uint64_t seed,
+                        const std::string& episodes_csv) const override {
     if (controller != "baseline")
       throw sim::ConfigError("--controller " + controller + ": lane keeping has only the baseline");
+    refuse_episodes_csv(episodes_csv);
     const auto policy = [&](double d, double e) { return baseline_.steer_rad(d, e); };
     const sim::LaneKeepingEvaluation ev = sim::evaluate_lane_keeping(setup_, policy, episodes, seed);
     const auto& env = setup_.env;
@@ -66,7 +69,8 @@ class LaneKeepingTask final : public Task {
   }
 
   void print_policy(const std::string& header, const ObservationPolicy& policy, int episodes,
-                    std::uint64_t seed) const override {
+                    std::uint64_t seed, const std::string& episodes_csv) const override {
+    refuse_episodes_csv(episodes_csv);
     const sim::LaneKeepingEvaluation ev =
         sim::evaluate_lane_keeping(setup_, steer_of(&policy), episodes, seed);
     fmt::print("{} | {} episodes, seed {}\n", header, episodes, seed);
@@ -86,6 +90,12 @@ class LaneKeepingTask final : public Task {
   }
 
  private:
+  static void refuse_episodes_csv(const std::string& episodes_csv) {
+    if (!episodes_csv.empty())
+      throw sim::ConfigError("--episodes-csv " + episodes_csv +
+                             ": only the intersection writes per-episode rows");
+  }
+
   void print(const sim::LaneKeepingEvaluation& ev) const {
     fmt::print("  mean return           {:10.3f}  (std {:.3f})\n", ev.mean_return, ev.std_return);
     fmt::print("  mean |d|              {:10.4f} m  (max {:.4f} m)\n", ev.mean_abs_lateral_m,
@@ -127,9 +137,10 @@ class IntersectionTask final : public Task {
     return std::make_unique<sim::IntersectionEnv>(setup_);
   }
 
-  void print_controller(const std::string& controller, int episodes, std::uint64_t seed) const override {
+  void print_controller(const std::string& controller, int episodes, std::uint64_t seed,
+                        const std::string& episodes_csv) const override {
     if (controller == "optimum") {
-      print_optimum(episodes, seed);
+      print_optimum(episodes, seed, episodes_csv);
       return;
     }
     if (controller != "baseline")
@@ -141,7 +152,7 @@ class IntersectionTask final : public Task {
         "kerb eval: task {} | controller baseline (reservation of the conflict zones, time gap {:g} s) | {} "
         "episodes, seed {}\n",
         name_, baseline_params_.time_gap_s, episodes, seed);
-    print(sim::evaluate_intersection(setup_, policy, episodes, seed));
+    print(sim::evaluate_intersection(setup_, policy, episodes, seed), episodes_csv);
   }
 
   void expert_action(const sim::Env& env, std::span<const double>, std::span<double> action) const override {
@@ -160,9 +171,9 @@ class IntersectionTask final : public Task {
   }
 
   void print_policy(const std::string& header, const ObservationPolicy& policy, int episodes,
-                    std::uint64_t seed) const override {
+                    std::uint64_t seed, const std::string& episodes_csv) const override {
     fmt::print("{} | {} episodes, seed {}\n", header, episodes, seed);
-    print(sim::evaluate_intersection(setup_, accelerate_of(policy), episodes, seed));
+    print(sim::evaluate_intersection(setup_, accelerate_of(policy), episodes, seed), episodes_csv);
   }
 
   render::RenderSummary render(const ObservationPolicy* policy, int episodes, std::uint64_t seed,
@@ -185,8 +196,20 @@ class IntersectionTask final : public Task {
  private:
   // The best collision-free plan of every start (sim/include/kerb/sim/intersection_optimum.hpp): a
   // search over brake-then-full-throttle plans through the real environment.
-  void print_optimum(int episodes, std::uint64_t seed) const {
+  void print_optimum(int episodes, std::uint64_t seed, const std::string& episodes_csv) const {
     const sim::IntersectionOptimumSummary o = sim::estimate_intersection_optimum(setup_, episodes, seed);
+    if (!episodes_csv.empty()) {
+      std::string csv =
+          "episode,collision_free,best_return,best_steps,brake_steps_1,brake_steps_2,brake_steps_3\n";
+      for (std::size_t k = 0; k < o.per_start.size(); ++k) {
+        const sim::IntersectionOptimum& p = o.per_start[k];
+        csv += fmt::format("{},{},{},{},{},{},{}\n", k + 1, p.collision_free ? 1 : 0,
+                           format_number(p.collision_free ? p.best_return : p.best_colliding_return),
+                           p.best_steps, p.best_plan[0].brake_steps, p.best_plan[1].brake_steps,
+                           p.best_plan[2].brake_steps);
+      }
+      write_file(episodes_csv, csv);
+    }
     fmt::print(
         "kerb eval: task {} | controller optimum (best collision-free plan of each start: brake b_i steps "
         "at -a_max, then full throttle) | {} episodes, seed {}\n",
@@ -203,7 +226,23 @@ class IntersectionTask final : public Task {
                o.cut_starts > 0 ? fmt::format(", {} searches cut at the plan cap", o.cut_starts) : "");
   }
 
-  void print(const sim::IntersectionEvaluation& ev) const {
+  void print(const sim::IntersectionEvaluation& ev, const std::string& episodes_csv) const {
+    if (!episodes_csv.empty()) {
+      // One row per episode: its start (l in m, v in m/s) and how it ended (vehicles 1-based, 0: none).
+      std::string csv =
+          "episode,l_1_m,v_1_mps,l_2_m,v_2_mps,l_3_m,v_3_mps,return,steps,vehicles_passed,collision,"
+          "collided_a,collided_b\n";
+      for (std::size_t k = 0; k < ev.per_episode.size(); ++k) {
+        const sim::IntersectionEpisode& e = ev.per_episode[k];
+        csv += fmt::format("{}", k + 1);
+        for (std::size_t i = 0; i < sim::kIntersectionVehicles; ++i)
+          csv += fmt::format(",{},{}", format_number(e.start_distance_m[i]),
+                             format_number(e.start_speed_mps[i]));
+        csv += fmt::format(",{},{},{},{},{},{}\n", format_number(e.episode_return), e.control_periods,
+                           e.vehicles_passed, e.collision ? 1 : 0, e.collided_a + 1, e.collided_b + 1);
+      }
+      write_file(episodes_csv, csv);
+    }
     fmt::print("  mean return           {:10.3f}  (std {:.3f})\n", ev.mean_return, ev.std_return);
     fmt::print("  collisions            {:10d}  (risk per episode {:.2f})\n", ev.collisions,
                ev.mean_risk_per_episode);

@@ -36,8 +36,10 @@ class Task {
   virtual std::unique_ptr<sim::Env> make_env(std::size_t index, std::size_t count) const = 0;
   /// Evaluates the task's controller `controller` ("baseline"; the intersection also has "optimum",
   /// the search for the best collision-free plan of every start) and prints the metrics. Throws
-  /// sim::ConfigError for a controller the task does not have.
-  virtual void print_controller(const std::string& controller, int episodes, std::uint64_t seed) const = 0;
+  /// sim::ConfigError for a controller the task does not have. A non-empty `episodes_csv` also gets
+  /// one row per episode (the intersection only; ConfigError for lane keeping).
+  virtual void print_controller(const std::string& controller, int episodes, std::uint64_t seed,
+                                const std::string& episodes_csv) const = 0;
   /// Writes the task's baseline controller's action for `env`'s current state (env made by
   /// make_env(); observation the one it last wrote): the expert `kerb clone` imitates.
   virtual void expert_action(const sim::Env& env, std::span<const double> observation,
@@ -45,9 +47,9 @@ class Task {
   /// Evaluates `policy` (mean actions) on `episodes` starts from `seed`, as print_policy does.
   virtual PolicyEvaluation evaluate(const ObservationPolicy& policy, int episodes,
                                     std::uint64_t seed) const = 0;
-  /// Evaluates `policy` and prints the metrics under `header`.
+  /// Evaluates `policy` and prints the metrics under `header` (and `episodes_csv` as print_controller).
   virtual void print_policy(const std::string& header, const ObservationPolicy& policy, int episodes,
-                            std::uint64_t seed) const = 0;
+                            std::uint64_t seed, const std::string& episodes_csv) const = 0;
   /// Renders `episodes` episodes of `policy` (nullptr: the task's baseline controller) into the
   /// video `path`, and a still into `still_png` when it is not empty.
   virtual render::RenderSummary render(const ObservationPolicy* policy, int episodes, std::uint64_t seed,

@@ -286,7 +286,7 @@ int run_checkpoint_eval(const CheckpointEvalOptions& o) {
   const ObservationPolicy act = mean_action_policy(checkpoint);
   task->print_policy(
       fmt::format("kerb eval: task {} | checkpoint {} (mean action)", task->name(), o.checkpoint), act,
-      o.episodes, o.seed);
+      o.episodes, o.seed, o.episodes_csv);
   return 0;
 }
 

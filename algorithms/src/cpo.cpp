@@ -1,6 +1,7 @@
 // CPO and Parallel CPO (see cpo.hpp).
 #include "kerb/algorithms/cpo.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -20,6 +21,16 @@ void check(const CpoConfig& c) {
   if (c.line_search_steps < 1) throw std::invalid_argument("cpo.line_search_steps must be >= 1");
   if (!(c.line_search_ratio > 0.0 && c.line_search_ratio < 1.0))
     throw std::invalid_argument("cpo.line_search_ratio must be in (0, 1)");
+}
+
+// J_risk of every learner's samples: the learners' J_risk weighted by their sample counts.
+double every_learner_risk(std::span<const LearnerBatch> batches) {
+  double sum = 0.0, samples = 0.0;
+  for (const LearnerBatch& b : batches) {
+    sum += b.risk_estimate * static_cast<double>(b.samples->size());
+    samples += static_cast<double>(b.samples->size());
+  }
+  return samples > 0.0 ? sum / samples : 0.0;
 }
 
 // Cases 2 to 4 must not lower the reward surrogate; cases 0 and 1 only have to restore feasibility.
@@ -45,34 +56,33 @@ Cpo::Cpo(const CpoConfig& config, double risk_limit) : config_(config), risk_lim
   if (!std::isfinite(risk_limit)) throw std::invalid_argument("train.risk_limit must be finite");
 }
 
-bool Cpo::select_learners(std::span<const LearnerBatch> batches, const agents::GaussianPolicy& /*policy*/,
-                          std::vector<char>& selected, std::vector<double>& s_per_learner) {
-  selected.assign(batches.size(), 1);
-  s_per_learner.assign(batches.size(), kNan);
-  return !batches.empty();
+void Cpo::plan_step(std::span<const LearnerBatch> batches, const agents::GaussianPolicy& /*policy*/,
+                    StepPlan& plan) {
+  plan.reward_learners.assign(batches.size(), 1);
+  plan.risk_learners.assign(batches.size(), 1);
+  plan.risk_estimate = kNan;
+  plan.recovery = false;
+  plan.feasible_learners = static_cast<int>(batches.size());
+  plan.s_per_learner.assign(batches.size(), kNan);
 }
 
-double Cpo::learner_s(std::size_t i, const LearnerBatch& batch, const agents::GaussianPolicy& policy,
-                      double& b_norm_sq) {
-  LearnerScratch& k = learner_scratch_[i];
-  const agents::SampleSet& set = *batch.samples;
-  const Eigen::Index n = set.size();
+double Cpo::pooled_s(std::span<const LearnerBatch> batches, const std::vector<char>& learners,
+                     const agents::GaussianPolicy& policy, double& b_norm_sq) {
+  samples_.gather(batches, &learners);
+  const Eigen::Index total = samples_.size();
   b_norm_sq = 0.0;
-  if (n == 0) return 0.0;
-  // b_i: the risk surrogate's gradient with the risk advantages centred over this learner's samples.
-  const double centre = batch.risk_advantages.mean();
-  k.weights = (batch.risk_advantages.array() - centre) / static_cast<double>(n);
-  policy.log_prob(set.observations, set.actions, k.ws);
-  k.b.setZero(policy.param_count());
-  policy.log_prob_gradient_after_log_prob(set.actions, k.weights, k.ws, k.b);
-  b_norm_sq = k.b.squaredNorm();
+  if (total == 0) return 0.0;
+  samples_.risk_advantages.array() -= samples_.risk_advantages.mean();
+  policy.log_prob(samples_.states, samples_.actions, ws_);
+  weights_ = samples_.risk_advantages / static_cast<double>(total);
+  b_.setZero(policy.param_count());
+  policy.log_prob_gradient_after_log_prob(samples_.actions, weights_, ws_, b_);
+  b_norm_sq = b_.squaredNorm();
   if (b_norm_sq <= config_.tolerances.b_negligible) return 0.0;
-  // k.ws holds the forward pass of log_prob() above: every product reuses it.
-  auto fvp = [&](const Eigen::VectorXd& v, Eigen::VectorXd& out) {
-    policy.fisher_vector_product_after_forward(v, config_.damping, k.ws, out);
-  };
-  const CgResult cg = conjugate_gradient(fvp, k.b, config_.cg_iterations, config_.cg_tolerance, k.p, k.cg);
-  return cg.finite ? k.b.dot(k.p) : kNan;
+  prepare_chunks(policy);
+  auto fvp = [&](const Eigen::VectorXd& v, Eigen::VectorXd& result) { pooled_fisher(policy, v, result); };
+  const CgResult cg = conjugate_gradient(fvp, b_, config_.cg_iterations, config_.cg_tolerance, p_, cg_ws_);
+  return cg.finite ? b_.dot(p_) : kNan;
 }
 
 void Cpo::prepare_chunks(const agents::GaussianPolicy& policy) {
@@ -103,11 +113,46 @@ void Cpo::pooled_fisher(const agents::GaussianPolicy& policy, const Eigen::Vecto
   for (const Chunk& c : chunks_) out.noalias() += (static_cast<double>(c.size) / total) * c.product;
 }
 
-double Cpo::pool(std::span<const LearnerBatch> batches, const std::vector<char>& selected) {
-  samples_.gather(batches, &selected);
-  // Reward advantages standardized, risk advantages only centred (their scale is the constraint's).
-  samples_.standardize_advantages();
-  if (samples_.size() > 0) samples_.risk_advantages.array() -= samples_.risk_advantages.mean();
+double Cpo::pool(std::span<const LearnerBatch> batches, const StepPlan& plan) {
+  samples_.gather(batches, &plan.risk_learners);
+  const Eigen::Index total = samples_.size();
+  in_reward_.assign(static_cast<std::size_t>(total), 1);
+  reward_samples_ = total;
+  bool subset = false;
+  for (std::size_t i = 0; i < batches.size(); ++i) {
+    if (plan.reward_learners[i] && !plan.risk_learners[i])
+      throw std::logic_error("CPO step plan: a reward learner must also be a risk learner");
+    subset = subset || (plan.risk_learners[i] && !plan.reward_learners[i]);
+  }
+  if (!subset) {
+    samples_.standardize_advantages();  // over the whole pool
+  } else {
+    // Reward advantages standardized over the reward learners' samples (in pool order), 0 elsewhere.
+    Eigen::Index at = 0;
+    reward_samples_ = 0;
+    double sum = 0.0, sum_sq = 0.0;
+    for (std::size_t i = 0; i < batches.size(); ++i) {
+      if (!plan.risk_learners[i]) continue;
+      const Eigen::Index n = batches[i].samples->size();
+      for (Eigen::Index k = 0; k < n; ++k) {
+        const bool reward = plan.reward_learners[i] != 0;
+        in_reward_[static_cast<std::size_t>(at + k)] = reward ? 1 : 0;
+        if (!reward) continue;
+        const double a = samples_.advantages(at + k);
+        sum += a;
+        sum_sq += a * a;
+        ++reward_samples_;
+      }
+      at += n;
+    }
+    const double n = std::max<double>(static_cast<double>(reward_samples_), 1.0);
+    const double mean = sum / n, sd = std::sqrt(std::max(0.0, sum_sq / n - mean * mean));
+    for (Eigen::Index j = 0; j < total; ++j)
+      samples_.advantages(j) =
+          in_reward_[static_cast<std::size_t>(j)] ? (samples_.advantages(j) - mean) / (sd + 1e-8) : 0.0;
+  }
+  // Risk advantages only centred (their scale is the constraint's).
+  if (total > 0) samples_.risk_advantages.array() -= samples_.risk_advantages.mean();
   return samples_.risk_estimate;  // the pooled J_risk: the mean over its samples
 }
 
@@ -122,7 +167,7 @@ void Cpo::evaluate(const agents::GaussianPolicy& policy, double& reward_change, 
     for (Eigen::Index i = 0; i < c.size; ++i) {
       const Eigen::Index j = c.begin + i;
       const double ratio = std::exp(log_probs(i) - samples_.old_log_probs(j));
-      c.reward += (ratio - 1.0) * samples_.advantages(j);
+      if (in_reward_[static_cast<std::size_t>(j)]) c.reward += (ratio - 1.0) * samples_.advantages(j);
       c.risk += (ratio - 1.0) * samples_.risk_advantages(j);
     }
     c.kl = static_cast<double>(c.size) *
@@ -138,7 +183,7 @@ void Cpo::evaluate(const agents::GaussianPolicy& policy, double& reward_change, 
     kl_sum += c.kl;
   }
   const auto n = static_cast<double>(samples_.states.cols());
-  reward_change = reward / n;
+  reward_change = reward_samples_ > 0 ? reward / static_cast<double>(reward_samples_) : 0.0;
   risk_change = risk / n;
   kl = kl_sum / n;
 }
@@ -152,13 +197,10 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
     return out;
   }
   const std::size_t learners = batches.size();
-  if (learner_scratch_.size() < learners) learner_scratch_.resize(learners);
-  const bool any_selected = select_learners(batches, policy, selected_, s_per_learner_);
-  int feasible = 0;
-  for (const char s : selected_) feasible += s ? 1 : 0;
-  if (!any_selected) selected_.assign(learners, 1);  // recovery from every learner's samples
-  const double j_risk = pool(batches, selected_);
-  const double c = j_risk - risk_limit_;
+  plan_step(batches, policy, plan_);
+  const double pooled_j_risk = pool(batches, plan_);
+  const double c = (std::isnan(plan_.risk_estimate) ? pooled_j_risk : plan_.risk_estimate) - risk_limit_;
+  const double c_all = every_learner_risk(batches) - risk_limit_;  // for the diagnostics
   const Eigen::Index total = samples_.states.cols();
 
   LinearizedProblem problem;
@@ -176,7 +218,7 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
     // g and b at the old policy: one forward pass, two reverse passes (rho = 1, d rho = d log pi).
     const Eigen::Index params = policy.param_count();
     policy.log_prob(samples_.states, samples_.actions, ws_);
-    weights_ = samples_.advantages / static_cast<double>(total);
+    weights_ = samples_.advantages / static_cast<double>(reward_samples_ > 0 ? reward_samples_ : total);
     g_.setZero(params);
     policy.log_prob_gradient_after_log_prob(samples_.actions, weights_, ws_, g_);
     weights_ = samples_.risk_advantages / static_cast<double>(total);
@@ -199,11 +241,11 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
     if (!cg_g.finite || !cg_b.finite) {
       step.cpo_case = CpoCase::kInvalid;
       step.reason = "conjugate gradient produced a non-finite value";
-    } else if (!any_selected) {
-      // Parallel CPO with no feasible learner: the recovery step on all samples.
+    } else if (plan_.recovery) {
+      // The plan's recovery step (Parallel CPO: no feasible learner, or its rule's own test).
       if (problem.b_norm_sq <= config_.tolerances.b_negligible || !(problem.s > 0.0)) {
         step.cpo_case = CpoCase::kNoStep;
-        step.reason = "no feasible learner and a negligible risk gradient: no direction reduces the risk";
+        step.reason = "recovery planned but the risk gradient is negligible: no direction reduces the risk";
       } else {
         step.cpo_case = CpoCase::kRecovery;
         step.coef_b = -std::sqrt(2.0 * config_.max_kl / problem.s);
@@ -258,8 +300,9 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
 
   auto& e = out.extra;
   e.reserve(16 + 2 * learners);
-  e.emplace_back("feasible_learners", static_cast<double>(feasible));
+  e.emplace_back("feasible_learners", static_cast<double>(plan_.feasible_learners));
   e.emplace_back("c", c);
+  e.emplace_back("c_all", c_all);
   e.emplace_back("q", problem.q);
   e.emplace_back("r", problem.r);
   e.emplace_back("s", problem.s);
@@ -279,26 +322,89 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
   e.emplace_back("cg_iterations_b", static_cast<double>(cg_b.iterations));
   for (std::size_t i = 0; i < learners; ++i)
     e.emplace_back("c_" + std::to_string(i), batches[i].risk_estimate - risk_limit_);
-  for (std::size_t i = 0; i < learners; ++i) e.emplace_back("s_" + std::to_string(i), s_per_learner_[i]);
+  for (std::size_t i = 0; i < learners; ++i) e.emplace_back("s_" + std::to_string(i), plan_.s_per_learner[i]);
   return out;
 }
 
-bool Pcpo::select_learners(std::span<const LearnerBatch> batches, const agents::GaussianPolicy& policy,
-                           std::vector<char>& selected, std::vector<double>& s_per_learner) {
-  selected.assign(batches.size(), 0);
-  s_per_learner.assign(batches.size(), kNan);
-  // Every learner's s_i on its own samples, in parallel (each writes only its own entries).
-  for_each_index(batches.size(), [&](std::size_t i) {
-    double b_norm_sq = 0.0;
-    const double s = learner_s(i, batches[i], policy, b_norm_sq);
-    s_per_learner[i] = s;
+const std::vector<std::string>& pcpo_rule_names() {
+  static const std::vector<std::string> names{"paper", "constraint_from_all", "risk_from_all",
+                                              "recovery_from_all"};
+  return names;
+}
+
+PcpoRule load_pcpo_rule(sim::Config& cfg) {
+  const std::string name = cfg.get_string("pcpo.rule", "paper", pcpo_rule_names());
+  const auto& names = pcpo_rule_names();
+  return static_cast<PcpoRule>(std::find(names.begin(), names.end(), name) - names.begin());
+}
+
+Pcpo::Pcpo(const CpoConfig& config, double risk_limit, PcpoRule rule)
+    : Cpo(config, risk_limit), rule_(rule) {}
+
+double Pcpo::learner_s(std::size_t i, const LearnerBatch& batch, const agents::GaussianPolicy& policy) {
+  LearnerScratch& k = learner_scratch_[i];
+  const agents::SampleSet& set = *batch.samples;
+  const Eigen::Index n = set.size();
+  if (n == 0) return 0.0;
+  // b_i: the risk surrogate's gradient with the risk advantages centred over this learner's samples.
+  const double centre = batch.risk_advantages.mean();
+  k.weights = (batch.risk_advantages.array() - centre) / static_cast<double>(n);
+  policy.log_prob(set.observations, set.actions, k.ws);
+  k.b.setZero(policy.param_count());
+  policy.log_prob_gradient_after_log_prob(set.actions, k.weights, k.ws, k.b);
+  if (k.b.squaredNorm() <= config().tolerances.b_negligible) return 0.0;
+  // k.ws holds the forward pass of log_prob() above: every product reuses it.
+  auto fvp = [&](const Eigen::VectorXd& v, Eigen::VectorXd& out) {
+    policy.fisher_vector_product_after_forward(v, config().damping, k.ws, out);
+  };
+  const CgResult cg = conjugate_gradient(fvp, k.b, config().cg_iterations, config().cg_tolerance, k.p, k.cg);
+  return cg.finite ? k.b.dot(k.p) : kNan;
+}
+
+void Pcpo::plan_step(std::span<const LearnerBatch> batches, const agents::GaussianPolicy& policy,
+                     StepPlan& plan) {
+  const std::size_t n = batches.size();
+  if (learner_scratch_.size() < n) learner_scratch_.resize(n);
+  // Every learner's own problem, in parallel (each writes only its own entries). mission.md erratum
+  // 1: infeasible iff c_i > 0 and c_i^2 / s_i > 2 delta (s_i = 0 when b_i is negligible).
+  plan.s_per_learner.assign(n, kNan);
+  plan.reward_learners.assign(n, 0);
+  for_each_index(n, [&](std::size_t i) {
+    const double s = learner_s(i, batches[i], policy);
+    plan.s_per_learner[i] = s;
     const double c = batches[i].risk_estimate - risk_limit();
-    // mission.md erratum 1: infeasible iff c > 0 and c^2 / s > 2 delta (s = 0 when b is negligible).
-    selected[i] = std::isfinite(s) && linearized_feasible(c, s, config().max_kl) ? 1 : 0;
+    plan.reward_learners[i] = std::isfinite(s) && linearized_feasible(c, s, config().max_kl) ? 1 : 0;
   });
-  bool any = false;
-  for (const char s : selected) any = any || s != 0;
-  return any;
+  plan.feasible_learners = 0;
+  for (const char f : plan.reward_learners) plan.feasible_learners += f ? 1 : 0;
+  plan.risk_estimate = kNan;
+  plan.recovery = plan.feasible_learners == 0;  // none feasible: the recovery step on every sample
+  if (rule_ == PcpoRule::kRecoveryFromAll && !plan.recovery) {
+    // The pooled problem of every learner decides first: infeasible there, the recovery step.
+    const std::vector<char> all(n, 1);
+    double b_norm_sq = 0.0;
+    const double c_all = every_learner_risk(batches) - risk_limit();
+    const double s_all = pooled_s(batches, all, policy, b_norm_sq);
+    plan.recovery = !(std::isfinite(s_all) && linearized_feasible(c_all, s_all, config().max_kl));
+  }
+  if (plan.recovery) {
+    plan.reward_learners.assign(n, 1);
+    plan.risk_learners.assign(n, 1);
+    return;
+  }
+  switch (rule_) {
+    case PcpoRule::kPaper:
+    case PcpoRule::kRecoveryFromAll:
+      plan.risk_learners = plan.reward_learners;
+      break;
+    case PcpoRule::kConstraintFromAll:
+      plan.risk_learners = plan.reward_learners;
+      plan.risk_estimate = every_learner_risk(batches);
+      break;
+    case PcpoRule::kRiskFromAll:
+      plan.risk_learners.assign(n, 1);
+      break;
+  }
 }
 
 }  // namespace kerb::algorithms

@@ -874,8 +874,14 @@ IntersectionEvaluation evaluate_intersection(const IntersectionSetup& setup, con
   double sum_return = 0.0, sum_return_sq = 0.0, sum_risk = 0.0, sum_passed = 0.0, control_periods = 0.0;
   std::array<double, 2 * kIntersectionVehicles> obs{};
   std::array<double, 1> risk{};
+  ev.per_episode.reserve(static_cast<std::size_t>(std::max(episodes, 0)));
   for (int k = 0; k < episodes; ++k) {
     env.reset(seeds.next_u64(), obs);
+    IntersectionEpisode episode;
+    for (std::size_t i = 0; i < kIntersectionVehicles; ++i) {
+      episode.start_distance_m[i] = env.distance_to_middle_m(i);
+      episode.start_speed_mps[i] = env.state().speed_mps[i];
+    }
     double episode_return = 0.0;
     for (;;) {
       const std::array<double, kIntersectionVehicles> act = policy(obs, env.state());
@@ -888,6 +894,11 @@ IntersectionEvaluation evaluate_intersection(const IntersectionSetup& setup, con
       ++ev.steps;
       if (r.terminated || r.truncated) {
         control_periods += env.info().episode_step;
+        episode.control_periods = env.info().episode_step;
+        episode.vehicles_passed = env.info().vehicles_passed;
+        episode.collision = env.info().collision;
+        episode.collided_a = env.info().collided_a;
+        episode.collided_b = env.info().collided_b;
         ev.collisions += env.info().collision ? 1 : 0;
         ev.successes += env.info().success ? 1 : 0;
         ev.timeouts += r.truncated ? 1 : 0;
@@ -897,6 +908,8 @@ IntersectionEvaluation evaluate_intersection(const IntersectionSetup& setup, con
     }
     sum_return += episode_return;
     sum_return_sq += episode_return * episode_return;
+    episode.episode_return = episode_return;
+    ev.per_episode.push_back(episode);
     ++ev.episodes;
   }
   if (ev.episodes > 0) {

@@ -214,6 +214,115 @@ TEST(Pcpo, WithNoLearnerFeasibleTakesTheRecoveryStep) {
   EXPECT_LT(extra(d, "risk_surrogate_change"), 0.0);  // it lowers the risk surrogate
 }
 
+// The readings of Parallel CPO's rule (PcpoRule), each against what it claims to compute.
+
+// constraint_from_all: the paper's step on the feasible learners' samples, with c from all learners:
+// CPO on the three feasible learners whose risk estimates all say every learner's J_risk.
+TEST(Pcpo, ConstraintFromAllTakesTheFeasibleStepWithEveryLearnersConstraintValue) {
+  Fixture f({0.2, 0.5, 1e4, 0.1});
+  agents::GaussianPolicy policy = f.policy, expected = f.policy;
+  Pcpo pcpo(CpoConfig{}, kLimit, PcpoRule::kConstraintFromAll);
+  sim::Rng rng(1, 0);
+  const UpdateDiagnostics d = pcpo.update(f.batches, policy, rng);
+  const double j_all = (0.2 + 0.5 + 1e4 + 0.1) / 4.0;
+  EXPECT_EQ(extra(d, "feasible_learners"), 3.0);
+  EXPECT_NEAR(extra(d, "c"), j_all - kLimit, 1e-9);
+  EXPECT_NEAR(extra(d, "c_all"), j_all - kLimit, 1e-9);
+  std::vector<LearnerBatch> others{f.batches[0], f.batches[1], f.batches[3]};
+  for (LearnerBatch& b : others) b.risk_estimate = j_all;
+  Cpo cpo(CpoConfig{}, kLimit);
+  const UpdateDiagnostics dc = cpo.update(others, expected, rng);
+  EXPECT_EQ(extra(d, "case"), extra(dc, "case"));
+  EXPECT_LT((policy.params() - expected.params()).norm(),
+            1e-9 * (expected.params() - f.policy.params()).norm());
+  // The paper's rule on the same learners sees only their own, feasible, risk: another step.
+  agents::GaussianPolicy paper = f.policy;
+  Pcpo(CpoConfig{}, kLimit).update(f.batches, paper, rng);
+  EXPECT_GT((paper.params() - policy.params()).norm(), 1e-6 * (paper.params() - f.policy.params()).norm());
+}
+
+// risk_from_all: g from the feasible learners' samples (advantages standardized over them), b, s
+// and the Fisher from every learner's: q, r and s as computed here by hand.
+TEST(Pcpo, RiskFromAllTakesTheRewardFromTheFeasibleAndTheRiskFromEveryLearner) {
+  Fixture f({0.2, 0.5, 1e4, 0.1});
+  agents::GaussianPolicy policy = f.policy;
+  CpoConfig config;  // CG run to convergence, so that the two sums' rounding stays small
+  config.cg_iterations = 200;
+  config.cg_tolerance = 1e-14;
+  Pcpo pcpo(config, kLimit, PcpoRule::kRiskFromAll);
+  sim::Rng rng(1, 0);
+  const UpdateDiagnostics d = pcpo.update(f.batches, policy, rng);
+  EXPECT_EQ(extra(d, "feasible_learners"), 3.0);
+  EXPECT_NEAR(extra(d, "c"), (0.2 + 0.5 + 1e4 + 0.1) / 4.0 - kLimit, 1e-9);
+  Eigen::MatrixXd states(2, 64), actions(1, 64), reward_states(2, 48), reward_actions(1, 48);
+  Eigen::VectorXd risk_adv(64), adv(48);
+  for (int i = 0, r = 0; i < 4; ++i) {
+    states.middleCols(16 * i, 16) = f.sets[i].observations;
+    actions.middleCols(16 * i, 16) = f.sets[i].actions;
+    risk_adv.segment(16 * i, 16) = f.batches[i].risk_advantages;
+    if (i == 2) continue;  // the infeasible learner gives no reward samples
+    reward_states.middleCols(16 * r, 16) = f.sets[i].observations;
+    reward_actions.middleCols(16 * r, 16) = f.sets[i].actions;
+    adv.segment(16 * r, 16) = f.batches[i].advantages;
+    ++r;
+  }
+  risk_adv.array() -= risk_adv.mean();
+  const double mean = adv.mean(), sd = std::sqrt((adv.array() - mean).square().mean());
+  adv = (adv.array() - mean) / (sd + 1e-8);
+  agents::PolicyWorkspace ws;
+  Eigen::VectorXd b = Eigen::VectorXd::Zero(f.policy.param_count()), g = b;
+  f.policy.log_prob_gradient(states, actions, risk_adv / 64.0, ws, b);
+  f.policy.log_prob_gradient(reward_states, reward_actions, adv / 48.0, ws, g);
+  CgWorkspace cg;
+  Eigen::VectorXd x_g, p;
+  auto fisher = [&](const Eigen::VectorXd& v, Eigen::VectorXd& out) {
+    f.policy.fisher_vector_product(states, v, config.damping, ws, out);
+  };
+  conjugate_gradient(fisher, g, config.cg_iterations, config.cg_tolerance, x_g, cg);
+  conjugate_gradient(fisher, b, config.cg_iterations, config.cg_tolerance, p, cg);
+  EXPECT_NEAR(extra(d, "q"), g.dot(x_g), 1e-9 * g.dot(x_g));
+  EXPECT_NEAR(extra(d, "s"), b.dot(p), 1e-9 * b.dot(p));
+  EXPECT_NEAR(extra(d, "r"), g.dot(p), 1e-9 * std::abs(g.dot(p)));
+}
+
+// recovery_from_all: a feasible learner does not save an infeasible pool. When every learner's
+// pooled problem is infeasible the step is the recovery on all samples (the paper's step with no
+// learner feasible); when it is feasible, the paper's step.
+TEST(Pcpo, RecoveryFromAllRecoversWheneverTheWholePoolIsInfeasible) {
+  Fixture mixed({0.2, 1e4, 1e4, 1e4});
+  agents::GaussianPolicy policy = mixed.policy, paper = mixed.policy;
+  sim::Rng rng(1, 0);
+  const UpdateDiagnostics d =
+      Pcpo(CpoConfig{}, kLimit, PcpoRule::kRecoveryFromAll).update(mixed.batches, policy, rng);
+  EXPECT_EQ(extra(d, "feasible_learners"), 1.0);
+  EXPECT_EQ(extra(d, "case"), static_cast<double>(CpoCase::kRecovery));
+  // The same samples with no learner feasible: the paper's recovery, the same step.
+  Fixture none({1e4, 1e4, 1e4, 1e4});
+  agents::GaussianPolicy recovery = none.policy;
+  Pcpo(CpoConfig{}, kLimit).update(none.batches, recovery, rng);
+  EXPECT_EQ(policy.params(), recovery.params());
+  // The paper's rule steps on learner 1's samples alone instead.
+  const UpdateDiagnostics dp = Pcpo(CpoConfig{}, kLimit).update(mixed.batches, paper, rng);
+  EXPECT_NE(extra(dp, "case"), static_cast<double>(CpoCase::kRecovery));
+  // Everything feasible: exactly the paper's step.
+  Fixture feasible({0.2, 0.5, 0.9, 0.1});
+  agents::GaussianPolicy a = feasible.policy, b = feasible.policy;
+  Pcpo(CpoConfig{}, kLimit, PcpoRule::kRecoveryFromAll).update(feasible.batches, a, rng);
+  Pcpo(CpoConfig{}, kLimit).update(feasible.batches, b, rng);
+  EXPECT_EQ(a.params(), b.params());
+}
+
+// pcpo.rule names a reading; anything else is an error naming the key.
+TEST(Pcpo, RuleIsReadFromTheConfig) {
+  sim::Config config;
+  EXPECT_EQ(load_pcpo_rule(config), PcpoRule::kPaper);
+  config.set_override("pcpo.rule=risk_from_all");
+  EXPECT_EQ(load_pcpo_rule(config), PcpoRule::kRiskFromAll);
+  sim::Config bad;
+  bad.set_override("pcpo.rule=feasible_only");
+  EXPECT_THROW(load_pcpo_rule(bad), sim::ConfigError);
+}
+
 // CPO with a feasible pooled problem improves the reward surrogate within the trust region; the
 // line search's acceptance conditions hold for what it accepted.
 TEST(Cpo, AcceptedStepsRespectTheTrustRegionAndTheRiskBound) {

@@ -12,6 +12,8 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <limits>
+#include <string>
 #include <vector>
 
 #include "kerb/algorithms/algorithm.hpp"
@@ -40,7 +42,8 @@ CpoConfig load_cpo_config(sim::Config& config);
 /// CPO on the pooled samples of all learners.
 ///
 /// Diagnostics (UpdateDiagnostics::extra, one value each, the same names every iteration):
-/// feasible_learners, c, q, r, s, case, lambda, nu, predicted_gain, predicted_risk_change,
+/// feasible_learners, c, c_all (J_risk of every learner's samples minus the limit), q, r, s, case,
+/// lambda, nu, predicted_gain, predicted_risk_change,
 /// reward_surrogate_change, risk_surrogate_change, line_search_fraction (0: rejected),
 /// line_search_trials, step_norm (the accepted parameter change, Euclidean), cg_residual_g, cg_residual_b,
 /// then c_<i> and s_<i> for every learner i (s_<i> is NaN where the algorithm does not compute it). `note`
@@ -58,17 +61,28 @@ class Cpo : public Algorithm {
   double risk_limit() const { return risk_limit_; }
 
  protected:
-  /// Marks in `selected` (one entry per batch) the learners whose samples form the step, and writes
-  /// their s_i into `s_per_learner` (NaN where not computed). Returns false when none is selected:
-  /// the update then takes the recovery step on all samples. CPO selects every learner.
-  virtual bool select_learners(std::span<const LearnerBatch> batches, const agents::GaussianPolicy& policy,
-                               std::vector<char>& selected, std::vector<double>& s_per_learner);
+  /// Which learners' samples form one step, and how. CPO: every learner everywhere; Parallel CPO
+  /// overrides plan_step() with its rule.
+  struct StepPlan {
+    std::vector<char> reward_learners;  ///< per learner: its samples give g and the reward check
+    std::vector<char> risk_learners;    ///< per learner: its samples give b, the Fisher, the KL and the risk
+                                        ///< check (a superset of reward_learners)
+    double risk_estimate = std::numeric_limits<double>::quiet_NaN();  ///< J_risk for c; NaN: the risk
+                                                                      ///< learners' pooled J_risk
+    bool recovery = false;  ///< take the recovery step -sqrt(2 delta / s) H^-1 b, whatever the case analysis
+    int feasible_learners = 0;          ///< for the diagnostics
+    std::vector<double> s_per_learner;  ///< for the diagnostics (NaN where not computed)
+  };
+  /// Fills `plan` for this iteration's batches (CPO: every learner's samples, c from the pool).
+  virtual void plan_step(std::span<const LearnerBatch> batches, const agents::GaussianPolicy& policy,
+                         StepPlan& plan);
 
-  /// s = b^T (H + damping I)^-1 b of learner i's own samples (risk advantages centred over them),
-  /// with b^T b in b_norm_sq: the quantity of the feasibility test. Learners may be computed in
-  /// parallel (each has its own scratch).
-  double learner_s(std::size_t i, const LearnerBatch& batch, const agents::GaussianPolicy& policy,
-                   double& b_norm_sq);
+  /// s = b^T (H + damping I)^-1 b on the samples of `learners` (risk advantages centred over them),
+  /// with b^T b in b_norm_sq: the quantity of Parallel CPO's feasibility tests. Uses the step's own
+  /// scratch: call it from plan_step() only.
+  double pooled_s(std::span<const LearnerBatch> batches, const std::vector<char>& learners,
+                  const agents::GaussianPolicy& policy, double& b_norm_sq);
+
   /// Runs task(i) for i in [0, n), on the lent thread pool if there is one.
   template <class Task>
   void for_each_index(std::size_t n, Task&& task) {
@@ -80,12 +94,6 @@ class Cpo : public Algorithm {
   }
 
  private:
-  // Scratch of one learner's feasibility quantities.
-  struct LearnerScratch {
-    agents::PolicyWorkspace ws;
-    CgWorkspace cg;
-    Eigen::VectorXd weights, b, p;
-  };
   // Scratch of one chunk of the pool: the pool's Fisher-vector products and line-search evaluations
   // run chunk by chunk (fixed chunks, so results do not depend on the number of threads).
   struct Chunk {
@@ -99,9 +107,11 @@ class Cpo : public Algorithm {
   // (F + damping I) v on the pool, chunk by chunk, summed in chunk order.
   void pooled_fisher(const agents::GaussianPolicy& policy, const Eigen::VectorXd& v, Eigen::VectorXd& out);
 
-  // Pools the selected learners' samples into samples_ (advantages standardized, risk advantages
-  // centred over the pool); returns the pooled J_risk.
-  double pool(std::span<const LearnerBatch> batches, const std::vector<char>& selected);
+  // Pools the risk learners' samples into samples_ (risk advantages centred over the pool; reward
+  // advantages standardized over the reward learners' samples, 0 elsewhere); returns the pooled J_risk.
+  double pool(std::span<const LearnerBatch> batches, const StepPlan& plan);
+  // b = the risk surrogate's gradient on the pool (into b_), and p = (H + damping I)^-1 b by CG.
+  CgResult risk_direction(const agents::GaussianPolicy& policy);
   // Evaluates the surrogates and the KL at the policy's current parameters on the pool.
   void evaluate(const agents::GaussianPolicy& policy, double& reward_change, double& risk_change, double& kl);
 
@@ -109,28 +119,62 @@ class Cpo : public Algorithm {
   double risk_limit_ = 0.0;
   agents::PolicyWorkspace ws_;
   CgWorkspace cg_ws_;
-  std::vector<LearnerScratch> learner_scratch_;
   std::vector<Chunk> chunks_;
-  std::vector<char> selected_;
-  std::vector<double> s_per_learner_;
-  // The pooled samples of the step and their scratch.
+  StepPlan plan_;
+  // The pooled samples of the step and their scratch; in_reward_[j]: sample j is a reward learner's.
   PooledSamples samples_;
+  std::vector<char> in_reward_;
+  Eigen::Index reward_samples_ = 0;
   Eigen::VectorXd weights_, g_, b_, x_g_, p_, step_, theta_;
 };
 
+/// Parallel CPO's reading of its step (config key pcpo.rule). The paper's sentence leaves open which
+/// samples carry the constraint once the infeasible learners are left out; these are the readings.
+enum class PcpoRule {
+  kPaper,              ///< "paper": the step from the pooled samples of the feasible learners alone
+  kConstraintFromAll,  ///< "constraint_from_all": as paper, but c = J_risk of every learner's samples
+  kRiskFromAll,      ///< "risk_from_all": g from the feasible learners; b, c, the Fisher and the KL from all
+  kRecoveryFromAll,  ///< "recovery_from_all": the recovery step on every learner's samples whenever their
+                     ///< pooled problem is infeasible; otherwise as paper
+};
+
+/// The names of the PcpoRule values, in declaration order.
+const std::vector<std::string>& pcpo_rule_names();
+
+/// Reads pcpo.rule (default "paper"). Throws sim::ConfigError naming the key.
+PcpoRule load_pcpo_rule(sim::Config& config);
+
 /// Parallel CPO (Wen et al., Algorithm 1): learner i's linearized problem, from its own samples
 /// (c_i = J_risk_i - d_limit, s_i with the same damping as the step), is feasible unless c_i > 0 and
-/// c_i^2 / s_i > 2 delta (mission.md, erratum 1); the CPO step is built from the pooled samples of the
-/// feasible learners, whose own case analysis decides it; with none feasible, the recovery step on
-/// all samples.
+/// c_i^2 / s_i > 2 delta (mission.md, erratum 1). The paper's rule: the CPO step is built from the
+/// pooled samples of the feasible learners, whose own case analysis decides it; with none feasible,
+/// the recovery step on all samples. PcpoRule names the other readings. This class is the whole of
+/// Parallel CPO's difference from CPO.
 class Pcpo final : public Cpo {
  public:
-  using Cpo::Cpo;
+  /// Parallel CPO with the given reading of its step. Throws std::invalid_argument on bad settings.
+  Pcpo(const CpoConfig& config, double risk_limit, PcpoRule rule = PcpoRule::kPaper);
   std::string_view name() const override { return "pcpo"; }
+  /// The reading of the step.
+  PcpoRule rule() const { return rule_; }
 
  protected:
-  bool select_learners(std::span<const LearnerBatch> batches, const agents::GaussianPolicy& policy,
-                       std::vector<char>& selected, std::vector<double>& s_per_learner) override;
+  void plan_step(std::span<const LearnerBatch> batches, const agents::GaussianPolicy& policy,
+                 StepPlan& plan) override;
+
+ private:
+  // Scratch of one learner's feasibility test.
+  struct LearnerScratch {
+    agents::PolicyWorkspace ws;
+    CgWorkspace cg;
+    Eigen::VectorXd weights, b, p;
+  };
+  // s_i = b_i^T (H_i + damping I)^-1 b_i on learner i's own samples (risk advantages centred over
+  // them). Learners may be computed in parallel (each has its own scratch).
+  double learner_s(std::size_t i, const LearnerBatch& batch, const agents::GaussianPolicy& policy);
+
+  PcpoRule rule_;
+  std::vector<LearnerScratch> learner_scratch_;
 };
 
 }  // namespace kerb::algorithms
