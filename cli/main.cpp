@@ -23,8 +23,8 @@ using kerb::sim::Config;
 void add_preset_options(CLI::App& cmd, PresetOptions& o) {
   cmd.add_option("--config", o.config_path,
                  "Preset TOML file (default: the task's preset under assets/presets)");
-  cmd.add_option("--task", o.task, "Task name; shorthand for --config <assets>/presets/<task>.toml")
-      ->check(CLI::IsMember(kerb::cli::task_names()));
+  cmd.add_option("--task", o.task, "Shipped preset; shorthand for --config <assets>/presets/<task>.toml")
+      ->check(CLI::IsMember(kerb::cli::preset_names()));
   cmd.add_option("--set", o.overrides, "Override a preset key, e.g. --set env.speed_kmh=60 (repeatable)")
       ->type_name("KEY=VALUE");
 }

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <array>
+#include <filesystem>
 #include <limits>
 #include <vector>
 
@@ -270,6 +271,19 @@ class IntersectionTask final : public Task {
 };
 
 }  // namespace
+
+const std::vector<std::string>& preset_names() {
+  static const std::vector<std::string> names = [] {
+    std::vector<std::string> found;
+    std::error_code error;
+    for (const auto& entry : std::filesystem::directory_iterator(sim::assets_dir() + "/presets", error)) {
+      if (entry.path().extension() == ".toml") found.push_back(entry.path().stem().string());
+    }
+    std::sort(found.begin(), found.end());
+    return found;
+  }();
+  return names;
+}
 
 const std::vector<std::string>& task_names() {
   static const std::vector<std::string> names{"lane_keeping", "intersection"};

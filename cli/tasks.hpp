@@ -64,6 +64,10 @@ class Task {
 /// Names load_task() knows.
 const std::vector<std::string>& task_names();
 
+/// The shipped presets `--task NAME` selects: the names of assets/presets/*.toml, sorted (each names
+/// its task in its `task` key, e.g. intersection_paper is the intersection at the paper's settings).
+const std::vector<std::string>& preset_names();
+
 /// Reads the preset's `task` key and that task's [env] and [controller] sections. Throws
 /// sim::ConfigError naming the key (or the layout's / road's file and field).
 std::unique_ptr<Task> load_task(sim::Config& config);

@@ -302,7 +302,6 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
   e.reserve(16 + 2 * learners);
   e.emplace_back("feasible_learners", static_cast<double>(plan_.feasible_learners));
   e.emplace_back("c", c);
-  e.emplace_back("c_all", c_all);
   e.emplace_back("q", problem.q);
   e.emplace_back("r", problem.r);
   e.emplace_back("s", problem.s);
@@ -320,6 +319,7 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
   e.emplace_back("cg_residual_b", cg_b.residual_norm);
   e.emplace_back("cg_iterations_g", static_cast<double>(cg_g.iterations));
   e.emplace_back("cg_iterations_b", static_cast<double>(cg_b.iterations));
+  e.emplace_back("c_all", c_all);
   for (std::size_t i = 0; i < learners; ++i)
     e.emplace_back("c_" + std::to_string(i), batches[i].risk_estimate - risk_limit_);
   for (std::size_t i = 0; i < learners; ++i) e.emplace_back("s_" + std::to_string(i), plan_.s_per_learner[i]);
@@ -365,7 +365,7 @@ void Pcpo::plan_step(std::span<const LearnerBatch> batches, const agents::Gaussi
                      StepPlan& plan) {
   const std::size_t n = batches.size();
   if (learner_scratch_.size() < n) learner_scratch_.resize(n);
-  // Every learner's own problem, in parallel (each writes only its own entries). mission.md erratum
+  // Every learner's own problem, in parallel (each writes only its own entries). docs/paper.md, erratum
   // 1: infeasible iff c_i > 0 and c_i^2 / s_i > 2 delta (s_i = 0 when b_i is negligible).
   plan.s_per_learner.assign(n, kNan);
   plan.reward_learners.assign(n, 0);

@@ -175,7 +175,7 @@ Trainer::IterationStats Trainer::iteration() {
     agents::compute_gae(view(risks), view(risk_values), s.ends, view(final_risk_values), cut_risk_value,
                         config_.risk_gamma, config_.risk_gae_lambda, view(b.risk_advantages),
                         view(risk_targets));
-    // mission.md: J_risk of a set is the mean of its discounted risk-to-go targets.
+    // docs/paper.md, "The risk estimate": J_risk of a set is the mean of its discounted risk-to-go targets.
     b.risk_estimate = risk_targets.mean();
     stats.risk_target_sum += risk_targets.sum();
     const auto at = static_cast<Eigen::Index>(i) * per_set;

@@ -27,7 +27,7 @@ TEST(Gae, HandComputedCaseWithTerminationTruncationAndRestart) {
 }
 
 TEST(Gae, LambdaOneWithTheCutBootstrapIsTheNStepReturn) {
-  // The paper's n-step return with gamma^n on the bootstrap (mission.md, erratum 3):
+  // The paper's n-step return with gamma^n on the bootstrap (docs/paper.md, erratum 3):
   // R_0 = 1 + 0.5 * 1 + 0.25 * 5 = 2.75.
   const std::vector<double> rewards{1, 1}, values{0, 0}, finals{0, 0};
   const std::vector<StepEnd> ends{StepEnd::kContinues, StepEnd::kContinues};

@@ -1,7 +1,7 @@
-// Tests of CPO's linearized step (cpo_step.hpp): the worked example of shared/docs/reference-notes.md,
-// the feasibility rule (mission.md erratum 1), the guards, the sign trap, and thousands of random problems
-// checked against references that never use the solver's case analysis: a dense brute force on the circle
-// for n = 2 and a bisection on the constraint's multiplier for n = 3..6.
+// Tests of CPO's linearized step (cpo_step.hpp): the worked example of docs/paper.md,
+// the feasibility rule (docs/paper.md, erratum 1), the guards, the sign trap, and thousands of random
+// problems checked against references that never use the solver's case analysis: a dense brute force on the
+// circle for n = 2 and a bisection on the constraint's multiplier for n = 3..6.
 #include "kerb/algorithms/cpo_step.hpp"
 
 #include <gtest/gtest.h>
@@ -803,7 +803,7 @@ TEST(CpoStep, ExactBoundaryAndZeroCornersOfTheScalarSolver) {
   EXPECT_TRUE(std::isfinite(step.predicted_gain));
 }
 
-// The feasibility rule of mission.md erratum 1, in exactly representable numbers (no rounding at the
+// The feasibility rule of docs/paper.md, erratum 1, in exactly representable numbers (no rounding at the
 // boundary): infeasible iff c > 0 and c^2 / s > 2 delta, and the paper's rule (no factor 2) differs.
 TEST(LinearizedFeasible, RuleOnAnExactGrid) {
   const double tiny = std::ldexp(1.0, -40);

@@ -72,6 +72,24 @@ if ! head -1 "$run/ix/progress.csv" | grep -q "successes"; then
 fi
 expect 0 "successes" -- eval --checkpoint "$run/ix/checkpoints/final.kerbckpt" --episodes 3
 expect 2 "env.speed_min_mps" -- eval --task intersection --set env.speed_min_mps=-1
+# The paper's preset by name, per-episode rows, decisions every 5 steps.
+expect 0 "collisions" -- eval --task intersection_paper --episodes 4 --episodes-csv "$run/eps.csv"
+if [ "$(wc -l < "$run/eps.csv")" != 5 ] || ! head -1 "$run/eps.csv" | grep -q "collided_a"; then
+  echo "FAIL: --episodes-csv should hold a header and 4 episodes"; failures=$((failures + 1))
+fi
+expect 2 "only the intersection" -- eval --episodes 1 --episodes-csv "$run/lk.csv"
+expect 0 "decisions +every 5 steps" -- eval --task intersection --episodes 2 --set env.action_repeat=5
+expect 2 "env.action_repeat" -- eval --task intersection --set env.action_repeat=0
+expect 2 "pcpo.rule" -- train --algo pcpo --epochs 1 --out "$run/bad3" --set pcpo.rule=feasible
+# Behaviour cloning, and training that starts from its policy.
+expect 0 "kerb clone: done" -- clone --task intersection --out "$run/clone" --rounds 1 --episodes 5 \
+  --fit-epochs 2 --eval-episodes 5
+expect 2 "already holds a cloned policy" -- clone --task intersection --out "$run/clone" --rounds 0
+expect 0 "successes" -- eval --checkpoint "$run/clone/checkpoints/final.kerbckpt" --episodes 3
+expect 0 "kerb train: done" -- train --task intersection --algo ppo --epochs 1 --out "$run/fromclone" \
+  --set train.iterations_per_epoch=2 --init-policy "$run/clone/checkpoints/final.kerbckpt"
+expect 2 "init-policy.*differ" -- train --task lane_keeping --algo ppo --epochs 1 --out "$run/badinit" \
+  --init-policy "$run/clone/checkpoints/final.kerbckpt"
 expect 2 "cpo.max_kl" -- train --algo cpo --epochs 1 --out "$run/bad" --set cpo.max_kl=-1
 expect 2 "algo" -- train --algo trpo --epochs 1 --out "$run/bad2"
 

@@ -1,5 +1,5 @@
 // A state critic: an MLP from a state to one scalar, the value V(s) or the risk value V_risk(s) of
-// the Actor-Critic-Risk architecture (mission.md: state-value critics rather than the paper's
+// the Actor-Critic-Risk architecture (docs/paper.md: state-value critics rather than the paper's
 // Q(s, a), whose input layer the paper describes as the states alone), fitted by regression.
 #pragma once
 

@@ -22,7 +22,7 @@ enum class StepEnd : std::uint8_t {
 ///   the last step: bootstrap_value, the value at the iteration cut), final_values[t] (V of the final
 ///   observation) if the step was truncated, and 0 if it terminated;
 ///   A_t = delta_t + gamma lambda A_{t+1}, restarting at every episode end.
-/// lambda = 1 with the bootstrap at the cut is the paper's n-step return (mission.md, erratum 3: the
+/// lambda = 1 with the bootstrap at the cut is the paper's n-step return (docs/paper.md, erratum 3: the
 /// bootstrap term carries gamma^n). final_values is read only at truncated steps.
 void compute_gae(std::span<const double> rewards, std::span<const double> values,
                  std::span<const StepEnd> ends, std::span<const double> final_values, double bootstrap_value,

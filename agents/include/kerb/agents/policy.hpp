@@ -140,8 +140,7 @@ class GaussianPolicy {
   /// Writes (F + damping I) v into out (both param_count()), F the exact Fisher information of the
   /// policy averaged over states: F = mean_s J_s^T M_s J_s, J_s the Jacobian of (mean, std) with respect
   /// to the parameters and M_s = diag(1/std^2, 2/std^2). It is also the Hessian of the mean KL(old ||
-  /// new) at new = old. One forward-mode and one reverse pass, no matrix (shared/docs/reference-notes.md,
-  /// CPO section).
+  /// new) at new = old. One forward-mode and one reverse pass, no matrix: F v = mean_s J_s^T (M_s (J_s v)).
   void fisher_vector_product(const Eigen::Ref<const Eigen::MatrixXd>& states,
                              const Eigen::Ref<const Eigen::VectorXd>& v, double damping, PolicyWorkspace& ws,
                              Eigen::Ref<Eigen::VectorXd> out) const;

@@ -23,7 +23,7 @@ struct LearnerBatch {
   Eigen::VectorXd advantages;       ///< reward GAE advantages, one per step
   Eigen::VectorXd risk_advantages;  ///< risk GAE advantages, one per step
   double risk_estimate =
-      0.0;  ///< J_risk of the set: the mean of its discounted risk-to-go targets (mission.md)
+      0.0;  ///< J_risk of the set: the mean of its discounted risk-to-go targets (docs/paper.md)
 };
 
 /// Several learners' samples pooled in learner order (a fixed order: the same pool whatever the

@@ -6,9 +6,9 @@
 // the set; g and b the gradients of the reward and risk surrogates mean(rho A) at the old policy;
 // x_g = H^-1 g and p = H^-1 b by conjugate gradient on the exact Fisher-vector product (with
 // damping); the linearized step (cpo_step.hpp); then a backtracking line search on the exact
-// surrogates (shared/docs/reference-notes.md): theta_k + 0.8^j x is accepted when the mean KL <=
-// delta, the risk surrogate rose by at most max(-c, 0) and, in cases 2 to 4, the reward surrogate did
-// not fall. No acceptable fraction: the old policy stays, and the diagnostics say why.
+// surrogates (omnisafe, safety-starter-agents; docs/paper.md): theta_k + 0.8^j x is accepted when the mean KL
+// <= delta, the risk surrogate rose by at most max(-c, 0) and, in cases 2 to 4, the reward surrogate did not
+// fall. No acceptable fraction: the old policy stays, and the diagnostics say why.
 #pragma once
 
 #include <Eigen/Core>
@@ -42,11 +42,11 @@ CpoConfig load_cpo_config(sim::Config& config);
 /// CPO on the pooled samples of all learners.
 ///
 /// Diagnostics (UpdateDiagnostics::extra, one value each, the same names every iteration):
-/// feasible_learners, c, c_all (J_risk of every learner's samples minus the limit), q, r, s, case,
-/// lambda, nu, predicted_gain, predicted_risk_change,
+/// feasible_learners, c, q, r, s, case, lambda, nu, predicted_gain, predicted_risk_change,
 /// reward_surrogate_change, risk_surrogate_change, line_search_fraction (0: rejected),
 /// line_search_trials, step_norm (the accepted parameter change, Euclidean), cg_residual_g, cg_residual_b,
-/// then c_<i> and s_<i> for every learner i (s_<i> is NaN where the algorithm does not compute it). `note`
+/// cg_iterations_g, cg_iterations_b, c_all (J_risk of every learner's samples minus the limit), then
+/// c_<i> and s_<i> for every learner i (s_<i> is NaN where the algorithm does not compute it). `note`
 /// says why a step was not taken.
 class Cpo : public Algorithm {
  public:
@@ -146,7 +146,7 @@ PcpoRule load_pcpo_rule(sim::Config& config);
 
 /// Parallel CPO (Wen et al., Algorithm 1): learner i's linearized problem, from its own samples
 /// (c_i = J_risk_i - d_limit, s_i with the same damping as the step), is feasible unless c_i > 0 and
-/// c_i^2 / s_i > 2 delta (mission.md, erratum 1). The paper's rule: the CPO step is built from the
+/// c_i^2 / s_i > 2 delta (docs/paper.md, erratum 1). The paper's rule: the CPO step is built from the
 /// pooled samples of the feasible learners, whose own case analysis decides it; with none feasible,
 /// the recovery step on all samples. PcpoRule names the other readings. This class is the whole of
 /// Parallel CPO's difference from CPO.

@@ -7,9 +7,9 @@
 // d_limit, H the Fisher matrix (positive definite). With x_g = H^-1 g and p = H^-1 b, the solution is
 // x = coef_g x_g + coef_b p, and it depends only on q = g^T x_g, r = g^T p, s = b^T p, c, delta and
 // whether b is negligible. The dual is derived for this MAXIMIZATION form
-// (shared/docs/reference-notes.md, CPO section): nu*(lambda) = max(0, (lambda c + r) / s), with a
-// PLUS; the appendix's formulas are for the loss form and give wrong steps in cases 1 and 2 when fed
-// an ascent gradient.
+// (docs/paper.md, "CPO as the reference implementations compute it"): nu*(lambda) = max(0, (lambda c + r) /
+// s), with a PLUS; the appendix's formulas are for the loss form and give wrong steps in cases 1 and 2 when
+// fed an ascent gradient.
 #pragma once
 
 #include <Eigen/Core>
@@ -62,7 +62,7 @@ struct LinearizedStep {
 };
 
 /// True unless the linearized problem is infeasible: infeasible iff c > 0 and c^2 / s > 2 delta (the
-/// risk c + b^T x can reach at best c - sqrt(2 delta s) inside the trust region). mission.md, erratum
+/// risk c + b^T x can reach at best c - sqrt(2 delta s) inside the trust region). docs/paper.md, erratum
 /// 1: the paper's sentence states this case inverted and drops the factor 2. With s = 0 (no direction
 /// moves the risk) only c <= 0 is feasible.
 bool linearized_feasible(double c, double s, double delta);
