@@ -21,6 +21,8 @@ void check(const CpoConfig& c) {
   if (c.line_search_steps < 1) throw std::invalid_argument("cpo.line_search_steps must be >= 1");
   if (!(c.line_search_ratio > 0.0 && c.line_search_ratio < 1.0))
     throw std::invalid_argument("cpo.line_search_ratio must be in (0, 1)");
+  if (!(c.fisher_fraction > 0.0 && c.fisher_fraction <= 1.0))
+    throw std::invalid_argument("cpo.fisher_fraction must be in (0, 1]");
 }
 
 // J_risk of every learner's samples: the learners' J_risk weighted by their sample counts.
@@ -48,6 +50,7 @@ CpoConfig load_cpo_config(sim::Config& cfg) {
   c.cg_tolerance = cfg.get_double("cpo.cg_tolerance", c.cg_tolerance, 0.0, 1.0);
   c.line_search_steps = static_cast<int>(cfg.get_int("cpo.line_search_steps", c.line_search_steps, 1, 1000));
   c.line_search_ratio = cfg.get_double("cpo.line_search_ratio", c.line_search_ratio, 1e-3, 0.999);
+  c.fisher_fraction = cfg.get_double("cpo.fisher_fraction", c.fisher_fraction, 1e-3, 1.0);
   return c;
 }
 
@@ -88,29 +91,40 @@ double Cpo::pooled_s(std::span<const LearnerBatch> batches, const std::vector<ch
 void Cpo::prepare_chunks(const agents::GaussianPolicy& policy) {
   // 256 samples per chunk: wide enough for efficient matrix products, many enough to share out.
   constexpr Eigen::Index kChunk = 256;
-  const Eigen::Index total = samples_.states.cols();
-  const auto count = static_cast<std::size_t>((total + kChunk - 1) / kChunk);
-  chunks_.resize(count);
-  for (std::size_t k = 0; k < count; ++k) {
-    chunks_[k].begin = static_cast<Eigen::Index>(k) * kChunk;
-    chunks_[k].size = std::min(kChunk, total - chunks_[k].begin);
-    chunks_[k].product.resize(policy.param_count());
+  auto split = [&](Eigen::Index total, std::vector<Chunk>& chunks) {
+    const auto count = static_cast<std::size_t>((total + kChunk - 1) / kChunk);
+    chunks.resize(count);
+    for (std::size_t k = 0; k < count; ++k) {
+      chunks[k].begin = static_cast<Eigen::Index>(k) * kChunk;
+      chunks[k].size = std::min(kChunk, total - chunks[k].begin);
+      chunks[k].product.resize(policy.param_count());
+    }
+  };
+  split(samples_.states.cols(), chunks_);
+  const auto stride = static_cast<Eigen::Index>(std::max(1.0, std::round(1.0 / config_.fisher_fraction)));
+  fisher_source_ = &samples_.states;
+  if (stride > 1) {
+    const Eigen::Index kept = (samples_.states.cols() + stride - 1) / stride;
+    fisher_states_.resize(samples_.states.rows(), kept);
+    for (Eigen::Index j = 0; j < kept; ++j) fisher_states_.col(j) = samples_.states.col(j * stride);
+    fisher_source_ = &fisher_states_;
   }
-  for_each_index(count, [&](std::size_t k) {
-    Chunk& c = chunks_[k];
-    policy.forward(samples_.states.middleCols(c.begin, c.size), c.ws);
+  split(fisher_source_->cols(), fisher_chunks_);
+  for_each_index(fisher_chunks_.size(), [&](std::size_t k) {
+    Chunk& c = fisher_chunks_[k];
+    policy.forward(fisher_source_->middleCols(c.begin, c.size), c.ws);
   });
 }
 
 void Cpo::pooled_fisher(const agents::GaussianPolicy& policy, const Eigen::VectorXd& v,
                         Eigen::VectorXd& out) {
-  for_each_index(chunks_.size(), [&](std::size_t k) {
-    policy.fisher_vector_product_after_forward(v, 0.0, chunks_[k].ws, chunks_[k].product);
+  for_each_index(fisher_chunks_.size(), [&](std::size_t k) {
+    policy.fisher_vector_product_after_forward(v, 0.0, fisher_chunks_[k].ws, fisher_chunks_[k].product);
   });
-  // Each chunk's product is the mean over its samples: weight by its share of the pool.
-  const auto total = static_cast<double>(samples_.states.cols());
+  // Each chunk's product is the mean over its samples: weight by its share of the Fisher's samples.
+  const auto total = static_cast<double>(fisher_source_->cols());
   out = config_.damping * v;
-  for (const Chunk& c : chunks_) out.noalias() += (static_cast<double>(c.size) / total) * c.product;
+  for (const Chunk& c : fisher_chunks_) out.noalias() += (static_cast<double>(c.size) / total) * c.product;
 }
 
 double Cpo::pool(std::span<const LearnerBatch> batches, const StepPlan& plan) {

@@ -111,17 +111,17 @@ UpdateDiagnostics Ppo::update(std::span<const LearnerBatch> batches, agents::Gau
       grad_ = -grad_;  // Adam minimizes; the surrogate is maximized
       if (adam_.step(policy.params(), grad_)) ++out.gradient_steps;
     }
-    if (config_.target_kl > 0.0 &&
-        policy.mean_kl(samples_.states, samples_.old_mean, samples_.old_std, ws_) > 1.5 * config_.target_kl)
+    if (config_.target_kl > 0.0 && policy.mean_kl(samples_.states, samples_.old_mean, samples_.old_std,
+                                                  pool_ws_) > 1.5 * config_.target_kl)
       break;
   }
-  out.kl = policy.mean_kl(samples_.states, samples_.old_mean, samples_.old_std, ws_);
-  out.entropy = policy.entropy(samples_.states, ws_).mean();
+  out.kl = policy.mean_kl(samples_.states, samples_.old_mean, samples_.old_std, pool_ws_);
+  out.entropy = policy.entropy(samples_.states, pool_ws_).mean();
   double unused_fraction = 0.0;
   entropy_grad_.setZero(policy.param_count());  // scratch: the gradient is not needed here
-  const double surrogate =
-      clipped_surrogate(policy, samples_.states, samples_.actions, samples_.old_log_probs,
-                        samples_.advantages, config_.clip, ws_, weights_, entropy_grad_, unused_fraction);
+  const double surrogate = clipped_surrogate(policy, samples_.states, samples_.actions,
+                                             samples_.old_log_probs, samples_.advantages, config_.clip,
+                                             pool_ws_, weights_, entropy_grad_, unused_fraction);
   out.surrogate_before =
       samples_.advantages.mean();  // ratio 1 everywhere: the mean standardized advantage, ~0
   out.surrogate_after = surrogate;

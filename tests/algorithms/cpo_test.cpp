@@ -312,6 +312,55 @@ TEST(Pcpo, RecoveryFromAllRecoversWheneverTheWholePoolIsInfeasible) {
   EXPECT_EQ(a.params(), b.params());
 }
 
+// cpo.fisher_fraction: the Fisher-vector products on every k-th sample of the pool, the gradients on
+// all of them: q, r and s as computed here by hand with that Fisher.
+TEST(Cpo, FisherFractionSubsamplesOnlyTheFisher) {
+  Fixture f({0.2, 0.5, 0.9, 0.1});
+  agents::GaussianPolicy policy = f.policy;
+  CpoConfig config;
+  config.cg_iterations = 200;  // to convergence: the two sums' rounding stays small
+  config.cg_tolerance = 1e-14;
+  config.fisher_fraction = 0.25;  // every 4th sample
+  Cpo cpo(config, kLimit);
+  sim::Rng rng(1, 0);
+  const UpdateDiagnostics d = cpo.update(f.batches, policy, rng);
+  Eigen::MatrixXd states(2, 64), actions(1, 64), fisher_states(2, 16);
+  Eigen::VectorXd adv(64), risk_adv(64);
+  for (int i = 0; i < 4; ++i) {
+    states.middleCols(16 * i, 16) = f.sets[i].observations;
+    actions.middleCols(16 * i, 16) = f.sets[i].actions;
+    adv.segment(16 * i, 16) = f.batches[i].advantages;
+    risk_adv.segment(16 * i, 16) = f.batches[i].risk_advantages;
+  }
+  for (int j = 0; j < 16; ++j) fisher_states.col(j) = states.col(4 * j);
+  const double mean = adv.mean(), sd = std::sqrt((adv.array() - mean).square().mean());
+  adv = (adv.array() - mean) / (sd + 1e-8);
+  risk_adv.array() -= risk_adv.mean();
+  agents::PolicyWorkspace ws;
+  Eigen::VectorXd g = Eigen::VectorXd::Zero(f.policy.param_count()), b = g;
+  f.policy.log_prob_gradient(states, actions, adv / 64.0, ws, g);
+  f.policy.log_prob_gradient(states, actions, risk_adv / 64.0, ws, b);
+  CgWorkspace cg;
+  Eigen::VectorXd x_g, p;
+  auto fisher = [&](const Eigen::VectorXd& v, Eigen::VectorXd& out) {
+    f.policy.fisher_vector_product(fisher_states, v, config.damping, ws, out);
+  };
+  conjugate_gradient(fisher, g, config.cg_iterations, config.cg_tolerance, x_g, cg);
+  conjugate_gradient(fisher, b, config.cg_iterations, config.cg_tolerance, p, cg);
+  EXPECT_NEAR(extra(d, "q"), g.dot(x_g), 1e-9 * g.dot(x_g));
+  EXPECT_NEAR(extra(d, "s"), b.dot(p), 1e-9 * b.dot(p));
+  EXPECT_NEAR(extra(d, "r"), g.dot(p), 1e-9 * std::abs(g.dot(p)));
+  // The whole pool's Fisher gives another s.
+  conjugate_gradient(
+      [&](const Eigen::VectorXd& v, Eigen::VectorXd& out) {
+        f.policy.fisher_vector_product(states, v, config.damping, ws, out);
+      },
+      b, config.cg_iterations, config.cg_tolerance, p, cg);
+  EXPECT_GT(std::abs(extra(d, "s") - b.dot(p)), 1e-3 * b.dot(p));
+  config.fisher_fraction = 0.0;
+  EXPECT_THROW(Cpo(config, kLimit), std::invalid_argument);
+}
+
 // pcpo.rule names a reading; anything else is an error naming the key.
 TEST(Pcpo, RuleIsReadFromTheConfig) {
   sim::Config config;

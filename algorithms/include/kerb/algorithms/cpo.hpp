@@ -29,14 +29,18 @@ struct CpoConfig {
       1e-3;  ///< delta of the trust region 1/2 x^T H x <= delta and the line search's KL bound (paper: 1e-3)
   double damping = 0.1;    ///< added to the Fisher matrix: (F + damping I); the same for the feasibility test
   int cg_iterations = 15;  ///< conjugate-gradient iterations per solve
-  double cg_tolerance = 1e-10;      ///< stop CG early once |residual| <= this x |right-hand side|
-  int line_search_steps = 15;       ///< fractions ratio^j, j = 0 .. steps - 1, tried in turn
-  double line_search_ratio = 0.8;   ///< backtracking factor
+  double cg_tolerance = 1e-10;     ///< stop CG early once |residual| <= this x |right-hand side|
+  int line_search_steps = 15;      ///< fractions ratio^j, j = 0 .. steps - 1, tried in turn
+  double line_search_ratio = 0.8;  ///< backtracking factor
+  double fisher_fraction = 1.0;    ///< share of the pool in the Fisher-vector products (every round(1 /
+                                 ///< this)-th sample, as TRPO subsamples its Fisher); the gradients, the line
+                                 ///< search and the KL always use every sample
   LinearizedTolerances tolerances;  ///< thresholds of the degenerate cases
 };
 
 /// Reads [cpo] keys (cpo.max_kl, cpo.damping, cpo.cg_iterations, cpo.cg_tolerance,
-/// cpo.line_search_steps, cpo.line_search_ratio). Throws sim::ConfigError naming the key.
+/// cpo.line_search_steps, cpo.line_search_ratio, cpo.fisher_fraction). Throws sim::ConfigError naming the
+/// key.
 CpoConfig load_cpo_config(sim::Config& config);
 
 /// CPO on the pooled samples of all learners.
@@ -102,9 +106,10 @@ class Cpo : public Algorithm {
     Eigen::VectorXd product, kl_per_sample;
     double reward = 0.0, risk = 0.0, kl = 0.0;  // sums over the chunk's samples
   };
-  // Splits the pool into chunks and runs the forward pass of each at the current parameters.
+  // Splits the pool into chunks (the line search's) and the Fisher's samples (the pool, or every k-th
+  // sample of it) into chunks of their own, whose forward passes it runs at the current parameters.
   void prepare_chunks(const agents::GaussianPolicy& policy);
-  // (F + damping I) v on the pool, chunk by chunk, summed in chunk order.
+  // (F + damping I) v on the Fisher's samples, chunk by chunk, summed in chunk order.
   void pooled_fisher(const agents::GaussianPolicy& policy, const Eigen::VectorXd& v, Eigen::VectorXd& out);
 
   // Pools the risk learners' samples into samples_ (risk advantages centred over the pool; reward
@@ -119,7 +124,10 @@ class Cpo : public Algorithm {
   double risk_limit_ = 0.0;
   agents::PolicyWorkspace ws_;
   CgWorkspace cg_ws_;
-  std::vector<Chunk> chunks_;
+  std::vector<Chunk> chunks_, fisher_chunks_;
+  Eigen::MatrixXd fisher_states_;  // the Fisher's subsample when fisher_fraction < 1
+  const Eigen::MatrixXd* fisher_source_ =
+      nullptr;  // the Fisher's samples: the pool's states or the subsample
   StepPlan plan_;
   // The pooled samples of the step and their scratch; in_reward_[j]: sample j is a reward learner's.
   PooledSamples samples_;

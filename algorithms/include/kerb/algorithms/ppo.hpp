@@ -50,7 +50,9 @@ class Ppo final : public Algorithm {
  private:
   PpoConfig config_;
   agents::Adam adam_;
-  agents::PolicyWorkspace ws_;
+  agents::PolicyWorkspace ws_;       // minibatch passes
+  agents::PolicyWorkspace pool_ws_;  // whole-pool passes: a workspace of their own, never resized between
+                                     // the two sizes (each resize reallocates its large buffers)
   // Pooled samples of the current update and minibatch scratch, kept to avoid reallocation.
   PooledSamples samples_;
   Eigen::MatrixXd mb_states_, mb_actions_;
