@@ -42,6 +42,10 @@ bool requires_reward_gain(CpoCase c) {
 
 }  // namespace
 
+Eigen::Index fisher_stride(const CpoConfig& config) {
+  return static_cast<Eigen::Index>(std::max(1.0, std::round(1.0 / config.fisher_fraction)));
+}
+
 CpoConfig load_cpo_config(sim::Config& cfg) {
   CpoConfig c;
   c.max_kl = cfg.get_double("cpo.max_kl", c.max_kl, 1e-12, 10.0);
@@ -101,7 +105,7 @@ void Cpo::prepare_chunks(const agents::GaussianPolicy& policy) {
     }
   };
   split(samples_.states.cols(), chunks_);
-  const auto stride = static_cast<Eigen::Index>(std::max(1.0, std::round(1.0 / config_.fisher_fraction)));
+  const Eigen::Index stride = fisher_stride(config_);
   fisher_source_ = &samples_.states;
   if (stride > 1) {
     const Eigen::Index kept = (samples_.states.cols() + stride - 1) / stride;
@@ -367,9 +371,19 @@ double Pcpo::learner_s(std::size_t i, const LearnerBatch& batch, const agents::G
   k.b.setZero(policy.param_count());
   policy.log_prob_gradient_after_log_prob(set.actions, k.weights, k.ws, k.b);
   if (k.b.squaredNorm() <= config().tolerances.b_negligible) return 0.0;
-  // k.ws holds the forward pass of log_prob() above: every product reuses it.
+  // The Fisher on the learner's samples, or every k-th of them as for the step (cpo.fisher_fraction);
+  // k.ws holds the forward pass of log_prob() above, which every product reuses when all are used.
+  const auto stride = fisher_stride(config());
+  agents::PolicyWorkspace* fisher_ws = &k.ws;
+  if (stride > 1) {
+    const Eigen::Index kept = (n + stride - 1) / stride;
+    k.fisher_states.resize(set.observations.rows(), kept);
+    for (Eigen::Index j = 0; j < kept; ++j) k.fisher_states.col(j) = set.observations.col(j * stride);
+    policy.forward(k.fisher_states, k.fisher_ws);
+    fisher_ws = &k.fisher_ws;
+  }
   auto fvp = [&](const Eigen::VectorXd& v, Eigen::VectorXd& out) {
-    policy.fisher_vector_product_after_forward(v, config().damping, k.ws, out);
+    policy.fisher_vector_product_after_forward(v, config().damping, *fisher_ws, out);
   };
   const CgResult cg = conjugate_gradient(fvp, k.b, config().cg_iterations, config().cg_tolerance, k.p, k.cg);
   return cg.finite ? k.b.dot(k.p) : kNan;

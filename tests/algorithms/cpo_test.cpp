@@ -357,6 +357,21 @@ TEST(Cpo, FisherFractionSubsamplesOnlyTheFisher) {
       },
       b, config.cg_iterations, config.cg_tolerance, p, cg);
   EXPECT_GT(std::abs(extra(d, "s") - b.dot(p)), 1e-3 * b.dot(p));
+  // Parallel CPO's feasibility tests subsample each learner's own samples alike: s_0 by hand.
+  agents::GaussianPolicy pcpo_policy = f.policy;
+  const UpdateDiagnostics dp = Pcpo(config, kLimit).update(f.batches, pcpo_policy, rng);
+  Eigen::MatrixXd own_fisher(2, 4);
+  for (int j = 0; j < 4; ++j) own_fisher.col(j) = f.sets[0].observations.col(4 * j);
+  Eigen::VectorXd own_risk = f.batches[0].risk_advantages;
+  own_risk.array() -= own_risk.mean();
+  Eigen::VectorXd b0 = Eigen::VectorXd::Zero(f.policy.param_count()), p0;
+  f.policy.log_prob_gradient(f.sets[0].observations, f.sets[0].actions, own_risk / 16.0, ws, b0);
+  conjugate_gradient(
+      [&](const Eigen::VectorXd& v, Eigen::VectorXd& out) {
+        f.policy.fisher_vector_product(own_fisher, v, config.damping, ws, out);
+      },
+      b0, config.cg_iterations, config.cg_tolerance, p0, cg);
+  EXPECT_NEAR(extra(dp, "s_0"), b0.dot(p0), 1e-9 * b0.dot(p0));
   config.fisher_fraction = 0.0;
   EXPECT_THROW(Cpo(config, kLimit), std::invalid_argument);
 }

@@ -38,6 +38,9 @@ struct CpoConfig {
   LinearizedTolerances tolerances;  ///< thresholds of the degenerate cases
 };
 
+/// Every how many samples the Fisher-vector products take one: round(1 / fisher_fraction), at least 1.
+Eigen::Index fisher_stride(const CpoConfig& config);
+
 /// Reads [cpo] keys (cpo.max_kl, cpo.damping, cpo.cg_iterations, cpo.cg_tolerance,
 /// cpo.line_search_steps, cpo.line_search_ratio, cpo.fisher_fraction). Throws sim::ConfigError naming the
 /// key.
@@ -173,9 +176,10 @@ class Pcpo final : public Cpo {
  private:
   // Scratch of one learner's feasibility test.
   struct LearnerScratch {
-    agents::PolicyWorkspace ws;
+    agents::PolicyWorkspace ws, fisher_ws;
     CgWorkspace cg;
     Eigen::VectorXd weights, b, p;
+    Eigen::MatrixXd fisher_states;  // the Fisher's subsample of the learner's samples
   };
   // s_i = b_i^T (H_i + damping I)^-1 b_i on learner i's own samples (risk advantages centred over
   // them). Learners may be computed in parallel (each has its own scratch).
