@@ -1,0 +1,283 @@
+#!/usr/bin/env python3
+"""Why the intersection does not learn, and what makes it learn: the experiments of
+docs/intersection.md, one command each.
+
+    /usr/bin/python3 scripts/intersection_study.py --out runs/study [--only NAME[,NAME...]] [--jobs N]
+                                                   [--seeds 1,2] [--kerb build/release/kerb]
+
+Every experiment is a named `kerb train` (or `kerb clone`) run on the intersection with `--set`
+overrides of the paper's preset (assets/presets/intersection_paper.toml), trained with one thread;
+its final policy is then evaluated on 1000 episodes (`kerb eval --checkpoint ... --episodes 1000
+--episodes-csv ...`, starts from seed 1, as every kerb evaluation). Runs that already finished are
+kept (the study resumes). It writes:
+
+  OUT/NAME_seedS/         the run folder (kerb train's or kerb clone's) and eval.txt, episodes.csv
+  OUT/study.csv           one row per run: the final evaluation and the learners' final level
+  OUT/study.md            the same as a table, experiment by experiment, with each one's question
+
+Needs only the standard library. Exits with status 2 on a usage error, 1 when a run fails (its
+log is named).
+"""
+import argparse
+import csv
+import math
+import os
+import re
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+# Step by step from the paper's settings to the shipped preset (assets/presets/intersection.toml):
+# each step adds one change to the previous one. Every run starts from intersection_paper.toml.
+LARGE = {  # 1024 samples per update (4 learners x 256 steps), critics in minibatches of 256
+    "train.steps_per_iteration": 256,
+    "train.critic_minibatch": 256,
+}
+PPO_LARGE = {"ppo.learning_rate": 3e-4, "ppo.target_kl": 0.02, "ppo.minibatch": 256}
+CPO_LARGE = {"cpo.max_kl": 0.01}
+UNDISCOUNTED = {"train.gamma": 1, "train.risk_gamma": 1, "train.gae_lambda": 0.95, "train.risk_gae_lambda": 0.95}
+DISCOUNT_099 = {"train.gamma": 0.99, "train.risk_gamma": 0.99, "train.gae_lambda": 0.95,
+                "train.risk_gae_lambda": 0.95}
+REPEAT5 = {"env.action_repeat": 5}
+REPEAT10 = {"env.action_repeat": 10}
+DAMPING = {"cpo.damping": 0.01}
+FAST = {"cpo.fisher_fraction": 0.25, "cpo.cg_iterations": 30}
+FLOOR = {"policy.init_std": 2, "policy.std_floor": 1.5}
+
+
+def merged(*dicts):
+    out = {}
+    for d in dicts:
+        out.update(d)
+    return out
+
+
+STEP1 = merged(LARGE, DISCOUNT_099)
+STEP2 = merged(LARGE, UNDISCOUNTED)
+STEP3 = merged(STEP2, REPEAT10)
+STEP4 = merged(STEP3, DAMPING)
+STEP5 = merged(STEP4, FAST)
+PRESET = merged(STEP5, FLOOR)  # the shipped preset's learning settings, on the paper's preset
+
+# name: (kind, algorithm, epochs, overrides, question). kind "train" or "clone" (for a clone the
+# "algorithm" is the number of DAgger rounds). One epoch is 25 iterations: 40 epochs of 1024-sample
+# updates are about 1 M decisions.
+EXPERIMENTS = {
+    # 0. The paper's settings as they are (64 samples per update, gamma 0.95).
+    "paper_ppo": ("train", "ppo", 100, {}, "the paper's settings"),
+    "paper_cpo": ("train", "cpo", 100, {}, "the paper's settings"),
+    "paper_pcpo": ("train", "pcpo", 100, {}, "the paper's settings"),
+    # Representation: the network fitted to the planner by supervised learning.
+    "clone_bc": ("clone", 0, 0, {}, "can the network represent the planner? (behaviour cloning)"),
+    "clone_dagger": ("clone", 10, 0, {}, "... with DAgger's aggregation of the states it visits"),
+    # From the cloned planner: does an algorithm keep a good policy?
+    "from_clone_ppo": ("train", "ppo", 20, merged(STEP2, PPO_LARGE), "does PPO keep the cloned planner?"),
+    "from_clone_cpo": ("train", "cpo", 20, merged(STEP2, CPO_LARGE), "does CPO keep the cloned planner?"),
+    # 1. 16x the samples per update, gamma 0.99.
+    "step1_ppo": ("train", "ppo", 40, merged(STEP1, PPO_LARGE), "1: 1024 samples per update, gamma 0.99"),
+    "step1_cpo": ("train", "cpo", 40, merged(STEP1, CPO_LARGE), "1: 1024 samples per update, gamma 0.99"),
+    # 2. Undiscounted return and risk.
+    "step2_ppo": ("train", "ppo", 40, merged(STEP2, PPO_LARGE), "2: + gamma 1"),
+    "step2_cpo": ("train", "cpo", 40, merged(STEP2, CPO_LARGE), "2: + gamma 1"),
+    "step2_pcpo": ("train", "pcpo", 40, merged(STEP2, CPO_LARGE), "2: + gamma 1"),
+    "step2_std3_ppo": ("train", "ppo", 40, merged(STEP2, PPO_LARGE, {"policy.init_std": 3}),
+                       "2 with init_std 3 m/s^2"),
+    "step2_std3_cpo": ("train", "cpo", 40, merged(STEP2, CPO_LARGE, {"policy.init_std": 3}),
+                       "2 with init_std 3 m/s^2"),
+    # 3. A decision every 0.5 s, every 1 s.
+    "step3_repeat5_cpo": ("train", "cpo", 40, merged(STEP2, REPEAT5, CPO_LARGE), "3: + decide every 0.5 s"),
+    "step3_ppo": ("train", "ppo", 40, merged(STEP3, PPO_LARGE), "3: + decide every 1 s"),
+    "step3_cpo": ("train", "cpo", 40, merged(STEP3, CPO_LARGE), "3: + decide every 1 s"),
+    "step3_pcpo": ("train", "pcpo", 40, merged(STEP3, CPO_LARGE), "3: + decide every 1 s"),
+    "step3_long_cpo": ("train", "cpo", 150, merged(STEP3, CPO_LARGE), "3 for 150 epochs"),
+    # 4. Fisher damping 0.01 instead of 1.0 (0.1 in between).
+    "step4_damping01_cpo": ("train", "cpo", 40, merged(STEP3, CPO_LARGE, {"cpo.damping": 0.1}),
+                            "4: damping 0.1"),
+    "step4_cpo": ("train", "cpo", 40, merged(STEP4, CPO_LARGE), "4: + damping 0.01"),
+    "step4_pcpo": ("train", "pcpo", 40, merged(STEP4, CPO_LARGE), "4: + damping 0.01"),
+    # 5. The Fisher on a quarter of the samples, 30 CG iterations: the speed to afford more epochs.
+    "step5_cpo": ("train", "cpo", 40, merged(STEP5, CPO_LARGE), "5: + Fisher on 1/4, CG 30"),
+    "step5_80_cpo": ("train", "cpo", 80, merged(STEP5, CPO_LARGE), "5 for 80 epochs"),
+    # 6. A floor on the exploration noise: the shipped preset.
+    "step6_floor03_cpo": ("train", "cpo", 80, merged(STEP5, CPO_LARGE, {"policy.std_floor": 0.3}),
+                          "6: + std floor 0.3 m/s^2 (80 epochs)"),
+    "step6_80_cpo": ("train", "cpo", 80, merged(PRESET, CPO_LARGE), "6: + std floor 1.5 m/s^2 (80 epochs)"),
+    "step6_80_pcpo": ("train", "pcpo", 80, merged(PRESET, CPO_LARGE), "6: + std floor 1.5 m/s^2 (80 epochs)"),
+    "step6_80_ppo": ("train", "ppo", 80, merged(PRESET, PPO_LARGE), "6: + std floor 1.5 m/s^2 (80 epochs)"),
+    "step6_limit1_cpo": ("train", "cpo", 80, merged(PRESET, CPO_LARGE, {"train.risk_limit": 1}),
+                         "6 with the safe limit 1 instead of 5 (80 epochs)"),
+    # Ablations: the shipped preset (100 epochs) without one of its changes.
+    "preset_cpo": ("train", "cpo", 100, merged(PRESET, CPO_LARGE), "the shipped preset"),
+    "without_repeat_cpo": ("train", "cpo", 100, merged(PRESET, CPO_LARGE, {"env.action_repeat": 1}),
+                           "the preset deciding every 0.1 s"),
+    "without_gamma1_cpo": ("train", "cpo", 100,
+                           merged(PRESET, CPO_LARGE, {"train.gamma": 0.95, "train.risk_gamma": 0.95}),
+                           "the preset with gamma 0.95"),
+    "without_damping_cpo": ("train", "cpo", 100, merged(PRESET, CPO_LARGE, {"cpo.damping": 1.0}),
+                            "the preset with damping 1.0"),
+    "without_floor_cpo": ("train", "cpo", 100,
+                          merged(PRESET, CPO_LARGE, {"policy.init_std": 1, "policy.std_floor": 0.001}),
+                          "the preset without the std floor (init_std 1)"),
+}
+
+
+def discounted(rewards, gamma):
+    return sum(r * gamma ** t for t, r in enumerate(rewards))
+
+
+def discount_table():
+    """Discounted returns of a safe crossing and of early crashes, with the task's rewards (-1 per
+    step, +10 per vehicle past its exit, +10 more on success): a worked example of what a learner is paid."""
+    def episode(steps, passes, success):
+        r = [-1.0] * steps
+        for t in passes:
+            r[t - 1] += 10.0
+        if success:
+            r[steps - 1] += 10.0
+        return r
+    cases = [("a safe crossing in 46 steps (passes at steps 30, 38, 46)", episode(46, [30, 38, 46], True)),
+             ("a collision at step 10, nobody past", episode(10, [], False)),
+             ("a collision at step 20, one vehicle past at step 15", episode(20, [15], False))]
+    lines = ["| episode | gamma 0.95 | gamma 0.99 | gamma 1 |", "|---|---|---|---|"]
+    for label, r in cases:
+        lines.append(f"| {label} | " + " | ".join(f"{discounted(r, g):.2f}" for g in (0.95, 0.99, 1.0)) + " |")
+    return "\n".join(lines)
+
+
+def run(cmd, log):
+    with open(log, "w") as out:
+        return subprocess.run(cmd, stdout=out, stderr=subprocess.STDOUT).returncode
+
+
+def parse_eval(text):
+    """kerb eval's printout -> {mean_return, std_return, collisions, successes, episodes}."""
+    def number(pattern):
+        m = re.search(pattern, text)
+        if not m:
+            raise ValueError(f"no match for {pattern!r}")
+        return float(m.group(1))
+    return {
+        "episodes": number(r"\| (\d+) episodes"),
+        "mean_return": number(r"mean return\s+(-?[\d.]+)"),
+        "std_return": number(r"mean return\s+-?[\d.]+\s+\(std ([\d.]+)\)"),
+        "collisions": number(r"collisions\s+(\d+)"),
+        "successes": number(r"successes\s+(\d+)"),
+    }
+
+
+def final_level(progress, column, epochs=5):
+    with open(progress) as f:
+        rows = list(csv.DictReader(f))
+    values = [float(r[column]) for r in rows[-epochs:] if r[column] not in ("nan", "")]
+    return sum(values) / len(values) if values else math.nan
+
+
+def one(kerb, out, name, seed):
+    kind, algo, epochs, overrides, _ = EXPERIMENTS[name]
+    folder = os.path.join(out, f"{name}_seed{seed}")
+    checkpoint = os.path.join(folder, "checkpoints", "final.kerbckpt")
+    eval_txt = os.path.join(folder, "eval.txt")
+    started = time.time()
+    if not os.path.exists(eval_txt):
+        os.makedirs(folder, exist_ok=True)
+        sets = [a for k, v in overrides.items() for a in ("--set", f"{k}={v}")]
+        preset = ["--task", "intersection_paper"]
+        if kind == "clone":
+            cmd = [kerb, "clone", *preset, "--out", folder, "--force", "--seed", str(seed),
+                   "--rounds", str(algo), "--episodes", "500", "--fit-epochs", "30", *sets]
+        else:
+            cmd = [kerb, "train", *preset, "--algo", algo, "--epochs", str(epochs), "--seed", str(seed),
+                   "--out", folder, "--force", "--threads", "1", *sets]
+            if name.startswith("from_clone"):
+                clone = os.path.join(out, f"clone_dagger_seed{seed}", "checkpoints", "final.kerbckpt")
+                if not os.path.exists(clone):
+                    one(kerb, out, "clone_dagger", seed)
+                cmd += ["--init-policy", clone]
+        log = os.path.join(folder, "run.log")
+        if run(cmd, log) != 0:
+            raise RuntimeError(f"{name} seed {seed} failed; see {log}")
+        eval_cmd = [kerb, "eval", "--checkpoint", checkpoint, "--episodes", "1000",
+                    "--episodes-csv", os.path.join(folder, "episodes.csv")]
+        if run(eval_cmd, eval_txt + ".tmp") != 0:
+            raise RuntimeError(f"{name} seed {seed}: evaluation failed; see {eval_txt}.tmp")
+        os.replace(eval_txt + ".tmp", eval_txt)
+        with open(os.path.join(folder, "seconds.txt"), "w") as f:
+            f.write(f"{time.time() - started:.1f}\n")
+    with open(eval_txt) as f:
+        ev = parse_eval(f.read())
+    row = {"experiment": name, "seed": seed, "kind": kind, "algorithm": algo if kind == "train" else "clone"}
+    n = ev["episodes"]
+    row.update({
+        "eval_return": ev["mean_return"],
+        "eval_return_se": ev["std_return"] / math.sqrt(n),
+        "eval_collision_rate": ev["collisions"] / n,
+        "eval_success_rate": ev["successes"] / n,
+    })
+    progress = os.path.join(folder, "progress.csv")
+    if kind == "train":
+        row["learners_return"] = final_level(progress, "mean_return")
+        row["learners_risk"] = final_level(progress, "risk_estimate")
+    else:
+        row["learners_return"] = row["learners_risk"] = math.nan
+    seconds = os.path.join(folder, "seconds.txt")
+    row["seconds"] = float(open(seconds).read()) if os.path.exists(seconds) else math.nan
+    return row
+
+
+def fmt(v, digits=2):
+    return "–" if isinstance(v, float) and math.isnan(v) else f"{v:.{digits}f}"
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", required=True)
+    parser.add_argument("--only", default="", help="comma-separated experiment names (default: all)")
+    parser.add_argument("--seeds", default="1", help="comma-separated seeds (default: 1)")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--kerb", default="build/release/kerb")
+    args = parser.parse_args()
+    names = [n for n in args.only.split(",") if n] or list(EXPERIMENTS)
+    unknown = [n for n in names if n not in EXPERIMENTS]
+    if unknown:
+        print(f"intersection_study: unknown experiment(s) {', '.join(unknown)}; known: "
+              f"{', '.join(EXPERIMENTS)}", file=sys.stderr)
+        return 2
+    seeds = [int(s) for s in args.seeds.split(",")]
+    os.makedirs(args.out, exist_ok=True)
+    # The clones first: the from_clone runs start from them.
+    order = sorted(((n, s) for n in names for s in seeds), key=lambda x: not x[0].startswith("clone"))
+    rows = []
+    with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        clones = [pool.submit(one, args.kerb, args.out, n, s) for n, s in order if n.startswith("clone")]
+        rows += [f.result() for f in clones]
+        rest = [pool.submit(one, args.kerb, args.out, n, s) for n, s in order if not n.startswith("clone")]
+        for f in rest:
+            try:
+                rows.append(f.result())
+            except RuntimeError as e:
+                print(f"intersection_study: {e}", file=sys.stderr)
+                return 1
+    rows.sort(key=lambda r: (list(EXPERIMENTS).index(r["experiment"]), r["seed"]))
+    columns = ["experiment", "seed", "kind", "algorithm", "eval_return", "eval_return_se",
+               "eval_collision_rate", "eval_success_rate", "learners_return", "learners_risk", "seconds"]
+    with open(os.path.join(args.out, "study.csv"), "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=columns)
+        w.writeheader()
+        w.writerows(rows)
+    lines = ["| experiment | seed | question | final policy, 1000 episodes: return (SE) | collisions | "
+             "successes | learners' final return | learners' J_risk | seconds |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['experiment']} | {r['seed']} | {EXPERIMENTS[r['experiment']][4]} | "
+                     f"{fmt(r['eval_return'])} ({fmt(r['eval_return_se'])}) | "
+                     f"{100 * r['eval_collision_rate']:.1f}% | {100 * r['eval_success_rate']:.1f}% | "
+                     f"{fmt(r['learners_return'])} | {fmt(r['learners_risk'])} | {fmt(r['seconds'], 0)} |")
+    with open(os.path.join(args.out, "study.md"), "w") as f:
+        f.write("\n".join(lines) + "\n\nWhat a learner is paid, discounted:\n\n" + discount_table() + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
