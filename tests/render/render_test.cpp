@@ -276,6 +276,7 @@ TEST(Episode, LaneKeepingVideoAndStillOfTheBaseline) {
 TEST(Episode, IntersectionFramesFollowTheControlPeriodsWhateverTheActionRepeat) {
   sim::Config config = sim::Config::load(sim::assets_dir() + "/presets/intersection.toml");
   sim::IntersectionSetup setup = sim::load_intersection(config);
+  setup.env.action_repeat = 1;
   const sim::IntersectionPolicy constant_speed = [](std::span<const double>, const sim::IntersectionState&) {
     return std::array<double, sim::kIntersectionVehicles>{};
   };

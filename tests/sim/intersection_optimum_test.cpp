@@ -24,8 +24,9 @@ IntersectionSetup shipped() {
   return load_intersection(config);  // every default: the shipped layout and settings
 }
 
+// The task at the paper's settings: decisions every control period, as the optimum and the planner take them.
 IntersectionSetup preset() {
-  Config config = Config::load(assets_dir() + "/presets/intersection.toml");
+  Config config = Config::load(assets_dir() + "/presets/intersection_paper.toml");
   return load_intersection(config);
 }
 
