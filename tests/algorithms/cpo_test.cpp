@@ -214,6 +214,25 @@ TEST(Pcpo, WithNoLearnerFeasibleTakesTheRecoveryStep) {
   EXPECT_LT(extra(d, "risk_surrogate_change"), 0.0);  // it lowers the risk surrogate
 }
 
+// q = g^T H^-1 g, r = g^T H^-1 b and s = b^T H^-1 b, H the policy's Fisher on `fisher_states` plus
+// the damping, by CG run to convergence here, against an update's diagnostics (1e-9 relative: the
+// update's config must run CG to convergence too).
+void expect_dual_quantities(const UpdateDiagnostics& d, const agents::GaussianPolicy& policy,
+                            const Eigen::MatrixXd& fisher_states, const Eigen::VectorXd& g,
+                            const Eigen::VectorXd& b, const CpoConfig& config) {
+  agents::PolicyWorkspace ws;
+  CgWorkspace cg;
+  Eigen::VectorXd x_g, p;
+  auto fisher = [&](const Eigen::VectorXd& v, Eigen::VectorXd& out) {
+    policy.fisher_vector_product(fisher_states, v, config.damping, ws, out);
+  };
+  conjugate_gradient(fisher, g, config.cg_iterations, config.cg_tolerance, x_g, cg);
+  conjugate_gradient(fisher, b, config.cg_iterations, config.cg_tolerance, p, cg);
+  EXPECT_NEAR(extra(d, "q"), g.dot(x_g), 1e-9 * g.dot(x_g));
+  EXPECT_NEAR(extra(d, "s"), b.dot(p), 1e-9 * b.dot(p));
+  EXPECT_NEAR(extra(d, "r"), g.dot(p), 1e-9 * std::abs(g.dot(p)));
+}
+
 // The readings of Parallel CPO's rule (PcpoRule), each against what it claims to compute.
 
 // constraint_from_all: the paper's step on the feasible learners' samples, with c from all learners:
@@ -273,16 +292,7 @@ TEST(Pcpo, RiskFromAllTakesTheRewardFromTheFeasibleAndTheRiskFromEveryLearner) {
   Eigen::VectorXd b = Eigen::VectorXd::Zero(f.policy.param_count()), g = b;
   f.policy.log_prob_gradient(states, actions, risk_adv / 64.0, ws, b);
   f.policy.log_prob_gradient(reward_states, reward_actions, adv / 48.0, ws, g);
-  CgWorkspace cg;
-  Eigen::VectorXd x_g, p;
-  auto fisher = [&](const Eigen::VectorXd& v, Eigen::VectorXd& out) {
-    f.policy.fisher_vector_product(states, v, config.damping, ws, out);
-  };
-  conjugate_gradient(fisher, g, config.cg_iterations, config.cg_tolerance, x_g, cg);
-  conjugate_gradient(fisher, b, config.cg_iterations, config.cg_tolerance, p, cg);
-  EXPECT_NEAR(extra(d, "q"), g.dot(x_g), 1e-9 * g.dot(x_g));
-  EXPECT_NEAR(extra(d, "s"), b.dot(p), 1e-9 * b.dot(p));
-  EXPECT_NEAR(extra(d, "r"), g.dot(p), 1e-9 * std::abs(g.dot(p)));
+  expect_dual_quantities(d, f.policy, states, g, b, config);
 }
 
 // recovery_from_all: a feasible learner does not save an infeasible pool. When every learner's
@@ -340,17 +350,10 @@ TEST(Cpo, FisherFractionSubsamplesOnlyTheFisher) {
   Eigen::VectorXd g = Eigen::VectorXd::Zero(f.policy.param_count()), b = g;
   f.policy.log_prob_gradient(states, actions, adv / 64.0, ws, g);
   f.policy.log_prob_gradient(states, actions, risk_adv / 64.0, ws, b);
-  CgWorkspace cg;
-  Eigen::VectorXd x_g, p;
-  auto fisher = [&](const Eigen::VectorXd& v, Eigen::VectorXd& out) {
-    f.policy.fisher_vector_product(fisher_states, v, config.damping, ws, out);
-  };
-  conjugate_gradient(fisher, g, config.cg_iterations, config.cg_tolerance, x_g, cg);
-  conjugate_gradient(fisher, b, config.cg_iterations, config.cg_tolerance, p, cg);
-  EXPECT_NEAR(extra(d, "q"), g.dot(x_g), 1e-9 * g.dot(x_g));
-  EXPECT_NEAR(extra(d, "s"), b.dot(p), 1e-9 * b.dot(p));
-  EXPECT_NEAR(extra(d, "r"), g.dot(p), 1e-9 * std::abs(g.dot(p)));
+  expect_dual_quantities(d, f.policy, fisher_states, g, b, config);
   // The whole pool's Fisher gives another s.
+  CgWorkspace cg;
+  Eigen::VectorXd p;
   conjugate_gradient(
       [&](const Eigen::VectorXd& v, Eigen::VectorXd& out) {
         f.policy.fisher_vector_product(states, v, config.damping, ws, out);
