@@ -2,8 +2,10 @@
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
+#include <charconv>
 #include <cstdint>
 #include <exception>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -19,6 +21,29 @@ namespace {
 
 using kerb::cli::PresetOptions;
 using kerb::sim::Config;
+
+// A seed, checked on the text before CLI11 converts it: a decimal integer from 0 to max. (CLI11's
+// conversion would wrap "-1" to 2^64 - 1 and saturate anything past the type's range.)
+CLI::Validator seed_text(std::uint64_t max) {
+  return CLI::Validator(
+      [max](std::string& text) -> std::string {
+        std::uint64_t value = 0;
+        const char* end = text.data() + text.size();
+        const auto [stop, error] = std::from_chars(text.data(), end, value);
+        if (text.empty() || error != std::errc() || stop != end || value > max) {
+          return fmt::format("'{}' is not a seed: give an integer from 0 to {}", text, max);
+        }
+        return {};
+      },
+      fmt::format("INT in [0 - {}]", max));
+}
+
+// A path that must not be empty (an empty --out would write into the current directory).
+const CLI::Validator kNonEmptyPath(
+    [](std::string& text) -> std::string { return text.empty() ? "the path must not be empty" : ""; }, "PATH");
+
+constexpr auto kMaxSeed = std::numeric_limits<std::uint64_t>::max();
+constexpr auto kMaxTrainSeed = static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max());
 
 void add_preset_options(CLI::App& cmd, PresetOptions& o) {
   cmd.add_option("--config", o.config_path,
@@ -63,7 +88,9 @@ int main(int argc, char** argv) {
   eval->add_option("--episodes", episodes, "Number of evaluation episodes")
       ->check(CLI::Range(1, 1000000))
       ->capture_default_str();
-  eval->add_option("--seed", seed, "Seed of the episodes' random starts")->capture_default_str();
+  eval->add_option("--seed", seed, "Seed of the episodes' random starts")
+      ->check(seed_text(kMaxSeed))
+      ->capture_default_str();
   std::string episodes_csv;
   eval->add_option("--episodes-csv", episodes_csv,
                    "Also write one row per episode (its start and how it ended) to this CSV (intersection)");
@@ -75,9 +102,11 @@ int main(int argc, char** argv) {
   train_cmd->add_option("--algo", train.algo, "Algorithm: ppo, cpo or pcpo (Parallel CPO, the paper's)")
       ->check(CLI::IsMember(kerb::algorithms::algorithm_names()))
       ->capture_default_str();
-  train_cmd->add_option("--seed", train.seed, "Seed (default: the preset's train.seed)");
-  train_cmd->add_option("--epochs", train.epochs, "Epochs (default: the preset's train.epochs)");
-  train_cmd->add_option("--out", train.out, "Run folder to write")->required();
+  train_cmd->add_option("--seed", train.seed, "Seed (default: the preset's train.seed)")
+      ->check(seed_text(kMaxTrainSeed));
+  train_cmd->add_option("--epochs", train.epochs, "Epochs (default: the preset's train.epochs)")
+      ->check(CLI::Range(1, 1000000));
+  train_cmd->add_option("--out", train.out, "Run folder to write")->required()->check(kNonEmptyPath);
   train_cmd
       ->add_option("--threads", train.threads, "Threads (default: all cores); results do not depend on it")
       ->check(CLI::Range(1, 1024));
@@ -109,7 +138,7 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   compare_cmd->add_option("--epochs", compare.epochs, "Epochs per run (default: the preset's train.epochs)")
       ->check(CLI::Range(1, 1000000));
-  compare_cmd->add_option("--out", compare.out, "Folder of the comparison")->required();
+  compare_cmd->add_option("--out", compare.out, "Folder of the comparison")->required()->check(kNonEmptyPath);
   compare_cmd->add_option("--jobs", compare.jobs, "Runs at once, one thread each (default: all cores)")
       ->check(CLI::Range(1, 1024));
   CLI::Option* resume = compare_cmd->add_flag("--resume", compare.resume,
@@ -131,7 +160,7 @@ int main(int argc, char** argv) {
       "clone",
       "Behaviour cloning: fit a policy to the task's baseline controller (DAgger), then evaluate it");
   add_preset_options(*clone_cmd, clone.preset);
-  clone_cmd->add_option("--out", clone.out, "Folder to write")->required();
+  clone_cmd->add_option("--out", clone.out, "Folder to write")->required()->check(kNonEmptyPath);
   clone_cmd->add_option("--episodes", clone.episodes, "Episodes per round")
       ->check(CLI::Range(1, 1000000))
       ->capture_default_str();
@@ -148,6 +177,7 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1e-9, 1.0))
       ->capture_default_str();
   clone_cmd->add_option("--seed", clone.seed, "Seed of the network, the rounds' starts and the minibatches")
+      ->check(seed_text(kMaxSeed))
       ->capture_default_str();
   clone_cmd->add_option("--eval-episodes", clone.eval_episodes, "Evaluation episodes of the final policy")
       ->check(CLI::Range(1, 1000000))
@@ -173,7 +203,9 @@ int main(int argc, char** argv) {
   add_preset_options(*render_cmd, render.preset);
   render_cmd->add_option("--checkpoint", render.checkpoint,
                          "A trained policy (default: the task's baseline)");
-  render_cmd->add_option("--out", render.out, "Video file, .mp4 (H.264) or .avi (Motion JPEG)")->required();
+  render_cmd->add_option("--out", render.out, "Video file, .mp4 (H.264) or .avi (Motion JPEG)")
+      ->required()
+      ->check(kNonEmptyPath);
   render_cmd->add_option("--still", render.still, "Also write one frame as a PNG");
   render_cmd->add_option("--camera", render.camera, "chase, top or overview")
       ->check(CLI::IsMember({"chase", "top", "overview"}))
@@ -181,7 +213,9 @@ int main(int argc, char** argv) {
   render_cmd->add_option("--episodes", render.episodes, "Episodes")
       ->check(CLI::Range(1, 10000))
       ->capture_default_str();
-  render_cmd->add_option("--seed", render.seed, "Seed of the episodes' starts")->capture_default_str();
+  render_cmd->add_option("--seed", render.seed, "Seed of the episodes' starts")
+      ->check(seed_text(kMaxSeed))
+      ->capture_default_str();
   render_cmd->add_option("--width", render.width, "Frame width, pixels")
       ->check(CLI::Range(16, 8192))
       ->capture_default_str();
@@ -200,7 +234,7 @@ int main(int argc, char** argv) {
       "Fidelity study: the bicycle model against the Bullet car (slip and stock tyres) over step steer, sine "
       "steer, constant radius and the ISO 3888-1 double lane change; tables, time series and plots");
   add_preset_options(*validate_cmd, validate.preset);
-  validate_cmd->add_option("--out", validate.out, "Folder to write")->required();
+  validate_cmd->add_option("--out", validate.out, "Folder to write")->required()->check(kNonEmptyPath);
   validate_cmd->add_option("--speeds", validate.speeds_kmh, "Speeds, km/h (default 30,50,70,90)")
       ->delimiter(',')
       ->check(CLI::Range(5.0, 250.0));
@@ -218,6 +252,7 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 1000000))
       ->capture_default_str();
   validate_cmd->add_option("--seed", validate.seed, "Seed of the transfer study's starts")
+      ->check(seed_text(kMaxSeed))
       ->capture_default_str();
   bool no_plots = false;
   validate_cmd->add_flag("--no-plots", no_plots, "Write the tables only (no matplotlib)");

@@ -48,7 +48,8 @@ void check_schema(sim::Config& config) {
 sim::Config load_config_for(const PresetOptions& preset, const std::string& checkpoint) {
   std::string default_config;
   if (!checkpoint.empty()) {
-    const fs::path run_config = fs::path(checkpoint).parent_path().parent_path() / "config.toml";
+    // Absolute first: a bare "final.kerbckpt" given inside the checkpoints folder has no parent path.
+    const fs::path run_config = fs::absolute(checkpoint).parent_path().parent_path() / "config.toml";
     if (fs::exists(run_config)) default_config = run_config.string();
   }
   sim::Config config = load_preset(preset, default_config);

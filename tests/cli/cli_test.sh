@@ -3,7 +3,7 @@
 # and bad input gives exit code 2 with a message naming the file or key and the reason.
 # Usage: cli_test.sh PATH/TO/kerb
 set -uo pipefail
-kerb="$1"
+kerb="$(realpath -- "$1")"  # absolute: some checks run from another folder
 failures=0
 
 # expect EXIT_CODE PATTERN -- ARGS...: runs kerb ARGS, checks the exit code and that the combined
@@ -48,6 +48,30 @@ expect 2 "already holds a run" -- train --task lane_keeping --epochs 1 --out "$r
 expect 0 "mean \|d\|" -- eval --checkpoint "$run/r/checkpoints/final.kerbckpt" --episodes 2
 expect 2 "unknown configuration key: --set train.epoch" -- train --epochs 1 --out "$run/s" --set train.epoch=3
 expect 2 "cannot open" -- eval --checkpoint "$run/none.kerbckpt"
+
+# Arguments that used to be taken silently for something else.
+expect 2 "'-5' is not a seed" -- train --epochs 1 --out "$run/bad_seed" --seed -5
+expect 2 "'9223372036854775808' is not a seed" -- train --epochs 1 --out "$run/bad_seed" --seed 9223372036854775808
+expect 2 "'-1' is not a seed" -- eval --episodes 1 --seed -1
+expect 2 "'1x' is not a seed" -- render --out "$run/bad.mp4" --seed 1x
+expect 2 "epochs.*-5" -- train --epochs -5 --out "$run/bad_epochs"
+expect 2 "must not be empty" -- train --epochs 1 --out ''
+expect 2 "must not be empty" -- compare --epochs 1 --out ''
+if [ -e "$run/bad_seed" ] || [ -e "$run/bad_epochs" ]; then
+  echo "FAIL: a refused train left a folder"; failures=$((failures + 1))
+fi
+# kerb eval --checkpoint inside the checkpoints folder still finds the run's config.toml.
+expect 0 "kerb train: done" -- train --task lane_keeping --algo ppo --epochs 1 --out "$run/r60" \
+  --set train.iterations_per_epoch=1 --set env.speed_kmh=60
+from_run=$("$kerb" eval --checkpoint "$run/r60/checkpoints/final.kerbckpt" --episodes 3 2>&1 | tail -n +2)
+from_inside=$(cd "$run/r60/checkpoints" && "$kerb" eval --checkpoint final.kerbckpt --episodes 3 2>&1 | tail -n +2)
+from_preset=$("$kerb" eval --checkpoint "$run/r60/checkpoints/final.kerbckpt" --task lane_keeping --episodes 3 2>&1 | tail -n +2)
+if [ "$from_inside" != "$from_run" ] || [ "$from_inside" == "$from_preset" ]; then
+  echo "FAIL: kerb eval --checkpoint final.kerbckpt inside the checkpoints folder did not read the run's config.toml"
+  failures=$((failures + 1))
+else
+  echo "ok: kerb eval --checkpoint final.kerbckpt inside the checkpoints folder reads the run's config.toml"
+fi
 
 # CPO and Parallel CPO train through the same command and log one row per iteration.
 for algo in cpo pcpo; do
