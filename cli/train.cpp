@@ -34,6 +34,21 @@ agents::Checkpoint make_checkpoint(const algorithms::Trainer& trainer) {
   return c;
 }
 
+// Removes what kerb train writes into a run folder's checkpoints/ and videos/ (epoch and final
+// checkpoints, their partial writes NAME.kerbckpt.tmp.PID, epoch videos); other files stay.
+void remove_run_outputs(const fs::path& dir) {
+  for (const char* sub : {"checkpoints", "videos"}) {
+    std::error_code error;
+    if (!fs::is_directory(dir / sub, error)) continue;
+    for (const fs::directory_entry& entry : fs::directory_iterator(dir / sub)) {
+      const std::string name = entry.path().filename().string();
+      const bool ours = name.ends_with(".kerbckpt") || name.find(".kerbckpt.tmp.") != std::string::npos ||
+                        (name.starts_with("epoch_") && name.ends_with(".mp4"));
+      if (ours && entry.is_regular_file()) fs::remove(entry.path());
+    }
+  }
+}
+
 }  // namespace
 
 void check_schema(sim::Config& config) {
@@ -142,8 +157,6 @@ int run_train(const TrainOptions& o) {
                     "or pass --force to overwrite it",
                     dir.string()));
   }
-  fs::create_directories(dir / "checkpoints");
-  if (o.video_every > 0) fs::create_directories(dir / "videos");
 
   auto make_env = [&](std::size_t i, std::size_t n) { return task_runtime->make_env(i, n); };
   const int threads = o.threads > 0 ? o.threads : agents::ThreadPool::hardware_threads();
@@ -161,6 +174,11 @@ int run_train(const TrainOptions& o) {
       throw std::runtime_error(fmt::format("--init-policy '{}': {}", o.init_policy, e.what()));
     }
   }
+  // After --init-policy is read (it may be one of them): an overwritten run's checkpoints, partial
+  // checkpoint writes and videos go, so that none of them is mistaken for the new run's.
+  if (o.force) remove_run_outputs(dir);
+  fs::create_directories(dir / "checkpoints");
+  if (o.video_every > 0) fs::create_directories(dir / "videos");
 
   write_file(dir / "config.toml",
              fmt::format("# The fully resolved configuration of this run (defaults included).\n{}",

@@ -45,6 +45,14 @@ if [ "$(wc -l < "$run/r/progress.csv")" != 3 ]; then
   echo "FAIL: progress.csv should hold a header and 2 epochs"; failures=$((failures + 1))
 fi
 expect 2 "already holds a run" -- train --task lane_keeping --epochs 1 --out "$run/r"
+# --force replaces the run: the old run's epoch checkpoints and a partial checkpoint write go, other files stay.
+cp -r "$run/r" "$run/rf" && touch "$run/rf/checkpoints/final.kerbckpt.tmp.12345" "$run/rf/checkpoints/notes.txt"
+expect 0 "kerb train: done" -- train --task lane_keeping --algo ppo --epochs 1 --out "$run/rf" --force \
+  --set train.iterations_per_epoch=1 --set train.checkpoint_every=1
+if [ "$(cd "$run/rf/checkpoints" && ls | tr '\n' ' ')" != "epoch_0001.kerbckpt final.kerbckpt notes.txt " ]; then
+  echo "FAIL: train --force left the old run's checkpoints: $(ls "$run/rf/checkpoints" | tr '\n' ' ')"
+  failures=$((failures + 1))
+fi
 expect 0 "mean \|d\|" -- eval --checkpoint "$run/r/checkpoints/final.kerbckpt" --episodes 2
 expect 2 "unknown configuration key: --set train.epoch" -- train --epochs 1 --out "$run/s" --set train.epoch=3
 expect 2 "cannot open" -- eval --checkpoint "$run/none.kerbckpt"
