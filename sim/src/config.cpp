@@ -157,7 +157,10 @@ double Config::get_double(const std::string& key, double fallback, double lo, do
 std::int64_t Config::get_int(const std::string& key, std::int64_t fallback, std::int64_t lo,
                              std::int64_t hi) {
   const Entry* e = find(key);
-  if (!e) return fallback;
+  if (!e) {
+    remember_default(key, fallback);
+    return fallback;
+  }
   const auto* i = std::get_if<std::int64_t>(&e->value);
   if (!i) fail(key, *e, fmt::format("expected an integer, got {}", describe(e->value)));
   if (*i < lo || *i > hi) fail(key, *e, fmt::format("{} is out of range [{}, {}]", *i, lo, hi));

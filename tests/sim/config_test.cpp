@@ -20,6 +20,23 @@ TEST(Config, ReadsTypedValuesFromNestedTables) {
   c.check_all_used();
 }
 
+// The run's record holds every key read, those that fell back to their defaults included, of every type.
+TEST(Config, TheRecordHoldsEveryDefaultThatWasRead) {
+  Config c = Config::parse("[env]\nspeed_kmh = 50\n", "t.toml", "/base");
+  c.get_double("env.speed_kmh", 0, 0, 100);
+  EXPECT_EQ(c.get_int("train.epochs", 100, 1, 1000), 100);
+  c.get_double("train.gamma", 0.95, 0, 1);
+  c.get_bool("train.flag", true);
+  c.get_string("train.name", "ppo");
+  const std::string record = c.to_toml();
+  for (const char* line : {"speed_kmh = 50", "epochs = 100", "gamma = 0.95", "flag = true", "name = \"ppo\""}) {
+    EXPECT_THAT(record, HasSubstr(line));
+  }
+  // Read back, the record gives the same values.
+  Config again = Config::parse(record, "config.toml", "/base");
+  EXPECT_EQ(again.get_int("train.epochs", 1, 1, 1000), 100);
+}
+
 TEST(Config, OverridesWinAndParseTomlLiterals) {
   Config c = Config::parse("[env]\nspeed_kmh = 50\nname = \"a\"\n", "t.toml", "/base");
   c.set_override("env.speed_kmh=60");
