@@ -254,15 +254,39 @@ class Reader {
   std::size_t pos_ = 0;
 };
 
+// The largest file load_checkpoint reads, far above any checkpoint kerb writes (about 0.5 MB for
+// the 2 x 100 networks): a bound on the allocation, whatever the file claims to be.
+constexpr std::uintmax_t kMaxCheckpointBytes = std::uintmax_t{1} << 32;
+
+// Reads a checkpoint file: a regular file (a pipe would block, a device never end), at most
+// kMaxCheckpointBytes, and only its first bytes when they are not the magic.
 Bytes read_file(const std::filesystem::path& path) {
   std::error_code ec;
-  if (std::filesystem::is_directory(path, ec)) throw std::runtime_error(where(path) + "is a directory");
+  const std::filesystem::file_status status = std::filesystem::status(path, ec);
+  if (std::filesystem::is_directory(status)) throw std::runtime_error(where(path) + "is a directory");
+  if (std::filesystem::exists(status) && !std::filesystem::is_regular_file(status)) {
+    throw std::runtime_error(where(path) + "is not a regular file (a pipe, device or socket)");
+  }
   std::ifstream in(path, std::ios::binary);
   if (!in) {
     const int err = errno;
     throw std::runtime_error(where(path) + "cannot open (" + std::string(std::strerror(err)) + ")");
   }
-  Bytes bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::uintmax_t size = std::filesystem::file_size(path, ec);
+  if (ec) throw std::runtime_error(where(path) + "cannot read its size (" + ec.message() + ")");
+  if (size > kMaxCheckpointBytes) {
+    throw std::runtime_error(where(path) + std::to_string(size) + " bytes, more than any checkpoint (at most " +
+                             std::to_string(kMaxCheckpointBytes) + ")");
+  }
+  const std::size_t head = std::min<std::size_t>(static_cast<std::size_t>(size), kMagic.size());
+  Bytes bytes(head);
+  in.read(reinterpret_cast<char*>(bytes.data()), static_cast<std::streamsize>(head));
+  bytes.resize(static_cast<std::size_t>(in.gcount()));
+  if (bytes.size() == head && std::equal(bytes.begin(), bytes.end(), kMagic.begin())) {
+    bytes.resize(static_cast<std::size_t>(size));  // the magic agrees: now the whole file
+    in.read(reinterpret_cast<char*>(bytes.data() + head), static_cast<std::streamsize>(bytes.size() - head));
+    bytes.resize(head + static_cast<std::size_t>(in.gcount()));  // a file that shrank reads as truncated
+  }  // otherwise only the first bytes: the magic check says what is wrong
   if (in.bad()) throw std::runtime_error(where(path) + "read error");
   return bytes;
 }

@@ -1,5 +1,7 @@
 #include "kerb/agents/checkpoint.hpp"
 
+#include <sys/stat.h>
+
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
@@ -22,6 +24,7 @@ using Bytes = std::vector<unsigned char>;
 using Eigen::MatrixXd;
 using Eigen::VectorXd;
 using ::testing::HasSubstr;
+using ::testing::ThrowsMessage;
 
 // A checkpoint whose every number has all 64 bits in play: random parameters, bounds and statistics.
 Checkpoint make_checkpoint() {
@@ -248,6 +251,33 @@ TEST_F(CheckpointTest, HugeCorruptedLayerWidthIsASizeMismatchNotAnAllocation) {
   EXPECT_THAT(load_error(bytes), HasSubstr("size mismatch: policy.param_count is 49"));
   put_u64(bytes, 8 + 4 + 8 * 3, (1u << 20) + 1);  // beyond the widest layer a checkpoint may declare
   EXPECT_THAT(load_error(bytes), HasSubstr("size out of range: policy.hidden[0]"));
+}
+
+// A pipe would block a whole-file read and a device never end it: neither is read at all.
+TEST_F(CheckpointTest, PipesAndDevicesAreRefusedBeforeAnyRead) {
+  const fs::path fifo = dir_ / "fifo.kerbckpt";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  EXPECT_THAT([&] { load_checkpoint(fifo); },
+              ThrowsMessage<std::runtime_error>(HasSubstr("is not a regular file")));
+  EXPECT_THAT([&] { load_checkpoint("/dev/zero"); },
+              ThrowsMessage<std::runtime_error>(HasSubstr("is not a regular file")));
+}
+
+// A large file that is not a checkpoint is refused on its first bytes (and a sparse 5 GiB one on its size).
+TEST_F(CheckpointTest, LargeFilesAreRefusedWithoutReadingThem) {
+  const fs::path big = dir_ / "big.kerbckpt";
+  {
+    std::ofstream out(big, std::ios::binary);
+    out << "KERBCKPT";
+  }
+  fs::resize_file(big, std::uintmax_t{5} << 30);  // sparse: no disk used
+  EXPECT_THAT([&] { load_checkpoint(big); }, ThrowsMessage<std::runtime_error>(HasSubstr("more than any checkpoint")));
+  fs::resize_file(big, std::uintmax_t{1} << 30);
+  {
+    std::fstream out(big, std::ios::binary | std::ios::in | std::ios::out);
+    out << "NOTACKPT";
+  }
+  EXPECT_THAT([&] { load_checkpoint(big); }, ThrowsMessage<std::runtime_error>(HasSubstr("wrong magic")));
 }
 
 TEST_F(CheckpointTest, DirectoryIsReportedAsSuch) {
