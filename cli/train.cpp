@@ -8,6 +8,8 @@
 #include <ctime>
 #include <filesystem>
 #include <fstream>
+#include <new>
+#include <optional>
 #include <stdexcept>
 
 #include "commands.hpp"
@@ -160,7 +162,18 @@ int run_train(const TrainOptions& o) {
 
   auto make_env = [&](std::size_t i, std::size_t n) { return task_runtime->make_env(i, n); };
   const int threads = o.threads > 0 ? o.threads : agents::ThreadPool::hardware_threads();
-  algorithms::Trainer trainer(train, make_env, std::move(algorithm), threads);
+  // The trainer allocates every buffer of the run up front: a configuration too big for memory fails
+  // here, before the run folder exists, and the error names the keys that size the buffers.
+  std::optional<algorithms::Trainer> trainer_storage;
+  try {
+    trainer_storage.emplace(train, make_env, std::move(algorithm), threads);
+  } catch (const std::bad_alloc&) {
+    throw std::runtime_error(fmt::format(
+        "not enough memory for the run's buffers: train.learners = {} x train.steps_per_iteration = {} "
+        "samples per iteration, networks of {} policy parameters (policy.hidden, critic.hidden); lower them",
+        train.learners, train.steps_per_iteration, sizes.param_count()));
+  }
+  algorithms::Trainer& trainer = *trainer_storage;
   if (!o.init_policy.empty()) {
     const agents::Checkpoint start = agents::load_checkpoint(o.init_policy);
     if (start.normalizer || train.normalize_observations)

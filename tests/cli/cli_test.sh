@@ -68,6 +68,18 @@ expect 2 "must not be empty" -- compare --epochs 1 --out ''
 if [ -e "$run/bad_seed" ] || [ -e "$run/bad_epochs" ]; then
   echo "FAIL: a refused train left a folder"; failures=$((failures + 1))
 fi
+# A configuration too big for memory names the keys that size it, and leaves no run folder. (Not under
+# AddressSanitizer, whose shadow memory needs more address space than the limit leaves.)
+if ! ldd "$kerb" | grep -q libasan; then
+  out=$(ulimit -v 8000000; "$kerb" train --epochs 1 --out "$run/huge" --set train.learners=256 \
+    --set train.steps_per_iteration=1000000 2>&1)
+  rc=$?
+  if [ "$rc" != 2 ] || ! grep -q "train.learners = 256 x train.steps_per_iteration" <<<"$out" || [ -e "$run/huge" ]; then
+    echo "FAIL: a run too big for memory (exit $rc): $out"; failures=$((failures + 1))
+  else
+    echo "ok: a run too big for memory names its keys"
+  fi
+fi
 # kerb eval --checkpoint inside the checkpoints folder still finds the run's config.toml.
 expect 0 "kerb train: done" -- train --task lane_keeping --algo ppo --epochs 1 --out "$run/r60" \
   --set train.iterations_per_epoch=1 --set env.speed_kmh=60
