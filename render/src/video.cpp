@@ -11,7 +11,10 @@ extern "C" {
 #include <libswscale/swscale.h>
 }
 
+#include <unistd.h>
+
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <memory>
 #include <opencv2/imgcodecs.hpp>
@@ -23,6 +26,13 @@ namespace kerb::render {
 namespace fs = std::filesystem;
 
 namespace {
+
+// Where a video or still is written until it is complete: beside the file, with its extension (the
+// container and the image format follow it), renamed to the file's name once complete.
+fs::path partial_path(const fs::path& final_path) {
+  return final_path.parent_path() /
+         (final_path.stem().string() + ".part-" + std::to_string(::getpid()) + final_path.extension().string());
+}
 
 std::string av_error(int code) {
   char text[AV_ERROR_MAX_STRING_SIZE] = {};
@@ -194,13 +204,22 @@ void draw_hud(cv::Mat& bgr, const std::vector<std::string>& lines) {
 }
 
 void write_png(const std::string& path, const cv::Mat& bgr) {
-  bool ok = false;
+  const fs::path partial = partial_path(path);
+  std::string error;
   try {
-    ok = cv::imwrite(path, bgr);
+    if (!cv::imwrite(partial.string(), bgr)) error = "cannot write the PNG";
   } catch (const cv::Exception& e) {
-    throw RenderError(fmt::format("'{}': cannot write the PNG ({})", path, e.what()));
+    error = fmt::format("cannot write the PNG ({})", e.what());
   }
-  if (!ok) throw RenderError(fmt::format("'{}': cannot write the PNG", path));
+  std::error_code ec;
+  if (error.empty()) {
+    fs::rename(partial, path, ec);  // atomic: the PNG is whole or absent
+    if (ec) error = fmt::format("cannot write the PNG ({})", ec.message());
+  }
+  if (!error.empty()) {
+    fs::remove(partial, ec);
+    throw RenderError(fmt::format("'{}': {}", path, error));
+  }
 }
 
 struct VideoFile::Impl {
@@ -237,8 +256,9 @@ VideoFile::VideoFile(const std::string& path, double fps, int width, int height)
   std::string tried;
   if (extension == ".mp4") {
     try {
-      impl_->h264 = std::make_unique<H264File>(path, fps, width, height);
+      impl_->h264 = std::make_unique<H264File>(partial_path(requested).string(), fps, width, height);
       path_ = path;
+      partial_ = partial_path(requested).string();
       codec_ = "avc1";
       return;
     } catch (const RenderError& e) {
@@ -248,11 +268,12 @@ VideoFile::VideoFile(const std::string& path, double fps, int width, int height)
   for (const auto& [codec, file] : tries) {
     const int fourcc = cv::VideoWriter::fourcc(codec[0], codec[1], codec[2], codec[3]);
     try {
-      impl_->writer.open(file.string(), cv::CAP_FFMPEG, fourcc, fps, cv::Size(width, height), true);
+      impl_->writer.open(partial_path(file).string(), cv::CAP_FFMPEG, fourcc, fps, cv::Size(width, height), true);
     } catch (const cv::Exception&) {
     }
     if (impl_->writer.isOpened()) {
       path_ = file.string();
+      partial_ = partial_path(file).string();
       codec_ = codec;
       return;
     }
@@ -267,11 +288,28 @@ VideoFile::VideoFile(const std::string& path, double fps, int width, int height)
 }
 
 VideoFile::~VideoFile() {
-  try {
-    close();
-  } catch (...) {
-  }
+  abandon();
   delete impl_;
+}
+
+void VideoFile::abandon() noexcept {
+  if (impl_ && impl_->h264) {
+    try {
+      impl_->h264.reset();  // releases the encoder and the file without finishing it
+    } catch (...) {
+    }
+  }
+  if (impl_ && impl_->writer.isOpened()) {
+    try {
+      impl_->writer.release();
+    } catch (...) {
+    }
+  }
+  if (!partial_.empty()) {
+    std::error_code ec;
+    fs::remove(partial_, ec);
+    partial_.clear();
+  }
 }
 
 void VideoFile::write(const cv::Mat& bgr) {
@@ -294,19 +332,35 @@ void VideoFile::write(const cv::Mat& bgr) {
 
 void VideoFile::close() {
   if (!impl_ || !impl_->is_open()) return;
-  if (impl_->h264) {
-    const std::unique_ptr<H264File> h264 = std::move(impl_->h264);  // closed once, even when it fails
-    try {
-      h264->close();
-    } catch (const RenderError& e) {
-      throw RenderError(fmt::format("'{}': {}", path_, e.what()));
+  try {
+    if (impl_->h264) {
+      const std::unique_ptr<H264File> h264 = std::move(impl_->h264);  // closed once, even when it fails
+      try {
+        h264->close();  // every write and the trailer checked
+      } catch (const RenderError& e) {
+        throw RenderError(fmt::format("'{}': {}", path_, e.what()));
+      }
+    } else {
+      impl_->writer.release();
+      // OpenCV's writer reports no write error (a full disk gave a file of 10 of 60 frames): the
+      // file is read back for its frame count, from the container's index.
+      cv::VideoCapture capture(partial_, cv::CAP_FFMPEG);
+      const double held = capture.isOpened() ? capture.get(cv::CAP_PROP_FRAME_COUNT) : 0.0;
+      if (std::lround(held) != frames_) {
+        throw RenderError(fmt::format("'{}': the video file holds {} of its {} frames (is the disk full?)",
+                                      path_, std::lround(held), frames_));
+      }
     }
-  } else {
-    impl_->writer.release();
-  }
-  std::error_code ec;
-  if (!fs::exists(path_, ec) || fs::file_size(path_, ec) == 0) {
-    throw RenderError(fmt::format("'{}': the video file is missing or empty after closing", path_));
+    std::error_code ec;
+    if (!fs::exists(partial_, ec) || fs::file_size(partial_, ec) == 0) {
+      throw RenderError(fmt::format("'{}': the video file is missing or empty after closing", path_));
+    }
+    fs::rename(partial_, path_, ec);  // atomic: a reader sees the whole video or none
+    if (ec) throw RenderError(fmt::format("'{}': cannot rename the finished video ({})", path_, ec.message()));
+    partial_.clear();
+  } catch (...) {
+    abandon();
+    throw;
   }
 }
 
@@ -321,11 +375,14 @@ AsyncVideoFile::AsyncVideoFile(const std::string& path, double fps, int width, i
 }
 
 AsyncVideoFile::~AsyncVideoFile() {
-  try {
-    close();
-  } catch (...) {
+  {
+    std::lock_guard lock(mutex_);
+    closing_ = true;
+    queued_.clear();
+    changed_.notify_all();
   }
-}
+  if (worker_.joinable()) worker_.join();
+}  // file_'s destructor removes an unfinished file
 
 cv::Mat& AsyncVideoFile::next_frame() {
   std::unique_lock lock(mutex_);

@@ -176,6 +176,13 @@ expect 2 "the folder '/nonexistent/dir' does not exist" -- render --out /nonexis
   --set env.max_episode_steps=2
 expect 2 "must end in .mp4 or .avi" -- render --out "$run/v/x.gif"
 expect 2 "camera" -- render --out "$run/v/x.mp4" --camera drone
+# A render that fails (here its still) leaves no video, whole or partial.
+mkdir -p "$run/failed"
+expect 2 "cannot write the PNG" -- render --out "$run/failed/x.mp4" --still "$run/failed/nodir/x.png" \
+  --width 64 --height 64 --set env.max_episode_steps=90
+if [ -n "$(ls -A "$run/failed")" ]; then
+  echo "FAIL: a failed render left $(ls "$run/failed")"; failures=$((failures + 1))
+fi
 
 # kerb inspect reads a policy's mean and std at given observations, and names a wrong size.
 expect 0 "observation 0.3,0 +\| mean [-+][0-9.]+ std [0-9.]+" -- inspect --checkpoint "$run/r/checkpoints/final.kerbckpt" \

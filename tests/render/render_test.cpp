@@ -3,10 +3,13 @@
 // reads back with the right frame count, size and changing content, and a writer that cannot open
 // says so.
 #include <gmock/gmock.h>
+#include <sys/resource.h>
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
+#include <csignal>
 #include <cstdlib>
 #include <filesystem>
 #include <numbers>
@@ -16,6 +19,8 @@
 #include <optional>
 #include <set>
 #include <span>
+#include <string>
+#include <vector>
 
 #include "kerb/render/episode.hpp"
 #include "kerb/render/gl_context.hpp"
@@ -239,6 +244,85 @@ TEST(VideoFile, AWrongFrameOrAnUnopenableFileIsAClearError) {
   video.write(cv::Mat(48, 64, CV_8UC3, cv::Scalar(10, 20, 30)));
   video.close();
   EXPECT_GT(fs::file_size(dir / "small.avi"), 0u);
+  fs::remove_all(dir);
+}
+
+// The files in `dir`, sorted.
+std::vector<std::string> files_in(const fs::path& dir) {
+  std::vector<std::string> names;
+  for (const auto& entry : fs::directory_iterator(dir)) names.push_back(entry.path().filename().string());
+  std::sort(names.begin(), names.end());
+  return names;
+}
+
+// Frames of noise: JPEG and H.264 cannot compress them, so a few fill a small file-size limit.
+void write_noise(VideoFile& video, int frames) {
+  cv::Mat frame(240, 320, CV_8UC3);
+  for (int k = 0; k < frames; ++k) {
+    cv::randu(frame, cv::Scalar::all(0), cv::Scalar::all(255));
+    video.write(frame);
+  }
+}
+
+// A full disk, as RLIMIT_FSIZE makes writes beyond a size fail (SIGXFSZ ignored, so write() returns
+// EFBIG); the limit and the signal are restored when it goes.
+struct FileSizeLimit {
+  explicit FileSizeLimit(rlim_t bytes) {
+    getrlimit(RLIMIT_FSIZE, &saved);
+    previous = std::signal(SIGXFSZ, SIG_IGN);
+    rlimit limit = saved;
+    limit.rlim_cur = bytes;
+    setrlimit(RLIMIT_FSIZE, &limit);
+  }
+  ~FileSizeLimit() {
+    setrlimit(RLIMIT_FSIZE, &saved);
+    std::signal(SIGXFSZ, previous);
+  }
+  rlimit saved{};
+  void (*previous)(int) = nullptr;
+};
+
+TEST(VideoFile, AVideoIsWholeOrAbsent) {
+  const fs::path dir = temp_dir();
+  {  // destroyed without close(), as when rendering fails: no file, finished or not
+    VideoFile video((dir / "abandoned.mp4").string(), 10.0, 320, 240);
+    write_noise(video, 3);
+    EXPECT_EQ(files_in(dir).size(), 1u);  // the partial file, under its own name
+    EXPECT_THAT(files_in(dir)[0], testing::StartsWith("abandoned.part-"));
+  }
+  EXPECT_TRUE(files_in(dir).empty());
+  // A full disk: OpenCV's Motion JPEG writer says nothing, and close() finds the missing frames;
+  // kerb's own H.264 writer fails at the frame that does not fit. Either way no file is left.
+  for (const char* name : {"full.avi", "full.mp4"}) {
+    {
+      VideoFile video((dir / name).string(), 10.0, 320, 240);
+      const FileSizeLimit full(100 * 1024);
+      EXPECT_THAT(
+          [&] {
+            write_noise(video, 40);
+            video.close();
+          },
+          testing::ThrowsMessage<RenderError>(testing::AllOf(
+              testing::HasSubstr(name), testing::HasSubstr(fs::path(name).extension() == ".avi"
+                                                               ? "of its 40 frames (is the disk full?)"
+                                                               : "File too large"))));
+    }
+    EXPECT_TRUE(files_in(dir).empty()) << name << ": " << testing::PrintToString(files_in(dir));
+  }
+  {  // the same 40 frames with room: the whole file, under its name only
+    VideoFile video((dir / "whole.avi").string(), 10.0, 320, 240);
+    write_noise(video, 40);
+    video.close();
+    EXPECT_EQ(files_in(dir), std::vector<std::string>{"whole.avi"});
+  }
+  // A still that cannot be written leaves nothing either.
+  {
+    const FileSizeLimit full(1024);
+    cv::Mat noise(240, 320, CV_8UC3);
+    cv::randu(noise, cv::Scalar::all(0), cv::Scalar::all(255));
+    EXPECT_THROW(write_png((dir / "still.png").string(), noise), RenderError);
+  }
+  EXPECT_EQ(files_in(dir), std::vector<std::string>{"whole.avi"});
   fs::remove_all(dir);
 }
 

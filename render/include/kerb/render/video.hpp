@@ -22,14 +22,17 @@ void rgba_to_bgr(const std::uint8_t* rgba, int width, int height, cv::Mat& bgr);
 /// Draws `lines` of text top-left on a translucent panel, scaled to the frame's height.
 void draw_hud(cv::Mat& bgr, const std::vector<std::string>& lines);
 
-/// Writes a PNG; throws RenderError naming the file when it cannot.
+/// Writes a PNG, whole or not at all (under a temporary name, renamed when complete); throws
+/// RenderError naming the file when it cannot.
 void write_png(const std::string& path, const cv::Mat& bgr);
 
 /// A video file. ".mp4" tries H.264 (avc1) through FFmpeg's libx264 at preset "veryfast" and CRF 23,
 /// then through OpenCV's VideoWriter (preset "medium", half the speed), then MPEG-4 part 2 (mp4v) in
 /// .mp4, then Motion JPEG in an .avi beside it; ".avi" takes Motion JPEG. The width and height must
-/// be even. Every frame's size and type are checked (OpenCV would drop a mismatched frame silently),
-/// and the file is complete after close().
+/// be even. Every frame's size and type are checked (OpenCV would drop a mismatched frame silently).
+/// The video is written under a temporary name beside the file (NAME.part-PID.EXT) and renamed at
+/// close() once every frame is known to be in it; a VideoFile destroyed without a successful close()
+/// leaves no file.
 class VideoFile {
  public:
   /// Opens `path` for frames of width x height at `fps`; throws RenderError naming the file and
@@ -41,8 +44,11 @@ class VideoFile {
 
   /// Appends a frame (8-bit BGR, the file's size); throws RenderError otherwise.
   void write(const cv::Mat& bgr);
-  /// Finishes the file (idempotent); throws RenderError if the file is missing or empty afterwards.
+  /// Finishes the file and gives it its name (idempotent); throws RenderError, and removes the
+  /// unfinished file, when a write failed or the file lacks frames.
   void close();
+  /// Stops writing and removes the unfinished file (what the destructor does without close()).
+  void abandon() noexcept;
 
   /// The file written (differs from the requested path after the .avi fallback).
   const std::string& path() const { return path_; }
@@ -55,6 +61,7 @@ class VideoFile {
   struct Impl;
   Impl* impl_ = nullptr;
   std::string path_, codec_;
+  std::string partial_;  ///< the file being written until close() renames it; empty after
   int width_ = 0, height_ = 0;
   long frames_ = 0;
 };
@@ -66,7 +73,7 @@ class AsyncVideoFile {
  public:
   /// Opens the file (see VideoFile) and starts the encoding thread.
   AsyncVideoFile(const std::string& path, double fps, int width, int height, int depth = 4);
-  /// Finishes the file; never throws (call close() to see errors).
+  /// Without a successful close(): stops the encoder and removes the unfinished file; never throws.
   ~AsyncVideoFile();
   AsyncVideoFile(const AsyncVideoFile&) = delete;
   AsyncVideoFile& operator=(const AsyncVideoFile&) = delete;
