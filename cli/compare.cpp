@@ -19,9 +19,13 @@
 #include <map>
 #include <set>
 #include <stdexcept>
+#include <string>
+#include <string_view>
+#include <vector>
 
 #include "commands.hpp"
 #include "comparison.hpp"
+#include "folder_lock.hpp"
 #include "kerb/agents/thread_pool.hpp"
 #include "kerb/algorithms/registry.hpp"
 #include "kerb/algorithms/trainer.hpp"
@@ -86,8 +90,16 @@ pid_t spawn_train(const fs::path& self, const CompareOptions& o, const RunFolder
   posix_spawn_file_actions_init(&actions);
   posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
   posix_spawn_file_actions_adddup2(&actions, STDOUT_FILENO, STDERR_FILENO);
+  // The run learns its parent's pid, so that it ends when this process ends (die_with_compare_parent).
+  std::vector<std::string> env_text;
+  for (char** e = environ; *e; ++e)
+    if (std::string_view(*e).rfind(std::string(kCompareParentVariable) + "=", 0) != 0) env_text.emplace_back(*e);
+  env_text.push_back(fmt::format("{}={}", kCompareParentVariable, ::getpid()));
+  std::vector<char*> envp;
+  for (auto& e : env_text) envp.push_back(e.data());
+  envp.push_back(nullptr);
   pid_t pid = 0;
-  const int rc = posix_spawn(&pid, self.c_str(), &actions, nullptr, argv.data(), environ);
+  const int rc = posix_spawn(&pid, self.c_str(), &actions, nullptr, argv.data(), envp.data());
   posix_spawn_file_actions_destroy(&actions);
   if (rc != 0)
     throw std::runtime_error(fmt::format("cannot start '{}': {}", self.string(), std::strerror(rc)));
@@ -146,6 +158,8 @@ int run_compare(const CompareOptions& o) {
           "train every run again",
           dir.string(), settings_file.string()));
   }
+  // One process per comparison folder (a --resume while it runs would train the same runs twice).
+  const FolderLock lock(dir, fmt::format("kerb compare --out {}", dir.string()));
   fs::create_directories(dir / "runs");
   write_file(settings_file, settings);
 

@@ -13,6 +13,7 @@
 #include <stdexcept>
 
 #include "commands.hpp"
+#include "folder_lock.hpp"
 #include "git_commit.hpp"  // KERB_GIT_COMMIT, generated at build time
 #include "kerb/agents/checkpoint.hpp"
 #include "kerb/agents/thread_pool.hpp"
@@ -135,6 +136,7 @@ sim::Config load_preset(const PresetOptions& o, const std::string& default_path)
 }
 
 int run_train(const TrainOptions& o) {
+  die_with_compare_parent();
   sim::Config config = load_preset(o.preset);
   if (o.seed >= 0) config.set_override(fmt::format("train.seed={}", o.seed));
   if (o.epochs >= 0) config.set_override(fmt::format("train.epochs={}", o.epochs));
@@ -187,6 +189,9 @@ int run_train(const TrainOptions& o) {
       throw std::runtime_error(fmt::format("--init-policy '{}': {}", o.init_policy, e.what()));
     }
   }
+  // One process per run folder: a second kerb train (or a comparison resumed while this one runs)
+  // is refused instead of writing the same files.
+  const FolderLock lock(dir, fmt::format("kerb train --out {}", dir.string()));
   // After --init-policy is read (it may be one of them): an overwritten run's checkpoints, partial
   // checkpoint writes and videos go, so that none of them is mistaken for the new run's.
   if (o.force) remove_run_outputs(dir);

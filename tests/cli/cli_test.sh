@@ -80,6 +80,31 @@ if ! ldd "$kerb" | grep -q libasan; then
     echo "ok: a run too big for memory names its keys"
   fi
 fi
+# One process per folder: a second train into a running run's folder is refused; the lock of a
+# killed process is not (the kernel drops it); a killed comparison takes its runs with it.
+wait_for() {  # wait_for FILE: up to 30 s until FILE exists
+  for _ in $(seq 300); do [ -e "$1" ] && return 0; sleep 0.1; done
+  return 1
+}
+"$kerb" train --epochs 1000 --out "$run/locked" > /dev/null 2>&1 &
+holder=$!
+wait_for "$run/locked/progress.csv"
+expect 2 "is in use by another kerb process \(pid $holder, kerb train" -- train --epochs 1 --out "$run/locked" --force
+kill -9 "$holder"; wait "$holder" 2> /dev/null
+expect 0 "kerb train: done" -- train --epochs 1 --out "$run/locked" --force --set train.iterations_per_epoch=1
+"$kerb" compare --algos ppo --seeds 1 --epochs 1000 --out "$run/killed" --no-video --no-plots > /dev/null 2>&1 &
+holder=$!
+wait_for "$run/killed/runs/ppo_seed1/progress.csv"
+expect 2 "is in use by another kerb process \(pid $holder, kerb compare" -- compare --algos ppo --seeds 1 \
+  --epochs 1000 --out "$run/killed" --resume
+kill -9 "$holder"; wait "$holder" 2> /dev/null
+for _ in $(seq 50); do pgrep -f -- "--out $run/killed/runs" > /dev/null || break; sleep 0.1; done
+if pgrep -f -- "--out $run/killed/runs" > /dev/null; then
+  echo "FAIL: a killed kerb compare left its kerb train running"; failures=$((failures + 1))
+  pkill -9 -f -- "--out $run/killed/runs"
+else
+  echo "ok: a killed kerb compare takes its runs with it"
+fi
 # kerb eval --checkpoint inside the checkpoints folder still finds the run's config.toml.
 expect 0 "kerb train: done" -- train --task lane_keeping --algo ppo --epochs 1 --out "$run/r60" \
   --set train.iterations_per_epoch=1 --set env.speed_kmh=60
