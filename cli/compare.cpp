@@ -40,14 +40,6 @@ namespace fs = std::filesystem;
 // Seed of the final evaluation's starts: kerb eval's default, so that its numbers are kerb eval's.
 constexpr std::uint64_t kFinalEvalSeed = 1;
 
-// The longest runs first, so that the last ones to finish are short: Parallel CPO costs the most
-// per iteration, then CPO, then PPO (README, "Performance").
-int cost_rank(const std::string& algorithm) {
-  if (algorithm == "pcpo") return 0;
-  if (algorithm == "ppo") return 2;
-  return 1;
-}
-
 // A run is finished when its final checkpoint exists and progress.csv holds every epoch.
 bool finished(const fs::path& dir, std::int64_t epochs) {
   if (!fs::exists(dir / "checkpoints" / "final.kerbckpt") || !fs::exists(dir / "progress.csv")) return false;
@@ -122,9 +114,11 @@ int run_compare(const CompareOptions& o) {
   const TaskColumns columns = task_columns(task->name(), train.risk_limit);
   config.check_all_used();
   for (const auto& a : o.algorithms) {
-    const auto names = algorithms::algorithm_names();
-    if (std::find(names.begin(), names.end(), a) == names.end())
-      throw std::runtime_error(fmt::format("--algos: unknown algorithm '{}' (ppo, cpo, pcpo)", a));
+    try {
+      algorithms::algorithm_info(a);
+    } catch (const sim::ConfigError& e) {
+      throw std::runtime_error(fmt::format("--algos: {}", e.what()));
+    }
   }
   if (o.algorithms.empty()) throw std::runtime_error("--algos: give at least one algorithm");
   if (std::set<std::string>(o.algorithms.begin(), o.algorithms.end()).size() != o.algorithms.size())
@@ -171,7 +165,8 @@ int run_compare(const CompareOptions& o) {
   for (const auto& r : planned)
     if (o.force || !finished(r.dir, train.epochs)) todo.push_back(r);
   std::stable_sort(todo.begin(), todo.end(), [](const RunFolder& a, const RunFolder& b) {
-    return cost_rank(a.algorithm) < cost_rank(b.algorithm);
+    // The costliest runs first, so that the last ones to finish are short.
+    return algorithms::algorithm_info(a.algorithm).relative_cost > algorithms::algorithm_info(b.algorithm).relative_cost;
   });
 
   const int jobs = o.jobs > 0 ? o.jobs : agents::ThreadPool::hardware_threads();

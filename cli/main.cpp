@@ -99,7 +99,7 @@ int main(int argc, char** argv) {
   CLI::App* train_cmd =
       app.add_subcommand("train", "Train a policy; writes a run folder (config, progress, checkpoints)");
   add_preset_options(*train_cmd, train.preset);
-  train_cmd->add_option("--algo", train.algo, "Algorithm: ppo, cpo or pcpo (Parallel CPO, the paper's)")
+  train_cmd->add_option("--algo", train.algo, "Algorithm: " + kerb::algorithms::algorithm_list())
       ->check(CLI::IsMember(kerb::algorithms::algorithm_names()))
       ->capture_default_str();
   train_cmd->add_option("--seed", train.seed, "Seed (default: the preset's train.seed)")
@@ -129,7 +129,8 @@ int main(int argc, char** argv) {
                                              "evaluation on many episodes, summaries, "
                                              "figures and a video of the first algorithm's final policy");
   add_preset_options(*compare_cmd, compare.preset);
-  compare_cmd->add_option("--algos", compare.algorithms, "Algorithms, comma-separated (ppo, cpo, pcpo)")
+  compare_cmd->add_option("--algos", compare.algorithms,
+                          "Algorithms, comma-separated: " + kerb::algorithms::algorithm_list())
       ->delimiter(',')
       ->check(CLI::IsMember(kerb::algorithms::algorithm_names()))
       ->capture_default_str();

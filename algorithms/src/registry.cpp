@@ -1,13 +1,74 @@
 #include "kerb/algorithms/registry.hpp"
 
+#include <functional>
+
 #include "kerb/algorithms/cpo.hpp"
 #include "kerb/algorithms/ppo.hpp"
 
 namespace kerb::algorithms {
 
+namespace {
+
+// The configuration every algorithm's constructor may need, read once per make_algorithm.
+struct Settings {
+  PpoConfig ppo;
+  CpoConfig cpo;
+  PcpoRule rule;
+  Eigen::Index param_count;
+  double risk_limit;
+};
+
+struct Entry {
+  AlgorithmInfo info;
+  std::function<std::unique_ptr<Algorithm>(const Settings&)> make;
+};
+
+// The registry. Relative costs: one run of the intersection preset, PPO 174 s, CPO 197 s, PCPO
+// 256 s (kerb compare's summary); lane keeping 9.6, 13.7, 17.7 s.
+const std::vector<Entry>& entries() {
+  static const std::vector<Entry> table{
+      {{"ppo", "PPO, clipped surrogate, risk-blind", 1},
+       [](const Settings& s) { return std::make_unique<Ppo>(s.param_count, s.ppo); }},
+      {{"cpo", "CPO, Achiam et al. 2017", 2},
+       [](const Settings& s) { return std::make_unique<Cpo>(s.cpo, s.risk_limit); }},
+      {{"pcpo", "Parallel CPO, the paper's", 3},
+       [](const Settings& s) { return std::make_unique<Pcpo>(s.cpo, s.risk_limit, s.rule); }},
+  };
+  return table;
+}
+
+}  // namespace
+
+const std::vector<AlgorithmInfo>& algorithm_infos() {
+  static const std::vector<AlgorithmInfo> infos = [] {
+    std::vector<AlgorithmInfo> out;
+    for (const Entry& e : entries()) out.push_back(e.info);
+    return out;
+  }();
+  return infos;
+}
+
 const std::vector<std::string>& algorithm_names() {
-  static const std::vector<std::string> names{"ppo", "cpo", "pcpo"};
+  static const std::vector<std::string> names = [] {
+    std::vector<std::string> out;
+    for (const Entry& e : entries()) out.push_back(e.info.name);
+    return out;
+  }();
   return names;
+}
+
+std::string algorithm_list() {
+  std::string out;
+  for (const Entry& e : entries()) out += (out.empty() ? "" : ", ") + e.info.name + " (" + e.info.description + ")";
+  return out;
+}
+
+const AlgorithmInfo& algorithm_info(std::string_view name) {
+  for (const AlgorithmInfo& info : algorithm_infos())
+    if (info.name == name) return info;
+  std::string known;
+  for (const std::string& n : algorithm_names()) known += (known.empty() ? "" : ", ") + n;
+  throw sim::ConfigError("unknown algorithm '" + std::string(name) + "' (known: " + known + ")");
 }
 
 void load_algorithm_configs(sim::Config& config) {
@@ -18,15 +79,16 @@ void load_algorithm_configs(sim::Config& config) {
 
 std::unique_ptr<Algorithm> make_algorithm(std::string_view name, sim::Config& config,
                                           Eigen::Index param_count, double risk_limit) {
-  const PpoConfig ppo = load_ppo_config(config);
-  const CpoConfig cpo = load_cpo_config(config);
-  const PcpoRule rule = load_pcpo_rule(config);
-  if (name == "ppo") return std::make_unique<Ppo>(param_count, ppo);
-  if (name == "cpo") return std::make_unique<Cpo>(cpo, risk_limit);
-  if (name == "pcpo") return std::make_unique<Pcpo>(cpo, risk_limit, rule);
-  std::string known;
-  for (const std::string& n : algorithm_names()) known += (known.empty() ? "" : ", ") + n;
-  throw sim::ConfigError("--algo " + std::string(name) + ": unknown algorithm (known: " + known + ")");
+  const Settings settings{load_ppo_config(config), load_cpo_config(config), load_pcpo_rule(config), param_count,
+                          risk_limit};
+  for (const Entry& e : entries())
+    if (e.info.name == name) return e.make(settings);
+  try {
+    algorithm_info(name);
+  } catch (const sim::ConfigError& error) {
+    throw sim::ConfigError(std::string("--algo: ") + error.what());
+  }
+  return nullptr;  // unreachable: algorithm_info threw
 }
 
 }  // namespace kerb::algorithms

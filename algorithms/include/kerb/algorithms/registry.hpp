@@ -1,4 +1,5 @@
-// The algorithms by name, for the CLI: "ppo", "cpo", "pcpo".
+// The algorithms by name: the one place that lists them (the CLI's choices, help texts and
+// kerb compare's scheduling all read it).
 #pragma once
 
 #include <Eigen/Core>
@@ -12,8 +13,24 @@
 
 namespace kerb::algorithms {
 
-/// Names make_algorithm() knows, in the order the CLI lists them.
+/// One algorithm as the command line knows it.
+struct AlgorithmInfo {
+  std::string name;         ///< the --algo value, e.g. "pcpo"
+  std::string description;  ///< a few words for help texts, e.g. "Parallel CPO, the paper's"
+  int relative_cost = 1;    ///< a run's cost against PPO's (1): kerb compare starts the costliest runs first
+};
+
+/// Every algorithm, in the order the CLI lists them.
+const std::vector<AlgorithmInfo>& algorithm_infos();
+
+/// The names of algorithm_infos(), in order.
 const std::vector<std::string>& algorithm_names();
+
+/// "ppo (...), cpo (...), pcpo (...)": the names with their descriptions, for help texts.
+std::string algorithm_list();
+
+/// The entry named `name`. Throws sim::ConfigError naming the known ones for an unknown name.
+const AlgorithmInfo& algorithm_info(std::string_view name);
 
 /// Reads every algorithm's config section ([ppo], [cpo]) so that all their keys are checked, whichever
 /// algorithm runs. Throws sim::ConfigError naming a bad key.
