@@ -12,6 +12,7 @@
 #include <cerrno>
 #include <chrono>
 #include <cmath>
+#include <csignal>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -26,6 +27,7 @@
 #include "commands.hpp"
 #include "comparison.hpp"
 #include "folder_lock.hpp"
+#include "interruption.hpp"
 #include "kerb/agents/thread_pool.hpp"
 #include "kerb/algorithms/registry.hpp"
 #include "kerb/algorithms/trainer.hpp"
@@ -183,14 +185,28 @@ int run_compare(const CompareOptions& o) {
   std::map<pid_t, std::pair<RunFolder, std::chrono::steady_clock::time_point>> running;
   std::size_t next = 0, done = 0;
   std::string failure;
+  // Ctrl-C, SIGTERM or SIGHUP: no new run starts, the signal goes on to the runs (each stops at its
+  // next iteration and keeps what it trained), and this process waits for them.
+  catch_interruptions();
+  bool forwarded = false;
   while (next < todo.size() || !running.empty()) {
-    while (failure.empty() && next < todo.size() && static_cast<int>(running.size()) < jobs) {
+    const bool interrupted = interruption_flag().load();
+    while (!interrupted && failure.empty() && next < todo.size() && static_cast<int>(running.size()) < jobs) {
       const RunFolder& r = todo[next++];
       running[spawn_train(self, o, r, train.epochs)] = {r, std::chrono::steady_clock::now()};
     }
     if (running.empty()) break;
+    if (interrupted && !forwarded) {
+      for (const auto& [child, what] : running) ::kill(child, interruption_signal());
+      forwarded = true;
+    }
     int status = 0;
-    const pid_t pid = waitpid(-1, &status, 0);
+    // Polled, so that a signal that arrives between the check above and the wait is seen.
+    const pid_t pid = waitpid(-1, &status, WNOHANG);
+    if (pid == 0) {
+      ::usleep(50 * 1000);
+      continue;
+    }
     if (pid < 0) {
       if (errno == EINTR) continue;
       throw std::runtime_error(fmt::format("waiting for the runs: {}", std::strerror(errno)));
@@ -202,7 +218,9 @@ int run_compare(const CompareOptions& o) {
     ++done;
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
     const bool ok = WIFEXITED(status) && WEXITSTATUS(status) == 0;
-    if (!ok) {
+    if (!ok && interruption_flag().load()) {
+      fmt::print("  [{}/{}] {} interrupted\n", done, todo.size(), run_label(run));
+    } else if (!ok) {
       const std::string how = WIFEXITED(status) ? fmt::format("exit code {}", WEXITSTATUS(status))
                                                 : fmt::format("signal {}", WTERMSIG(status));
       if (failure.empty())
@@ -220,6 +238,16 @@ int run_compare(const CompareOptions& o) {
                  last[p.column("risk_estimate")], columns.violation_name, violations);
     }
     std::fflush(stdout);
+  }
+  if (interruption_flag().load()) {
+    const int signal = interruption_signal();
+    fmt::print(
+        "kerb compare: interrupted by {}; the finished runs are kept, the interrupted ones hold what they "
+        "trained (their INCOMPLETE file says how far they got). The same command with --resume trains the "
+        "unfinished runs again.\n",
+        signal_name(signal));
+    std::fflush(stdout);
+    return 128 + signal;
   }
   if (!failure.empty())
     throw std::runtime_error(failure + "  (the finished runs are kept; --resume goes on)");

@@ -14,6 +14,7 @@
 
 #include "commands.hpp"
 #include "folder_lock.hpp"
+#include "interruption.hpp"
 #include "git_commit.hpp"  // KERB_GIT_COMMIT, generated at build time
 #include "kerb/agents/checkpoint.hpp"
 #include "kerb/agents/thread_pool.hpp"
@@ -195,6 +196,7 @@ int run_train(const TrainOptions& o) {
   // After --init-policy is read (it may be one of them): an overwritten run's checkpoints, partial
   // checkpoint writes and videos go, so that none of them is mistaken for the new run's.
   if (o.force) remove_run_outputs(dir);
+  fs::remove(dir / "INCOMPLETE");  // an overwritten run's marker
   fs::create_directories(dir / "checkpoints");
   if (o.video_every > 0) fs::create_directories(dir / "videos");
 
@@ -244,6 +246,9 @@ int run_train(const TrainOptions& o) {
     for (std::size_t k = 0; (k = note.find('"', k)) != std::string::npos; k += 2) note.insert(k, 1, '"');
     iterations << ",\"" << note << "\"\n";
   });
+  // Ctrl-C, SIGTERM or SIGHUP stop the run at the next iteration boundary (below).
+  catch_interruptions();
+  trainer.set_stop_flag(&interruption_flag());
   trainer.run([&](const algorithms::EpochStats& s, const algorithms::Trainer& t) {
     progress << fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}", s.epoch, s.env_steps,
                             s.episodes, format_number(s.mean_return), format_number(s.risk_estimate),
@@ -285,6 +290,27 @@ int run_train(const TrainOptions& o) {
                               make_checkpoint(t));
     }
   });
+  if (trainer.stopped()) {
+    // What was trained is kept, under a name that does not claim the run finished.
+    progress.flush();
+    iterations.flush();
+    const int signal = interruption_signal();
+    const fs::path kept = dir / "checkpoints" / "interrupted.kerbckpt";
+    agents::save_checkpoint(kept, make_checkpoint(trainer));
+    write_file(dir / "INCOMPLETE",
+               fmt::format("interrupted by {} after {} of {} epochs ({} policy updates); progress.csv holds "
+                           "the finished epochs, checkpoints/interrupted.kerbckpt the policy after the last "
+                           "update.\n",
+                           signal_name(signal), trainer.epochs_done(), train.epochs, trainer.iterations_done()));
+    fmt::print(
+        "kerb train: interrupted by {} after {} of {} epochs ({} policy updates); the policy so far is in "
+        "{}, progress.csv holds the finished epochs, and {} marks the run as incomplete. A run cannot be "
+        "resumed yet: train again with --force to start it over.\n",
+        signal_name(signal), trainer.epochs_done(), train.epochs, trainer.iterations_done(), kept.string(),
+        (dir / "INCOMPLETE").string());
+    std::fflush(stdout);
+    return 128 + signal;
+  }
   agents::save_checkpoint(dir / "checkpoints" / "final.kerbckpt", make_checkpoint(trainer));
   fmt::print("kerb train: done; progress {}, checkpoint {}\n", (dir / "progress.csv").string(),
              (dir / "checkpoints" / "final.kerbckpt").string());

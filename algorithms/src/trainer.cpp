@@ -282,6 +282,10 @@ EpochStats Trainer::run_epoch() {
          risk_sum = 0.0;
   std::int64_t samples = 0;
   for (int it = 0; it < config_.iterations_per_epoch; ++it) {
+    if (stop_flag_ && stop_flag_->load(std::memory_order_relaxed)) {
+      stopped_ = true;
+      return stats;
+    }
     const IterationStats s = iteration();
     risk_targets += s.risk_target_sum;
     samples += s.samples;
@@ -318,6 +322,7 @@ EpochStats Trainer::run_epoch() {
 void Trainer::run(const EpochCallback& on_epoch) {
   for (int e = 0; e < config_.epochs; ++e) {
     const EpochStats stats = run_epoch();
+    if (stopped_) return;
     if (on_epoch) on_epoch(stats, *this);
   }
 }

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <cmath>
 #include <memory>
 
@@ -38,6 +39,40 @@ TEST(Trainer, ResultsDoNotDependOnTheNumberOfThreads) {
     const auto one = run(1);
     EXPECT_EQ(one, run(2));
     EXPECT_EQ(one, run(3));
+  }
+}
+
+// A raised stop flag ends the run at the next iteration boundary, with the policy of that
+// iteration: the same as a run that did only those iterations. The epoch in progress is left out.
+TEST(Trainer, TheStopFlagEndsTheRunAtAnIterationBoundary) {
+  for (const std::string algo : {"ppo", "pcpo"}) {
+    SCOPED_TRACE(algo);
+    TrainingSetup s = shipped();
+    s.train.iterations_per_epoch = 4;
+    s.train.epochs = 10;
+    std::atomic<bool> stop{false};
+    auto stopped = make_trainer(s, 1, algo);
+    stopped->set_stop_flag(&stop);
+    stopped->on_iteration([&](std::int64_t iteration, const UpdateDiagnostics&) { stop = iteration == 6; });
+    int epochs_seen = 0;
+    stopped->run([&](const EpochStats&, const Trainer&) { ++epochs_seen; });
+    EXPECT_TRUE(stopped->stopped());
+    EXPECT_EQ(stopped->iterations_done(), 6);
+    EXPECT_EQ(stopped->epochs_done(), 1);  // epoch 2 was under way: no callback for it
+    EXPECT_EQ(epochs_seen, 1);
+
+    // The same 6 updates without a stop: 1 epoch of 4, then 2 of the next (the evaluation between
+    // them draws from its own random stream).
+    auto reference = make_trainer(s, 1, algo);
+    std::atomic<bool> after_two{false};
+    reference->set_stop_flag(&after_two);
+    reference->run_epoch();
+    reference->on_iteration([&](std::int64_t iteration, const UpdateDiagnostics&) { after_two = iteration == 6; });
+    reference->run_epoch();
+    EXPECT_EQ(reference->iterations_done(), 6);
+    EXPECT_EQ(stopped->policy().params(), reference->policy().params());
+    EXPECT_EQ(stopped->value_critic().params(), reference->value_critic().params());
+
   }
 }
 

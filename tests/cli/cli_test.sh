@@ -105,6 +105,38 @@ if pgrep -f -- "--out $run/killed/runs" > /dev/null; then
 else
   echo "ok: a killed kerb compare takes its runs with it"
 fi
+# Clean interruption: SIGINT stops kerb train at an iteration boundary with its policy kept and the
+# run marked incomplete (exit 130); SIGTERM to kerb compare goes on to its runs (exit 143). Job
+# control on, so that a background job does not start with SIGINT ignored.
+set -m
+"$kerb" train --epochs 1000 --out "$run/int" > "$run/int.log" 2>&1 &
+holder=$!
+set +m
+wait_for "$run/int/checkpoints" && for _ in $(seq 300); do [ "$(wc -l < "$run/int/progress.csv")" -ge 2 ] && break; sleep 0.1; done
+kill -INT "$holder"; wait "$holder"; rc=$?
+if [ "$rc" != 130 ] || ! grep -q "interrupted by SIGINT" "$run/int.log" || ! grep -q "interrupted by SIGINT" "$run/int/INCOMPLETE" ||
+   [ -e "$run/int/checkpoints/final.kerbckpt" ]; then
+  echo "FAIL: kerb train on SIGINT (exit $rc): $(tail -2 "$run/int.log")"; failures=$((failures + 1))
+else
+  echo "ok: kerb train stops cleanly on SIGINT"
+fi
+expect 0 "mean return" -- eval --checkpoint "$run/int/checkpoints/interrupted.kerbckpt" --episodes 1
+expect 0 "kerb train: done" -- train --epochs 1 --out "$run/int" --force --set train.iterations_per_epoch=1
+if [ -e "$run/int/INCOMPLETE" ] || [ -e "$run/int/checkpoints/interrupted.kerbckpt" ]; then
+  echo "FAIL: train --force kept the interrupted run's marker or checkpoint"; failures=$((failures + 1))
+fi
+set -m
+"$kerb" compare --algos ppo --seeds 2 --jobs 2 --epochs 1000 --out "$run/cint" --no-video --no-plots > "$run/cint.log" 2>&1 &
+holder=$!
+set +m
+wait_for "$run/cint/runs/ppo_seed2/progress.csv"
+kill -TERM "$holder"; wait "$holder"; rc=$?
+if [ "$rc" != 143 ] || ! grep -q "interrupted by SIGTERM" "$run/cint.log" ||
+   [ "$(cat "$run"/cint/runs/*/INCOMPLETE 2> /dev/null | grep -c "interrupted by SIGTERM")" != 2 ]; then
+  echo "FAIL: kerb compare on SIGTERM (exit $rc): $(cat "$run/cint.log")"; failures=$((failures + 1))
+else
+  echo "ok: kerb compare passes SIGTERM on to its runs and waits for them"
+fi
 # kerb eval --checkpoint inside the checkpoints folder still finds the run's config.toml.
 expect 0 "kerb train: done" -- train --task lane_keeping --algo ppo --epochs 1 --out "$run/r60" \
   --set train.iterations_per_epoch=1 --set env.speed_kmh=60

@@ -7,6 +7,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <atomic>
 #include <functional>
 #include <memory>
 #include <optional>
@@ -100,8 +101,20 @@ class Trainer {
   /// action or a critic a non-finite value (the run stops; what was written stays).
   void run(const EpochCallback& on_epoch);
 
-  /// Runs one epoch and returns its statistics.
+  /// Runs one epoch and returns its statistics. With the stop flag raised it returns after the
+  /// iteration in progress, with `stopped()` true and statistics of no use.
   EpochStats run_epoch();
+
+  /// Makes run() and run_epoch() stop at the next iteration boundary once `*flag` is true (a signal
+  /// handler's flag; read once per iteration). The epoch in progress is then left out: no
+  /// evaluation, no epoch callback. nullptr (the default): never stop early.
+  void set_stop_flag(const std::atomic<bool>* flag) { stop_flag_ = flag; }
+  /// Whether the run stopped early at the stop flag.
+  bool stopped() const { return stopped_; }
+  /// Policy updates so far (the last iteration of iterations.csv).
+  std::int64_t iterations_done() const { return iterations_; }
+  /// Epochs completed so far (the last row of progress.csv).
+  int epochs_done() const { return stopped_ ? epoch_ - 1 : epoch_; }
 
   /// Starts from another policy's parameters (e.g. a behaviour-cloned one) instead of the seeded
   /// initialization. Throws std::invalid_argument unless `start` has this policy's sizes, hidden
@@ -146,6 +159,8 @@ class Trainer {
   std::vector<LearnerBatch> batches_;
   std::int64_t env_steps_ = 0, iterations_ = 0;
   int epoch_ = 0;
+  const std::atomic<bool>* stop_flag_ = nullptr;
+  bool stopped_ = false;
   IterationCallback on_iteration_;
   // Per-iteration scratch: pooled critic inputs and targets.
   Eigen::MatrixXd pooled_states_;
