@@ -639,7 +639,7 @@ void expect_coverage(const Stats& st, int per_case_minimum) {
 // ---------------------------------------------------------------------------------------------------
 // The tests.
 
-// The worked example of reference-notes.md: case 2, the known multipliers and the step on both boundaries.
+// The worked example of docs/paper.md ("CPO as the reference implementations compute it"): case 2, the known multipliers and the step on both boundaries.
 TEST(CpoStep, WorkedExampleOfTheReferenceNotes) {
   const MatrixXd H = MatrixXd::Identity(2, 2);
   const VectorXd g = Eigen::Vector2d(1.0, 1.0), b = Eigen::Vector2d(1.0, 0.0);

@@ -108,7 +108,7 @@ TEST(BulletVehicle, SmallSlipForceIsHalfTheAxleStiffnessTimesTheSlipAngle) {
 
 TEST(BulletVehicle, StockFrictionTracksTheKinematicYawRate) {
   // Bullet's own side friction removes the contact's sideways slip: r = V delta / L, with no
-  // understeer (reference-notes: within 1% at 50 km/h; here within 2% from 30 to 90 km/h).
+  // understeer: within 2% from 30 to 90 km/h.
   const VehicleParams p;
   BulletVehicle car(p, with_tyres(TyreModel::kStock), kPeriod);
   for (const double kmh : {30.0, 50.0, 90.0}) {
