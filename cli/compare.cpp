@@ -263,8 +263,11 @@ int run_compare(const CompareOptions& o) {
   info.wall_seconds = todo.size() == planned.size() ? wall : std::nan("");
   info.jobs = jobs;
   info.command = fmt::format("kerb compare {}--algos {} --seeds {} --epochs {} --out {}",
-                             o.preset.config_path.empty() ? fmt::format("--task {} ", task->name())
-                                                          : fmt::format("--config {} ", o.preset.config_path),
+                             // The preset as given (two presets may share a task, as intersection and
+                             // intersection_paper do); without either, the default preset's task.
+                             !o.preset.config_path.empty() ? fmt::format("--config {} ", o.preset.config_path)
+                             : !o.preset.task.empty()      ? fmt::format("--task {} ", o.preset.task)
+                                                           : fmt::format("--task {} ", task->name()),
                              algos, o.seeds, train.epochs, o.out);
   for (const auto& s : o.preset.overrides) info.command += " --set " + s;
   info.command += fmt::format(" --final-eval-episodes {}", o.final_eval_episodes);

@@ -319,6 +319,12 @@ expect 2 "run ppo seed 1 .* failed with exit code 2; the end of .*train.log" -- 
   --epochs 1 --out "$run/cmp_bad" --resume --no-video --set train.iterations_per_epoch=1
 expect 2 "road file '/nonexistent.csv': cannot open" -- compare --out "$run/cmp3" --epochs 1 --set env.road=/nonexistent.csv
 expect 2 "algos" -- compare --algos pcpo,sac --out "$run/cmp2" --epochs 1
+# The summary's command names the preset as given (intersection and intersection_paper share a task).
+expect 0 "wrote .*cmpp/curves.csv" -- compare --task intersection_paper --algos ppo --seeds 1 --epochs 1 \
+  --out "$run/cmpp" --no-video --no-plots --final-eval-episodes 2 --set train.iterations_per_epoch=1
+if ! grep -q "^Command: \`kerb compare --task intersection_paper " "$run/cmpp/summary.md"; then
+  echo "FAIL: summary.md's command: $(grep '^Command' "$run/cmpp/summary.md")"; failures=$((failures + 1))
+fi
 expect 2 "excludes" -- compare --out "$run/cmp2" --epochs 1 --resume --force
 
 if [ "$failures" -gt 0 ]; then
