@@ -90,7 +90,6 @@ EXPERIMENTS = {
     "step3_ppo": ("train", "ppo", 40, merged(STEP3, PPO_LARGE), "3: + decide every 1 s"),
     "step3_cpo": ("train", "cpo", 40, merged(STEP3, CPO_LARGE), "3: + decide every 1 s"),
     "step3_pcpo": ("train", "pcpo", 40, merged(STEP3, CPO_LARGE), "3: + decide every 1 s"),
-    "step3_long_cpo": ("train", "cpo", 150, merged(STEP3, CPO_LARGE), "3 for 150 epochs"),
     # 4. Fisher damping 0.01 instead of 1.0 (0.1 in between).
     "step4_damping01_cpo": ("train", "cpo", 40, merged(STEP3, CPO_LARGE, {"cpo.damping": 0.1}),
                             "4: damping 0.1"),
@@ -107,6 +106,16 @@ EXPERIMENTS = {
     "step6_80_ppo": ("train", "ppo", 80, merged(PRESET, PPO_LARGE), "6: + std floor 1.5 m/s^2 (80 epochs)"),
     "step6_limit1_cpo": ("train", "cpo", 80, merged(PRESET, CPO_LARGE, {"train.risk_limit": 1}),
                          "6 with the safe limit 1 instead of 5 (80 epochs)"),
+    # Variants of step 6 that did not help (80 epochs).
+    "step6_critic20_cpo": ("train", "cpo", 80, merged(PRESET, CPO_LARGE, {"train.critic_epochs": 20}),
+                           "6 with 20 critic epochs instead of 10"),
+    "step6_lambda08_cpo": ("train", "cpo", 80,
+                           merged(PRESET, CPO_LARGE, {"train.gae_lambda": 0.8, "train.risk_gae_lambda": 0.8}),
+                           "6 with GAE lambda 0.8 instead of 0.95"),
+    "step6_kl005_cpo": ("train", "cpo", 80, merged(PRESET, CPO_LARGE, {"cpo.max_kl": 0.05}),
+                        "6 with the trust region 0.05 instead of 0.01"),
+    "step6_repeat5_cpo": ("train", "cpo", 80, merged(PRESET, CPO_LARGE, REPEAT5),
+                          "6 deciding every 0.5 s instead of 1 s"),
     # Ablations: the shipped preset (100 epochs) without one of its changes.
     "preset_cpo": ("train", "cpo", 100, merged(PRESET, CPO_LARGE), "the shipped preset"),
     "without_repeat_cpo": ("train", "cpo", 100, merged(PRESET, CPO_LARGE, {"env.action_repeat": 1}),
