@@ -137,6 +137,9 @@ sim::Config load_preset(const PresetOptions& o, const std::string& default_path)
 }
 
 int run_train(const TrainOptions& o) {
+  // First of all, so that a signal during the set-up is not lost: the run then stops before its
+  // first update (the flag is read at every iteration boundary, below).
+  catch_interruptions();
   die_with_compare_parent();
   sim::Config config = load_preset(o.preset);
   if (o.seed >= 0) config.set_override(fmt::format("train.seed={}", o.seed));
@@ -246,8 +249,7 @@ int run_train(const TrainOptions& o) {
     for (std::size_t k = 0; (k = note.find('"', k)) != std::string::npos; k += 2) note.insert(k, 1, '"');
     iterations << ",\"" << note << "\"\n";
   });
-  // Ctrl-C, SIGTERM or SIGHUP stop the run at the next iteration boundary (below).
-  catch_interruptions();
+  // Ctrl-C, SIGTERM or SIGHUP stop the run at the next iteration boundary.
   trainer.set_stop_flag(&interruption_flag());
   trainer.run([&](const algorithms::EpochStats& s, const algorithms::Trainer& t) {
     progress << fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}", s.epoch, s.env_steps,

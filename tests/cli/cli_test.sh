@@ -70,7 +70,7 @@ if [ -e "$run/bad_seed" ] || [ -e "$run/bad_epochs" ]; then
 fi
 # A configuration too big for memory names the keys that size it, and leaves no run folder. (Not under
 # AddressSanitizer, whose shadow memory needs more address space than the limit leaves.)
-if ! ldd "$kerb" | grep -q libasan; then
+if ! ldd "$kerb" | grep libasan > /dev/null; then  # not grep -q: under pipefail, ldd's SIGPIPE would count
   out=$(ulimit -v 8000000; "$kerb" train --epochs 1 --out "$run/huge" --set train.learners=256 \
     --set train.steps_per_iteration=1000000 2>&1)
   rc=$?
@@ -129,7 +129,7 @@ set -m
 "$kerb" compare --algos ppo --seeds 2 --jobs 2 --epochs 1000 --out "$run/cint" --no-video --no-plots > "$run/cint.log" 2>&1 &
 holder=$!
 set +m
-wait_for "$run/cint/runs/ppo_seed2/progress.csv"
+wait_for "$run/cint/runs/ppo_seed1/progress.csv" && wait_for "$run/cint/runs/ppo_seed2/progress.csv"
 kill -TERM "$holder"; wait "$holder"; rc=$?
 if [ "$rc" != 143 ] || ! grep -q "interrupted by SIGTERM" "$run/cint.log" ||
    [ "$(cat "$run"/cint/runs/*/INCOMPLETE 2> /dev/null | grep -c "interrupted by SIGTERM")" != 2 ]; then
