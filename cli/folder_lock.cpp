@@ -3,12 +3,9 @@
 #include <fcntl.h>
 #include <fmt/format.h>
 #include <sys/file.h>
-#include <sys/prctl.h>
 #include <unistd.h>
 
 #include <cerrno>
-#include <csignal>
-#include <cstdlib>
 #include <cstring>
 #include <stdexcept>
 
@@ -48,14 +45,6 @@ FolderLock::FolderLock(const fs::path& dir, const std::string& what) {
 
 FolderLock::~FolderLock() {
   if (fd_ >= 0) ::close(fd_);  // closing the descriptor releases the lock
-}
-
-void die_with_compare_parent() {
-  const char* parent = std::getenv(kCompareParentVariable);
-  if (!parent) return;
-  ::prctl(PR_SET_PDEATHSIG, SIGTERM);
-  // The parent may have ended before the call above: then it is no longer our parent.
-  if (std::to_string(::getppid()) != parent) std::raise(SIGTERM);
 }
 
 }  // namespace kerb::cli

@@ -22,12 +22,4 @@ class FolderLock {
   int fd_ = -1;
 };
 
-/// In a `kerb train` that `kerb compare` started (the environment names the parent's pid): ends
-/// this process with SIGTERM when the parent ends, so no run goes on writing into a comparison
-/// whose process was killed. Does nothing otherwise.
-void die_with_compare_parent();
-
-/// The environment variable through which kerb compare passes its pid to its runs.
-inline constexpr const char* kCompareParentVariable = "KERB_COMPARE_PID";
-
 }  // namespace kerb::cli

@@ -1,6 +1,11 @@
 #include "interruption.hpp"
 
+#include <sys/prctl.h>
+#include <unistd.h>
+
 #include <csignal>
+#include <cstdlib>
+#include <string>
 
 namespace kerb::cli {
 
@@ -45,6 +50,14 @@ const char* signal_name(int signal) {
     default:
       return "a signal";
   }
+}
+
+void die_with_compare_parent() {
+  const char* parent = std::getenv(kCompareParentVariable);
+  if (!parent) return;
+  ::prctl(PR_SET_PDEATHSIG, SIGTERM);
+  // The parent may have ended before the call above: then it is no longer our parent.
+  if (std::to_string(::getppid()) != parent) std::raise(SIGTERM);
 }
 
 }  // namespace kerb::cli

@@ -37,6 +37,13 @@ const std::vector<Entry>& entries() {
   return table;
 }
 
+// "unknown algorithm 'x' (known: ppo, cpo, pcpo)".
+std::string unknown_algorithm(std::string_view name) {
+  std::string known;
+  for (const Entry& e : entries()) known += (known.empty() ? "" : ", ") + e.info.name;
+  return "unknown algorithm '" + std::string(name) + "' (known: " + known + ")";
+}
+
 }  // namespace
 
 const std::vector<AlgorithmInfo>& algorithm_infos() {
@@ -51,7 +58,7 @@ const std::vector<AlgorithmInfo>& algorithm_infos() {
 const std::vector<std::string>& algorithm_names() {
   static const std::vector<std::string> names = [] {
     std::vector<std::string> out;
-    for (const Entry& e : entries()) out.push_back(e.info.name);
+    for (const AlgorithmInfo& info : algorithm_infos()) out.push_back(info.name);
     return out;
   }();
   return names;
@@ -66,9 +73,7 @@ std::string algorithm_list() {
 const AlgorithmInfo& algorithm_info(std::string_view name) {
   for (const AlgorithmInfo& info : algorithm_infos())
     if (info.name == name) return info;
-  std::string known;
-  for (const std::string& n : algorithm_names()) known += (known.empty() ? "" : ", ") + n;
-  throw sim::ConfigError("unknown algorithm '" + std::string(name) + "' (known: " + known + ")");
+  throw sim::ConfigError(unknown_algorithm(name));
 }
 
 void load_algorithm_configs(sim::Config& config) {
@@ -83,12 +88,7 @@ std::unique_ptr<Algorithm> make_algorithm(std::string_view name, sim::Config& co
                           risk_limit};
   for (const Entry& e : entries())
     if (e.info.name == name) return e.make(settings);
-  try {
-    algorithm_info(name);
-  } catch (const sim::ConfigError& error) {
-    throw sim::ConfigError(std::string("--algo: ") + error.what());
-  }
-  return nullptr;  // unreachable: algorithm_info threw
+  throw sim::ConfigError("--algo: " + unknown_algorithm(name));
 }
 
 }  // namespace kerb::algorithms

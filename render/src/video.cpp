@@ -256,9 +256,10 @@ VideoFile::VideoFile(const std::string& path, double fps, int width, int height)
   std::string tried;
   if (extension == ".mp4") {
     try {
-      impl_->h264 = std::make_unique<H264File>(partial_path(requested).string(), fps, width, height);
+      const std::string partial = partial_path(requested).string();
+      impl_->h264 = std::make_unique<H264File>(partial, fps, width, height);
       path_ = path;
-      partial_ = partial_path(requested).string();
+      partial_ = partial;
       codec_ = "avc1";
       return;
     } catch (const RenderError& e) {
@@ -267,13 +268,14 @@ VideoFile::VideoFile(const std::string& path, double fps, int width, int height)
   }
   for (const auto& [codec, file] : tries) {
     const int fourcc = cv::VideoWriter::fourcc(codec[0], codec[1], codec[2], codec[3]);
+    const std::string partial = partial_path(file).string();
     try {
-      impl_->writer.open(partial_path(file).string(), cv::CAP_FFMPEG, fourcc, fps, cv::Size(width, height), true);
+      impl_->writer.open(partial, cv::CAP_FFMPEG, fourcc, fps, cv::Size(width, height), true);
     } catch (const cv::Exception&) {
     }
     if (impl_->writer.isOpened()) {
       path_ = file.string();
-      partial_ = partial_path(file).string();
+      partial_ = partial;
       codec_ = codec;
       return;
     }

@@ -6,8 +6,8 @@
 #pragma once
 
 #include <Eigen/Core>
-#include <cstdint>
 #include <atomic>
+#include <cstdint>
 #include <functional>
 #include <memory>
 #include <optional>
