@@ -32,7 +32,7 @@ namespace fs = std::filesystem;
 constexpr std::int64_t kSchemaVersion = 1;
 
 agents::Checkpoint make_checkpoint(const algorithms::Trainer& trainer) {
-  agents::Checkpoint c{trainer.policy(), trainer.normalizer(), {}};
+  agents::Checkpoint c{trainer.policy(), trainer.normalizer(), {}, trainer.algorithm().state()};
   c.critics.push_back({"value", trainer.value_critic()});
   c.critics.push_back({"risk", trainer.risk_critic()});
   return c;

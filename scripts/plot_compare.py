@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Plot the results of `kerb compare`: PCPO, CPO and PPO learning curves over several seeds.
+"""Plot the results of `kerb compare`: every algorithm's learning curves over several seeds.
 
 Called as `python3 scripts/plot_compare.py DIR` (kerb compare runs it on its --out DIR; it can
 also be run alone on a finished DIR). Needs only the standard library, numpy and matplotlib.
@@ -20,7 +20,8 @@ Reads:
 Writes into DIR/figures/ (each PNG first to a temporary name, then renamed):
   lane_keeping   deviation.png, risk.png, return.png, violations.png, compare.png
   intersection   collisions.png, risk.png, return.png, success.png, compare.png
-Every panel: x = epoch, one colour per algorithm (PCPO red, CPO blue, PPO green). The solid line
+Every panel: x = epoch, one colour per algorithm (PCPO red, CPO blue, PPO green, TRPO purple, PPO-Lag
+orange, TRPO-Lag brown, PID-Lag pink; others from a spare list). The solid line
 is the trailing mean over W epochs of the per-epoch mean over seeds (epoch e: the mean of the
 finite means of epochs e - W + 1 .. e), with W = max(1, round(E / 50)) for runs of E epochs: 100
 epochs are smoothed over 2, 1500 over 30, fewer than 75 not at all. Beneath it, faintly, the raw
@@ -60,9 +61,9 @@ SINGLE_SIZE = (6.4, 4.0)  # inches, one panel
 BAND_ALPHA = 0.12  # the raw min-to-max band, faint beneath the smoothed line
 SMOOTHING_EPOCHS = 50  # the trailing window is the number of epochs / this, rounded (at least 1)
 RETURN_LINTHRESH = 1.0  # |return| below this is drawn linearly on the symlog axis
-COLOURS = {"pcpo": "tab:red", "cpo": "tab:blue", "ppo": "tab:green"}
-SPARE_COLOURS = ["tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:olive", "tab:cyan",
-                 "tab:gray"]
+COLOURS = {"pcpo": "tab:red", "cpo": "tab:blue", "ppo": "tab:green", "trpo": "tab:purple", "ppo-lag": "tab:orange",
+           "trpo-lag": "tab:brown", "pid-lag": "tab:pink"}
+SPARE_COLOURS = ["tab:olive", "tab:cyan", "tab:gray", "gold", "black"]
 TASK_NAMES = {"lane_keeping": "Lane keeping", "intersection": "Intersection"}
 
 

@@ -25,7 +25,8 @@ constexpr std::string_view kMagic = "KERBCKPT";
 constexpr std::uint64_t kMaxWidth = 1u << 20;   // widest layer or vector a checkpoint may declare
 constexpr std::uint64_t kMaxLayers = 64;        // most hidden layers a network may declare
 constexpr std::uint64_t kMaxCritics = 64;       // most critics a checkpoint may hold
-constexpr std::uint64_t kMaxNameLength = 4096;  // longest critic name
+constexpr std::uint64_t kMaxNameLength = 4096;  // longest critic or state name
+constexpr std::uint64_t kMaxStateEntries = 64;  // most algorithm state entries
 
 // FNV-1a, 64-bit (Fowler, Noll, Vo).
 std::uint64_t fnv1a(const unsigned char* data, std::size_t size) {
@@ -95,6 +96,16 @@ Bytes serialize(const std::filesystem::path& path, const Checkpoint& c) {
       throw std::runtime_error(where(path) + "critic name longer than 4096 bytes");
     require_finite(path, nc.critic.params(), "critic '" + nc.name + "'.params");
   }
+  if (c.algorithm_state.size() > kMaxStateEntries)
+    throw std::runtime_error(where(path) + "more than 64 algorithm state entries");
+  for (const auto& [name, values] : c.algorithm_state) {
+    if (name.size() > kMaxNameLength)
+      throw std::runtime_error(where(path) + "algorithm state name longer than 4096 bytes");
+    if (values.size() > kMaxWidth)
+      throw std::runtime_error(where(path) + "algorithm state '" + name + "' longer than 2^20 values");
+    require_finite(path, Eigen::Map<const Eigen::VectorXd>(values.data(), static_cast<Eigen::Index>(values.size())),
+                   "algorithm state '" + name + "'");
+  }
 
   Writer w;
   w.bytes().insert(w.bytes().end(), kMagic.begin(), kMagic.end());
@@ -128,6 +139,12 @@ Bytes serialize(const std::filesystem::path& path, const Checkpoint& c) {
     w.f64(nc.critic.config().output_scale);
     w.size(nc.critic.param_count());
     w.f64s(nc.critic.params());
+  }
+  w.u64(c.algorithm_state.size());
+  for (const auto& [name, values] : c.algorithm_state) {
+    w.text(name);
+    w.u64(values.size());
+    for (const double v : values) w.f64(v);
   }
   w.u64(fnv1a(w.bytes().data(), w.bytes().size()));
   return std::move(w.bytes());
@@ -328,8 +345,8 @@ Checkpoint load_checkpoint(const std::filesystem::path& path) {
   }
   (void)r.u64("magic");
   const std::uint32_t version = r.u32("format version");
-  if (version != kCheckpointFormatVersion) {
-    r.fail("format version " + std::to_string(version) + " is not supported (this build reads version " +
+  if (version != kCheckpointFormatVersion && version != 1) {
+    r.fail("format version " + std::to_string(version) + " is not supported (this build reads versions 1 to " +
            std::to_string(kCheckpointFormatVersion) + ")");
   }
 
@@ -395,11 +412,24 @@ Checkpoint load_checkpoint(const std::filesystem::path& path) {
     critics.push_back({std::move(name), std::move(critic)});
   }
 
+  // The algorithm's state (version 2).
+  NamedValues algorithm_state;
+  if (version >= 2) {
+    const Eigen::Index entries = r.size("state_count", 0, kMaxStateEntries);
+    for (Eigen::Index i = 0; i < entries; ++i) {
+      const std::string field = "algorithm state " + std::to_string(i);
+      std::string name = r.text(field + ".name");
+      const Eigen::Index count = r.size(field + ".value_count", 0, kMaxWidth);
+      const Eigen::VectorXd values = r.f64s(count, field + " ('" + name + "').values");
+      algorithm_state.emplace_back(std::move(name), std::vector<double>(values.begin(), values.end()));
+    }
+  }
+
   const std::size_t hashed = r.offset();
   const std::uint64_t stored = r.u64("checksum");
   if (stored != fnv1a(bytes.data(), hashed)) r.fail("checksum mismatch (the file is corrupted)");
   if (r.remaining() != 0) r.fail(std::to_string(r.remaining()) + " unexpected bytes after the checksum");
-  return Checkpoint{std::move(policy), std::move(normalizer), std::move(critics)};
+  return Checkpoint{std::move(policy), std::move(normalizer), std::move(critics), std::move(algorithm_state)};
 }
 
 }  // namespace kerb::agents

@@ -1,8 +1,15 @@
 #include "kerb/algorithms/algorithm.hpp"
 
 #include <cmath>
+#include <stdexcept>
 
 namespace kerb::algorithms {
+
+void Algorithm::restore(const AlgorithmState& state) {
+  if (!state.empty())
+    throw std::invalid_argument("algorithm state: " + std::string(name()) + " keeps none, the checkpoint has '" +
+                                state.front().first + "'");
+}
 
 void PooledSamples::gather(std::span<const LearnerBatch> batches, const std::vector<char>* selected) {
   auto taken = [&](std::size_t i) { return selected == nullptr || (*selected)[i] != 0; };

@@ -58,10 +58,28 @@ CpoConfig load_cpo_config(sim::Config& cfg) {
   return c;
 }
 
-Cpo::Cpo(const CpoConfig& config, double risk_limit) : config_(config), risk_limit_(risk_limit) {
+Cpo::Cpo(const CpoConfig& config, double risk_limit) : Cpo(config, risk_limit, true, nullptr) {}
+
+Cpo::Cpo(const CpoConfig& config, double risk_limit, bool constrained, std::unique_ptr<RiskMultiplier> multiplier)
+    : config_(config), risk_limit_(risk_limit), constrained_(constrained), multiplier_(std::move(multiplier)) {
   check(config_);
   if (!std::isfinite(risk_limit)) throw std::invalid_argument("train.risk_limit must be finite");
+  if (constrained_ && multiplier_) throw std::logic_error("CPO takes no multiplier: its constraint is exact");
 }
+
+AlgorithmState Cpo::state() const { return multiplier_ ? multiplier_->state() : AlgorithmState{}; }
+
+void Cpo::restore(const AlgorithmState& state) {
+  if (multiplier_) {
+    multiplier_->restore(state);
+  } else {
+    Algorithm::restore(state);
+  }
+}
+
+Trpo::Trpo(const CpoConfig& config, double risk_limit, std::unique_ptr<RiskMultiplier> multiplier,
+           std::string name)
+    : Cpo(config, risk_limit, false, std::move(multiplier)), name_(std::move(name)) {}
 
 void Cpo::plan_step(std::span<const LearnerBatch> batches, const agents::GaussianPolicy& /*policy*/,
                     StepPlan& plan) {
@@ -220,6 +238,11 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
   const double c = (std::isnan(plan_.risk_estimate) ? pooled_j_risk : plan_.risk_estimate) - risk_limit_;
   const double c_all = every_learner_risk(batches) - risk_limit_;  // for the diagnostics
   const Eigen::Index total = samples_.states.cols();
+  double lambda = 0.0;  // trpo-lag: the multiplier of this step, moved by the pool's J_risk first
+  if (multiplier_ && total > 0) {
+    lambda = multiplier_->update(pooled_j_risk);
+    penalize_advantages(samples_.advantages, samples_.risk_advantages, lambda, risk_scratch_);
+  }
 
   LinearizedProblem problem;
   problem.c = c;
@@ -248,7 +271,7 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
     prepare_chunks(policy);
     auto fvp = [&](const Eigen::VectorXd& v, Eigen::VectorXd& result) { pooled_fisher(policy, v, result); };
     cg_g = conjugate_gradient(fvp, g_, config_.cg_iterations, config_.cg_tolerance, x_g_, cg_ws_);
-    if (problem.b_norm_sq > config_.tolerances.b_negligible) {
+    if (constrained_ && problem.b_norm_sq > config_.tolerances.b_negligible) {
       cg_b = conjugate_gradient(fvp, b_, config_.cg_iterations, config_.cg_tolerance, p_, cg_ws_);
     } else {
       p_.setZero(params);
@@ -259,6 +282,8 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
     if (!cg_g.finite || !cg_b.finite) {
       step.cpo_case = CpoCase::kInvalid;
       step.reason = "conjugate gradient produced a non-finite value";
+    } else if (!constrained_) {
+      step = solve_trust_region_step(problem.q, problem.delta, config_.tolerances);
     } else if (plan_.recovery) {
       // The plan's recovery step (Parallel CPO: no feasible learner, or its rule's own test).
       if (problem.b_norm_sq <= config_.tolerances.b_negligible || !(problem.s > 0.0)) {
@@ -288,7 +313,7 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
           rejection = "non-finite surrogate or KL";
         } else if (kl > config_.max_kl) {
           rejection = "KL above max_kl";
-        } else if (risk_change > risk_allowance) {
+        } else if (constrained_ && risk_change > risk_allowance) {
           rejection = "risk surrogate rose more than max(-c, 0)";
         } else if (requires_reward_gain(step.cpo_case) && reward_change < 0.0) {
           rejection = "reward surrogate fell";
@@ -341,6 +366,11 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
   for (std::size_t i = 0; i < learners; ++i)
     e.emplace_back("c_" + std::to_string(i), batches[i].risk_estimate - risk_limit_);
   for (std::size_t i = 0; i < learners; ++i) e.emplace_back("s_" + std::to_string(i), plan_.s_per_learner[i]);
+  if (multiplier_) {
+    e.emplace_back("lagrange_multiplier", lambda);
+    e.emplace_back("j_risk", pooled_j_risk);
+    for (auto& d : multiplier_->diagnostics()) e.push_back(std::move(d));
+  }
   return out;
 }
 

@@ -173,6 +173,13 @@ LinearizedStep solve_linearized_step(const LinearizedProblem& p, const Linearize
   return step;
 }
 
+LinearizedStep solve_trust_region_step(double q, double delta, const LinearizedTolerances& tol) {
+  LinearizedProblem problem;  // b = 0 and c = 0: no constraint, CPO's case 4
+  problem.q = q;
+  problem.delta = delta;
+  return solve_linearized_step(problem, tol);
+}
+
 Eigen::VectorXd solve_linearized_step(const Eigen::MatrixXd& H, const Eigen::VectorXd& g,
                                       const Eigen::VectorXd& b, double c, double delta, LinearizedStep* info,
                                       const LinearizedTolerances& tol) {

@@ -3,6 +3,7 @@
 #include <functional>
 
 #include "kerb/algorithms/cpo.hpp"
+#include "kerb/algorithms/lagrangian.hpp"
 #include "kerb/algorithms/ppo.hpp"
 
 namespace kerb::algorithms {
@@ -14,6 +15,8 @@ struct Settings {
   PpoConfig ppo;
   CpoConfig cpo;
   PcpoRule rule;
+  LagrangianConfig lagrangian;
+  PidConfig pid;
   Eigen::Index param_count;
   double risk_limit;
 };
@@ -33,6 +36,23 @@ const std::vector<Entry>& entries() {
        [](const Settings& s) { return std::make_unique<Cpo>(s.cpo, s.risk_limit); }},
       {{"pcpo", "Parallel CPO, the paper's", 3},
        [](const Settings& s) { return std::make_unique<Pcpo>(s.cpo, s.risk_limit, s.rule); }},
+      {{"trpo", "TRPO, CPO's step without the constraint, risk-blind", 2},
+       [](const Settings& s) { return std::make_unique<Trpo>(s.cpo, s.risk_limit); }},
+      {{"ppo-lag", "PPO with a Lagrange multiplier on the risk", 1},
+       [](const Settings& s) {
+         return std::make_unique<Ppo>(s.param_count, s.ppo,
+                                      std::make_unique<LagrangeMultiplier>(s.lagrangian, s.risk_limit), "ppo-lag");
+       }},
+      {{"trpo-lag", "TRPO with a Lagrange multiplier on the risk", 2},
+       [](const Settings& s) {
+         return std::make_unique<Trpo>(s.cpo, s.risk_limit,
+                                       std::make_unique<LagrangeMultiplier>(s.lagrangian, s.risk_limit), "trpo-lag");
+       }},
+      {{"pid-lag", "PPO with the PID Lagrangian of Stooke et al. 2020", 1},
+       [](const Settings& s) {
+         return std::make_unique<Ppo>(s.param_count, s.ppo, std::make_unique<PidMultiplier>(s.pid, s.risk_limit),
+                                      "pid-lag");
+       }},
   };
   return table;
 }
@@ -80,11 +100,14 @@ void load_algorithm_configs(sim::Config& config) {
   load_ppo_config(config);
   load_cpo_config(config);
   load_pcpo_rule(config);
+  load_lagrangian_config(config);
+  load_pid_config(config);
 }
 
 std::unique_ptr<Algorithm> make_algorithm(std::string_view name, sim::Config& config,
                                           Eigen::Index param_count, double risk_limit) {
-  const Settings settings{load_ppo_config(config), load_cpo_config(config), load_pcpo_rule(config), param_count,
+  const Settings settings{load_ppo_config(config),        load_cpo_config(config), load_pcpo_rule(config),
+                          load_lagrangian_config(config), load_pid_config(config), param_count,
                           risk_limit};
   for (const Entry& e : entries())
     if (e.info.name == name) return e.make(settings);

@@ -46,8 +46,20 @@ Checkpoint make_checkpoint() {
   Critic risk(2, CriticConfig{.hidden = {3, 3, 3}, .output_scale = 1.0});
   value.init(rng);
   risk.init(rng);
-  return Checkpoint{
-      std::move(policy), std::move(normalizer), {{"value", std::move(value)}, {"risk", std::move(risk)}}};
+  return Checkpoint{std::move(policy),
+                    std::move(normalizer),
+                    {{"value", std::move(value)}, {"risk", std::move(risk)}},
+                    {{"pid.lambda", {1.0 / 3.0}}, {"pid.history", {0.0, -3.3e-300, 12345.678901234567}}, {"e", {}}}};
+}
+
+// FNV-1a, 64-bit: the checksum checkpoint.hpp specifies, for files edited by the tests.
+std::uint64_t fnv1a(const std::vector<unsigned char>& bytes, std::size_t size) {
+  std::uint64_t hash = 0xcbf29ce484222325ULL;
+  for (std::size_t i = 0; i < size; ++i) {
+    hash ^= bytes[i];
+    hash *= 0x100000001b3ULL;
+  }
+  return hash;
 }
 
 bool same_bits(const VectorXd& a, const VectorXd& b) {
@@ -137,6 +149,9 @@ TEST_F(CheckpointTest, RoundTripIsBitExact) {
     EXPECT_TRUE(same_bits(loaded.critics[i].critic.params(), saved.critics[i].critic.params()));
     EXPECT_EQ(loaded.critics[i].critic.config().hidden, saved.critics[i].critic.config().hidden);
   }
+
+  ASSERT_EQ(loaded.algorithm_state.size(), 3u);
+  EXPECT_EQ(loaded.algorithm_state, saved.algorithm_state);  // names and values, exactly
 
   // Same bits in, same bits out: the loaded policy acts exactly like the saved one.
   const MatrixXd states = MatrixXd::Random(2, 9);
@@ -311,6 +326,34 @@ TEST_F(CheckpointTest, CorruptedBitIsACheckSumMismatch) {
   Bytes bytes = good_bytes();
   bytes[policy_param_count_offset() + 8 + 8 * 2] ^= 1;  // lowest mantissa bit of policy.params[2]
   EXPECT_THAT(load_error(bytes), HasSubstr("checksum mismatch"));
+}
+
+TEST_F(CheckpointTest, Version1WithoutAlgorithmStateIsStillRead) {
+  Checkpoint saved = make_checkpoint();
+  saved.algorithm_state.clear();
+  save_checkpoint(dir_ / "v2.ckpt", saved);
+  Bytes bytes = read(dir_ / "v2.ckpt");
+  // Version 1 is version 2 without the state count (an empty state: the 8 bytes before the checksum).
+  bytes[8] = 1;
+  bytes.erase(bytes.end() - 16, bytes.end() - 8);
+  put_u64(bytes, bytes.size() - 8, fnv1a(bytes, bytes.size() - 8));
+  write(dir_ / "v1.ckpt", bytes);
+  const Checkpoint loaded = load_checkpoint(dir_ / "v1.ckpt");
+  EXPECT_TRUE(same_bits(loaded.policy.params(), saved.policy.params()));
+  EXPECT_EQ(loaded.critics.size(), 2u);
+  EXPECT_TRUE(loaded.algorithm_state.empty());
+  // The same bytes labelled version 2 lack the state count: truncated.
+  bytes[8] = 2;
+  put_u64(bytes, bytes.size() - 8, fnv1a(bytes, bytes.size() - 8));
+  EXPECT_THAT(load_error(bytes), HasSubstr("state_count"));
+}
+
+TEST_F(CheckpointTest, NonFiniteAlgorithmStateIsNeverWritten) {
+  Checkpoint c = make_checkpoint();
+  c.algorithm_state[1].second[2] = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THAT([&] { save_checkpoint(dir_ / "nan.ckpt", c); },
+              ThrowsMessage<std::runtime_error>(HasSubstr("algorithm state 'pid.history'")));
+  EXPECT_FALSE(fs::exists(dir_ / "nan.ckpt"));
 }
 
 TEST_F(CheckpointTest, TrailingBytesAreReported) {

@@ -192,7 +192,14 @@ expect 0 "kerb train: done" -- train --task intersection --algo ppo --epochs 1 -
 expect 2 "init-policy.*differ" -- train --task lane_keeping --algo ppo --epochs 1 --out "$run/badinit" \
   --init-policy "$run/clone/checkpoints/final.kerbckpt"
 expect 2 "cpo.max_kl" -- train --algo cpo --epochs 1 --out "$run/bad" --set cpo.max_kl=-1
-expect 2 "algo" -- train --algo trpo --epochs 1 --out "$run/bad2"
+expect 2 "algo" -- train --algo sac --epochs 1 --out "$run/bad2"
+# The Lagrangian baselines: the multiplier is a column of iterations.csv; their settings are checked.
+expect 0 "kerb train: done" -- train --algo pid-lag --epochs 1 --out "$run/pidlag" --set train.iterations_per_epoch=2
+if ! head -1 "$run/pidlag/iterations.csv" | grep "lagrange_multiplier,j_risk,pid_p,pid_i,pid_d" > /dev/null; then
+  echo "FAIL: pid-lag's iterations.csv has no multiplier columns"; failures=$((failures + 1))
+fi
+expect 2 "pid.p_smoothing" -- train --algo pid-lag --epochs 1 --out "$run/bad3" --set pid.p_smoothing=1
+expect 2 "lagrangian.initial" -- train --algo ppo-lag --epochs 1 --out "$run/bad4" --set lagrangian.initial=200
 
 # The Bullet world behind the same verbs, and kerb validate's fidelity and transfer studies.
 expect 0 "lane departures +0" -- eval --episodes 2 --set env.dynamics=bullet

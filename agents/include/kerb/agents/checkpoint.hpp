@@ -2,11 +2,11 @@
 // its observation normalizer and named critics. Doubles are stored as their raw IEEE-754 bits, so a
 // round trip is bit-exact.
 //
-// Format version 1. Every integer is an unsigned 64-bit little-endian number (u64) unless marked u8
+// Format version 2 (version 1, without the algorithm state, is still read). Every integer is an unsigned 64-bit little-endian number (u64) unless marked u8
 // or u32; every real is an IEEE-754 double stored as its 64 bits, little-endian (f64):
 //
 //   "KERBCKPT"  8 bytes            magic
-//   u32         format version     (1)
+//   u32         format version     (2)
 //   policy:     u64 obs_dim, u64 act_dim, u64 hidden_count, u64 hidden[hidden_count],
 //               f64 init_std, f64 std_floor, f64 output_scale,
 //               f64 action_low[act_dim], f64 action_high[act_dim],
@@ -16,12 +16,15 @@
 //   u64         critic_count; per critic:
 //               u64 name_length, name bytes, u64 state_dim, u64 hidden_count, u64 hidden[hidden_count],
 //               f64 output_scale, u64 param_count, f64 params[param_count]
+//   u64         state_count (version 2); per entry of the algorithm's state:
+//               u64 name_length, name bytes, u64 value_count, f64 values[value_count]
 //   u64         FNV-1a (64-bit) hash of every byte before it
 #pragma once
 
 #include <filesystem>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "kerb/agents/critic.hpp"
@@ -30,8 +33,11 @@
 
 namespace kerb::agents {
 
-/// Checkpoint format version written by this build (and the only one it reads).
-inline constexpr unsigned kCheckpointFormatVersion = 1;
+/// Checkpoint format version written by this build (it reads this one and version 1).
+inline constexpr unsigned kCheckpointFormatVersion = 2;
+
+/// Named vectors of reals: an algorithm's own state (e.g. a Lagrange multiplier) in a checkpoint.
+using NamedValues = std::vector<std::pair<std::string, std::vector<double>>>;
 
 /// A critic with the name it is saved under ("value", "risk", ...).
 struct NamedCritic {
@@ -44,6 +50,7 @@ struct Checkpoint {
   GaussianPolicy policy;                        ///< the policy (its settings and bounds included)
   std::optional<RunningNormalizer> normalizer;  ///< the observation normalizer of the policy's inputs, if any
   std::vector<NamedCritic> critics;             ///< value and risk critics, in order
+  NamedValues algorithm_state;                  ///< the algorithm's own state (empty for most; version 1: empty)
 };
 
 /// Writes `checkpoint` to `path`: first to a temporary file beside it, flushed to disk, then renamed

@@ -9,6 +9,7 @@
 #include <utility>
 #include <vector>
 
+#include "kerb/agents/checkpoint.hpp"
 #include "kerb/agents/learners.hpp"
 #include "kerb/agents/policy.hpp"
 #include "kerb/agents/thread_pool.hpp"
@@ -54,6 +55,10 @@ struct UpdateDiagnostics {
   std::string note;  ///< why the update kept the old policy, or other news ("" when nothing to say)
 };
 
+/// An algorithm's own state beyond the policy (e.g. a Lagrange multiplier), as checkpoints keep it:
+/// named vectors of reals.
+using AlgorithmState = agents::NamedValues;
+
 /// A policy-update rule. The trainer owns the critics; an algorithm changes only the policy.
 class Algorithm {
  public:
@@ -64,6 +69,11 @@ class Algorithm {
   /// own stream (minibatch shuffles).
   virtual UpdateDiagnostics update(std::span<const LearnerBatch> batches, agents::GaussianPolicy& policy,
                                    sim::Rng& rng) = 0;
+
+  /// The algorithm's own state that later updates depend on (empty for PPO, CPO, Parallel CPO).
+  virtual AlgorithmState state() const { return {}; }
+  /// Restores state(). Throws std::invalid_argument naming a missing, unknown or ill-sized entry.
+  virtual void restore(const AlgorithmState& state);
 
   /// Lends the algorithm a thread pool for its own parallel work (the trainer's; nullptr: serial).
   /// Results never depend on the number of threads.

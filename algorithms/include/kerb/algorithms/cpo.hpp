@@ -9,16 +9,21 @@
 // surrogates (omnisafe, safety-starter-agents; docs/paper.md): theta_k + 0.8^j x is accepted when the mean KL
 // <= delta, the risk surrogate rose by at most max(-c, 0) and, in cases 2 to 4, the reward surrogate did not
 // fall. No acceptable fraction: the old policy stays, and the diagnostics say why.
+//
+// TRPO and TRPO-Lag (class Trpo) are the same machinery without the constraint: the trust-region step
+// on g alone, and the line search without the risk bound.
 #pragma once
 
 #include <Eigen/Core>
 #include <limits>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "kerb/algorithms/algorithm.hpp"
 #include "kerb/algorithms/conjugate_gradient.hpp"
 #include "kerb/algorithms/cpo_step.hpp"
+#include "kerb/algorithms/lagrangian.hpp"
 #include "kerb/sim/config.hpp"
 
 namespace kerb::algorithms {
@@ -66,8 +71,14 @@ class Cpo : public Algorithm {
   const CpoConfig& config() const { return config_; }
   /// The safe limit d_limit on J_risk.
   double risk_limit() const { return risk_limit_; }
+  AlgorithmState state() const override;
+  void restore(const AlgorithmState& state) override;
 
  protected:
+  /// TRPO's form (Trpo): `constrained` false steps by solve_trust_region_step() and its line search
+  /// checks only the KL and the reward surrogate; a multiplier (may be null) penalizes the advantages.
+  Cpo(const CpoConfig& config, double risk_limit, bool constrained, std::unique_ptr<RiskMultiplier> multiplier);
+
   /// Which learners' samples form one step, and how. CPO: every learner everywhere; Parallel CPO
   /// overrides plan_step() with its rule.
   struct StepPlan {
@@ -125,6 +136,8 @@ class Cpo : public Algorithm {
 
   CpoConfig config_;
   double risk_limit_ = 0.0;
+  bool constrained_ = true;                      // false: TRPO's step, no constraint
+  std::unique_ptr<RiskMultiplier> multiplier_;   // trpo-lag's multiplier, or null
   agents::PolicyWorkspace ws_;
   CgWorkspace cg_ws_;
   std::vector<Chunk> chunks_, fisher_chunks_;
@@ -136,7 +149,26 @@ class Cpo : public Algorithm {
   PooledSamples samples_;
   std::vector<char> in_reward_;
   Eigen::Index reward_samples_ = 0;
-  Eigen::VectorXd weights_, g_, b_, x_g_, p_, step_, theta_;
+  Eigen::VectorXd weights_, g_, b_, x_g_, p_, step_, theta_, risk_scratch_;
+};
+
+/// TRPO (Schulman et al. 2015) with CPO's machinery: the natural-gradient step
+/// sqrt(2 delta / g^T H^-1 g) H^-1 g by conjugate gradient on the same Fisher, and the same backtracking
+/// line search, accepting a fraction whose mean KL <= delta and whose reward surrogate did not fall;
+/// the risk is ignored ("trpo") or enters through a multiplier's penalized advantages ("trpo-lag",
+/// omnisafe's TRPOLag; lagrangian.hpp). The [cpo] settings are its settings. Diagnostics: CPO's names
+/// (c, case, ... with q the only quantity of the step; r, s, nu and cg_*_b are 0), then with a
+/// multiplier lagrange_multiplier and j_risk.
+class Trpo final : public Cpo {
+ public:
+  /// TRPO named `name` ("trpo", "trpo-lag") with an optional multiplier. Throws std::invalid_argument on
+  /// bad settings.
+  Trpo(const CpoConfig& config, double risk_limit, std::unique_ptr<RiskMultiplier> multiplier = nullptr,
+       std::string name = "trpo");
+  std::string_view name() const override { return name_; }
+
+ private:
+  std::string name_;
 };
 
 /// Parallel CPO's reading of its step (config key pcpo.rule). The paper's sentence leaves open which

@@ -72,6 +72,11 @@ bool linearized_feasible(double c, double s, double delta);
 /// c > 0, negligible g, g parallel to b, B = 0, non-finite input: no division by zero, ever).
 LinearizedStep solve_linearized_step(const LinearizedProblem& problem, const LinearizedTolerances& tol = {});
 
+/// TRPO's step (Schulman et al. 2015, Appendix C): maximize g^T x subject to 1/2 x^T H x <= delta alone,
+/// x = sqrt(2 delta / q) H^-1 g. It is CPO's case 4 ("no_constraint") for the same q and delta, and
+/// solved by it: no step when q is negligible or an input is not finite.
+LinearizedStep solve_trust_region_step(double q, double delta, const LinearizedTolerances& tol = {});
+
 /// The same for an explicit problem with a dense positive definite H (tests and small problems):
 /// solves H x_g = g and H p = b by Cholesky, forms q, r, s and returns the step x itself.
 Eigen::VectorXd solve_linearized_step(const Eigen::MatrixXd& H, const Eigen::VectorXd& g,

@@ -3,7 +3,11 @@
 #pragma once
 
 #include "kerb/agents/adam.hpp"
+#include <memory>
+#include <string>
+
 #include "kerb/algorithms/algorithm.hpp"
+#include "kerb/algorithms/lagrangian.hpp"
 #include "kerb/sim/config.hpp"
 
 namespace kerb::algorithms {
@@ -35,13 +39,24 @@ double clipped_surrogate(const agents::GaussianPolicy& policy,
                          agents::PolicyWorkspace& ws, Eigen::VectorXd& weights,
                          Eigen::Ref<Eigen::VectorXd> grad, double& clip_fraction);
 
-/// PPO on the pooled samples of all learners (advantages standardized over the pool). It ignores
-/// the risk (the paper's unconstrained reference); the trainer still fits and logs the risk critic.
+/// PPO on the pooled samples of all learners (advantages standardized over the pool). Without a
+/// multiplier it ignores the risk (the paper's unconstrained reference; the trainer still fits and logs
+/// the risk critic). With one it is a Lagrangian method (ppo-lag, pid-lag): each update first moves the
+/// multiplier with the pool's J_risk, then steps on the penalized advantages (lagrangian.hpp).
+///
+/// Diagnostics: clip_fraction; with a multiplier also lagrange_multiplier (the lambda of this step),
+/// j_risk (the pool's) and the multiplier's own (pid_p, pid_i, pid_d).
 class Ppo final : public Algorithm {
  public:
-  /// PPO for a policy of `param_count` parameters. Throws std::invalid_argument on bad settings.
-  Ppo(Eigen::Index param_count, const PpoConfig& config);
-  std::string_view name() const override { return "ppo"; }
+  /// PPO for a policy of `param_count` parameters, named `name` ("ppo", "ppo-lag", "pid-lag"), with an
+  /// optional multiplier on the risk. Throws std::invalid_argument on bad settings.
+  Ppo(Eigen::Index param_count, const PpoConfig& config, std::unique_ptr<RiskMultiplier> multiplier = nullptr,
+      std::string name = "ppo");
+  std::string_view name() const override { return name_; }
+  AlgorithmState state() const override;
+  void restore(const AlgorithmState& state) override;
+  /// The multiplier, or nullptr for plain PPO.
+  const RiskMultiplier* multiplier() const { return multiplier_.get(); }
   UpdateDiagnostics update(std::span<const LearnerBatch> batches, agents::GaussianPolicy& policy,
                            sim::Rng& rng) override;
   /// Settings.
@@ -49,6 +64,8 @@ class Ppo final : public Algorithm {
 
  private:
   PpoConfig config_;
+  std::unique_ptr<RiskMultiplier> multiplier_;
+  std::string name_;
   agents::Adam adam_;
   agents::PolicyWorkspace ws_;       // minibatch passes
   agents::PolicyWorkspace pool_ws_;  // whole-pool passes: a workspace of their own, never resized between
@@ -56,7 +73,7 @@ class Ppo final : public Algorithm {
   // Pooled samples of the current update and minibatch scratch, kept to avoid reallocation.
   PooledSamples samples_;
   Eigen::MatrixXd mb_states_, mb_actions_;
-  Eigen::VectorXd mb_old_log_probs_, mb_advantages_, weights_, grad_, entropy_grad_;
+  Eigen::VectorXd mb_old_log_probs_, mb_advantages_, weights_, grad_, entropy_grad_, risk_scratch_;
   std::vector<Eigen::Index> order_;
 };
 

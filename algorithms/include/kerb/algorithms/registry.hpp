@@ -32,7 +32,7 @@ std::string algorithm_list();
 /// The entry named `name`. Throws sim::ConfigError naming the known ones for an unknown name.
 const AlgorithmInfo& algorithm_info(std::string_view name);
 
-/// Reads every algorithm's config section ([ppo], [cpo]) so that all their keys are checked, whichever
+/// Reads every algorithm's config section ([ppo], [cpo], [pcpo], [lagrangian], [pid]) so that all their keys are checked, whichever
 /// algorithm runs. Throws sim::ConfigError naming a bad key.
 void load_algorithm_configs(sim::Config& config);
 
