@@ -130,7 +130,7 @@ CPO_LINE_SEARCH_STEPS = 15
 CPO_LINE_SEARCH_RATIO = 0.8
 CPO_RISK_ESTIMATE = 0.9
 CPO_RISK_LIMIT = 1.0
-B_NEGLIGIBLE = 1e-8
+S_SMALLEST = sys.float_info.min  # s below this (or 2 delta / s overflowing): no direction moves the risk
 Q_NEGLIGIBLE = 1e-16
 RELATIVE = 1e-12
 
@@ -407,7 +407,7 @@ def linearized_step(q, r, s, c, delta, b_norm_sq):
         return dict(out, case=case, coef_g=math.sqrt(2.0 * delta / q), lam=math.sqrt(q / (2.0 * delta)))
 
     two_delta = 2.0 * delta
-    if b_norm_sq <= B_NEGLIGIBLE or s == 0.0:
+    if not s >= S_SMALLEST or not math.isfinite(two_delta / s):
         return dict(out, case=5) if c > 0.0 else trust_region(4)
     big_b = two_delta - c * c / s
     if c < 0.0 and big_b < 0.0:
@@ -465,7 +465,7 @@ def cpo_update(s, form):
     b_norm_sq = (b @ b).item()
     fvp = fisher_operator(params, mean, std, form)
     x_g, finite_g, products = conjugate_gradient(fvp, g)
-    if b_norm_sq > B_NEGLIGIBLE:
+    if b_norm_sq > 0.0:
         p, finite_b, more = conjugate_gradient(fvp, b)
         products += more
     else:

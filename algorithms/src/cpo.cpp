@@ -103,7 +103,7 @@ double Cpo::pooled_s(std::span<const LearnerBatch> batches, const std::vector<ch
   b_.setZero(policy.param_count());
   policy.log_prob_gradient_after_log_prob(samples_.actions, weights_, ws_, b_);
   b_norm_sq = b_.squaredNorm();
-  if (b_norm_sq <= config_.tolerances.b_negligible) return 0.0;
+  if (b_norm_sq == 0.0) return 0.0;
   prepare_chunks(policy);
   auto fvp = [&](const Eigen::VectorXd& v, Eigen::VectorXd& result) { pooled_fisher(policy, v, result); };
   const CgResult cg = conjugate_gradient(fvp, b_, config_.cg_iterations, config_.cg_tolerance, p_, cg_ws_);
@@ -271,7 +271,7 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
     prepare_chunks(policy);
     auto fvp = [&](const Eigen::VectorXd& v, Eigen::VectorXd& result) { pooled_fisher(policy, v, result); };
     cg_g = conjugate_gradient(fvp, g_, config_.cg_iterations, config_.cg_tolerance, x_g_, cg_ws_);
-    if (constrained_ && problem.b_norm_sq > config_.tolerances.b_negligible) {
+    if (constrained_ && problem.b_norm_sq > 0.0) {
       cg_b = conjugate_gradient(fvp, b_, config_.cg_iterations, config_.cg_tolerance, p_, cg_ws_);
     } else {
       p_.setZero(params);
@@ -286,9 +286,9 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
       step = solve_trust_region_step(problem.q, problem.delta, config_.tolerances);
     } else if (plan_.recovery) {
       // The plan's recovery step (Parallel CPO: no feasible learner, or its rule's own test).
-      if (problem.b_norm_sq <= config_.tolerances.b_negligible || !(problem.s > 0.0)) {
+      if (!(problem.s >= std::numeric_limits<double>::min()) || !std::isfinite(2.0 * config_.max_kl / problem.s)) {
         step.cpo_case = CpoCase::kNoStep;
-        step.reason = "recovery planned but the risk gradient is negligible: no direction reduces the risk";
+        step.reason = "recovery planned but no direction moves the risk (b^T H^-1 b is 0)";
       } else {
         step.cpo_case = CpoCase::kRecovery;
         step.coef_b = -std::sqrt(2.0 * config_.max_kl / problem.s);
@@ -400,7 +400,7 @@ double Pcpo::learner_s(std::size_t i, const LearnerBatch& batch, const agents::G
   policy.log_prob(set.observations, set.actions, k.ws);
   k.b.setZero(policy.param_count());
   policy.log_prob_gradient_after_log_prob(set.actions, k.weights, k.ws, k.b);
-  if (k.b.squaredNorm() <= config().tolerances.b_negligible) return 0.0;
+  if (k.b.squaredNorm() == 0.0) return 0.0;
   // The Fisher on the learner's samples, or every k-th of them as for the step (cpo.fisher_fraction);
   // k.ws holds the forward pass of log_prob() above, which every product reuses when all are used.
   const auto stride = fisher_stride(config());
@@ -424,7 +424,7 @@ void Pcpo::plan_step(std::span<const LearnerBatch> batches, const agents::Gaussi
   const std::size_t n = batches.size();
   if (learner_scratch_.size() < n) learner_scratch_.resize(n);
   // Every learner's own problem, in parallel (each writes only its own entries). docs/paper.md, erratum
-  // 1: infeasible iff c_i > 0 and c_i^2 / s_i > 2 delta (s_i = 0 when b_i is negligible).
+  // 1: infeasible iff c_i > 0 and c_i^2 / s_i > 2 delta (s_i = 0 when b_i is 0).
   plan.s_per_learner.assign(n, kNan);
   plan.reward_learners.assign(n, 0);
   for_each_index(n, [&](std::size_t i) {

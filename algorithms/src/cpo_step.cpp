@@ -96,11 +96,15 @@ LinearizedStep solve_linearized_step(const LinearizedProblem& p, const Linearize
 
   const double two_delta = 2.0 * p.delta;
   LinearizedStep step;
-  if (p.b_norm_sq <= tol.b_negligible || p.s == 0.0) {
+  // The constraint is dropped only where no direction moves the linearized risk: s = b^T H^-1 b (the
+  // trust region reaches a risk change of sqrt(2 delta s)) zero, subnormal, or so small that 2 delta / s
+  // overflows. A tiny b^T b alone decides nothing: with a badly conditioned H, s can be thousands of
+  // times larger, and the trust region then reaches the constraint. For every other s the case analysis
+  // below is exact: a tiny s with c < 0 makes B < 0 (case 3), with c > 0 the recovery step.
+  if (!(p.s >= std::numeric_limits<double>::min()) || !std::isfinite(two_delta / p.s)) {
     if (p.c > 0.0) {
       step.cpo_case = CpoCase::kNoStep;
-      step.reason =
-          "the risk gradient is negligible while the constraint is violated: no direction reduces the risk";
+      step.reason = "no direction moves the risk (b^T H^-1 b is 0) while the constraint is violated";
     } else {
       step = trust_region_step(p, tol, CpoCase::kNoConstraint);
     }

@@ -87,10 +87,11 @@ enum class Kind : int {
   kFar,            // case 3
   kReach,          // case 1
   kTooFar,         // case 0
-  kTinyBInactive,  // b^T b < 1e-8, c < -S: case 4 (the constraint is truly inactive)
-  kTinyBActive,    // b^T b < 1e-8, -S < c <= 0 (c = 0 and c ~ -1e-12 included): case 4 by design
-  kTinyBViolated,  // b^T b < 1e-8, c > 0: no step
-  kSmallS,         // b^T b just above the threshold (s ~ 0), random range
+  kTinyBInactive,  // b^T b < 1e-9, c < -S: case 3 (the whole trust region is feasible)
+  kTinyBActive,    // b^T b < 1e-9, -S < c <= 0 (c = 0 and c ~ -1e-12 included): cases 1 and 2, the
+                   // constraint kept (the reference implementations drop it here)
+  kTinyBViolated,  // b^T b < 1e-9, c > 0: case 1 where the trust region reaches feasibility, else 0
+  kSmallS,         // b^T b ~ 1e-8 (s ~ 0), random range
   kCZero,          // c = 0 exactly: case 1
   kCTinyNegative,  // c ~ -1e-12: case 2
   kCTinyPositive,  // c ~ +1e-12: case 1
@@ -100,6 +101,8 @@ enum class Kind : int {
   kGZero,          // g = 0, random range
   kBoundaryPlus,   // c = +S: the trust region touches the feasible set in one point
   kBoundaryMinus,  // c = -S: the constraint's plane touches the trust region
+  kBZeroFeasible,  // b = 0 (s = 0), c <= 0: case 4, the constraint moves with no direction
+  kBZeroViolated,  // b = 0, c > 0: no step
   kCount,
 };
 constexpr int kKindCount = static_cast<int>(Kind::kCount);
@@ -109,7 +112,7 @@ const char* kind_name(Kind kind) {
       "cut",           "far",           "reach",         "too_far",        "tiny_b_inactive",
       "tiny_b_active", "tiny_b_viol",   "small_s",       "c_zero",         "c_tiny_neg",
       "c_tiny_pos",    "r_orthogonal",  "parallel_plus", "parallel_minus", "g_zero",
-      "boundary_plus", "boundary_minus"};
+      "boundary_plus", "boundary_minus", "b_zero_feasible", "b_zero_violated"};
   return kNames[static_cast<std::size_t>(kind)];
 }
 
@@ -167,6 +170,10 @@ Generated generate(std::mt19937_64& rng, Eigen::Index n, Kind kind) {
     case Kind::kROrthogonal:
       p.g -= (p.g.dot(p.H_inv * p.b) / p.b.dot(p.H_inv * p.b)) * p.b;
       break;
+    case Kind::kBZeroFeasible:
+    case Kind::kBZeroViolated:
+      p.b.setZero();
+      break;
     default:
       break;
   }
@@ -204,6 +211,10 @@ Generated generate(std::mt19937_64& rng, Eigen::Index n, Kind kind) {
   } else if (kind == Kind::kTinyBViolated) {
     const int which = pick(rng, 3);
     p.c = which == 0 ? 1e-12 : which == 1 ? uniform(rng, 0.02, 10.0) * S : uniform(rng, 0.01, 1.0);
+  } else if (kind == Kind::kBZeroFeasible) {
+    p.c = pick(rng, 2) == 0 ? 0.0 : -std::pow(10.0, uniform(rng, -12.0, 1.0));
+  } else if (kind == Kind::kBZeroViolated) {
+    p.c = std::pow(10.0, uniform(rng, -12.0, 1.0));
   } else if (kind == Kind::kCZero) {
     p.c = 0.0;
   } else if (kind == Kind::kCTinyNegative || kind == Kind::kCTinyPositive) {
@@ -230,9 +241,14 @@ bool case_allowed(const Generated& p, CpoCase got) {
     case Kind::kParallelMinus:
       return by_range(p.range);
     case Kind::kTinyBInactive:
+      return got == CpoCase::kWhollyFeasible;
     case Kind::kTinyBActive:
-      return got == CpoCase::kNoConstraint;
+      return got == (p.c == 0.0 ? CpoCase::kInfeasibleDual : CpoCase::kPartlyFeasible);
     case Kind::kTinyBViolated:
+      return got == CpoCase::kInfeasibleDual || got == CpoCase::kRecovery;
+    case Kind::kBZeroFeasible:
+      return got == CpoCase::kNoConstraint;
+    case Kind::kBZeroViolated:
       return got == CpoCase::kNoStep;
     case Kind::kCZero:
     case Kind::kCTinyPositive:
@@ -424,6 +440,20 @@ Reference bisection_reference(const MatrixXd& H_inv, const VectorXd& g, const Ve
   return ref;
 }
 
+// b = 0: feasible iff c <= 0, and then the trust-region step sqrt(2 delta / q) H^-1 g.
+Reference zero_b_reference(const MatrixXd& H_inv, const VectorXd& g, double c, double delta) {
+  Reference ref;
+  ref.x_min_risk = VectorXd::Zero(g.size());
+  ref.min_risk = 0.0;
+  if (c > 0.0) return ref;
+  ref.feasible = true;
+  ref.x_unique = true;
+  const VectorXd x_g = H_inv * g;
+  ref.x = std::sqrt(2.0 * delta / g.dot(x_g)) * x_g;
+  ref.objective = g.dot(ref.x);
+  return ref;
+}
+
 // g = k b (k = 0 included): with t = b^T x in [-S, S], S = sqrt(2 delta s), the problem is maximize k t
 // subject to t <= -c, and x = (t / s) H^-1 b reaches every such t.
 Reference parallel_reference(const MatrixXd& H_inv, const VectorXd& b, double k, double c, double delta) {
@@ -496,7 +526,7 @@ void check_problem(const Generated& p, const Reference& ref, double objective_to
   const double R = std::sqrt(2.0 * p.delta);
   const double q = p.g.dot(p.H_inv * p.g), s = p.b.dot(p.H_inv * p.b), S = R * std::sqrt(s);
   const double f_scale = R * std::sqrt(q);  // |g^T x| <= f_scale on the trust region
-  const double risk_scale = std::abs(p.c) + S;
+  const double risk_scale = std::max(std::abs(p.c) + S, 1e-300);  // b = 0 with c = 0: no scale at all
   const double gain = p.g.dot(x), change = p.b.dot(x), region = 0.5 * x.dot(p.H * x);
   EXPECT_NEAR(info.predicted_gain, gain, 1e-9 * f_scale + 1e-300) << label;
   EXPECT_NEAR(info.predicted_risk_change, change, 1e-9 * S + 1e-300) << label;
@@ -530,16 +560,6 @@ void check_problem(const Generated& p, const Reference& ref, double objective_to
     if (p.kind == Kind::kBoundaryPlus) {
       EXPECT_LE(p.c + change, kFeasibleTol * risk_scale) << label;
     }
-    return;
-  }
-
-  if (p.kind == Kind::kTinyBActive) {
-    // By design (omnisafe's case 4) a negligible b is ignored: the plain trust-region step, which may
-    // raise the risk by at most S = sqrt(2 delta s), itself negligible.
-    EXPECT_NEAR(gain, f_scale, 1e-9 * f_scale) << label;
-    EXPECT_GE(gain, ref.objective - objective_tol * f_scale) << label;
-    EXPECT_LE(change, S * (1.0 + 1e-9)) << label;
-    EXPECT_NEAR(region, p.delta, 1e-9 * p.delta) << label;
     return;
   }
 
@@ -730,7 +750,9 @@ TEST(CpoStep, RandomProblemsMatchBisectionOnTheMultiplier) {
     const Eigen::Index n = 3 + (i / kKindCount) % 4;
     const Generated p = generate(rng, n, static_cast<Kind>(i % kKindCount));
     Reference ref;
-    if (p.kind == Kind::kParallelPlus || p.kind == Kind::kParallelMinus || p.kind == Kind::kGZero) {
+    if (p.kind == Kind::kBZeroFeasible || p.kind == Kind::kBZeroViolated) {
+      ref = zero_b_reference(p.H_inv, p.g, p.c, p.delta);
+    } else if (p.kind == Kind::kParallelPlus || p.kind == Kind::kParallelMinus || p.kind == Kind::kGZero) {
       const double k = p.kind == Kind::kGZero ? 0.0 : p.g.dot(p.b) / p.b.squaredNorm();
       ref = parallel_reference(p.H_inv, p.b, k, p.c, p.delta);
     } else {
@@ -786,21 +808,67 @@ TEST(CpoStep, ExactBoundaryAndZeroCornersOfTheScalarSolver) {
   step = solve_linearized_step(p);
   EXPECT_EQ(step.cpo_case, CpoCase::kInfeasibleDual);
   EXPECT_NEAR(p.c + step.predicted_risk_change, 0.0, 1e-15);
-  // b negligible: the constraint is ignored when c <= 0, and no step exists when c > 0.
+  // A tiny b (b^T b = 1e-9, s = 1e-9: the trust region reaches a risk change of sqrt(2 delta s) ~ 3e-5)
+  // with c = -1e-12: the constraint is kept (case 2), and the step respects it.
   p.q = 2.0, p.r = 1e-9, p.s = 1e-9, p.b_norm_sq = 1e-9, p.c = -1e-12;
   step = solve_linearized_step(p);
-  EXPECT_EQ(step.cpo_case, CpoCase::kNoConstraint);
-  EXPECT_NEAR(step.coef_g, std::sqrt(0.5), 1e-15);
+  EXPECT_EQ(step.cpo_case, CpoCase::kPartlyFeasible);
+  EXPECT_LE(p.c + step.predicted_risk_change, 1e-15 * std::sqrt(p.s));
+  // ... and with c = 1e-12 > 0, reachable: case 1, feasible again after the step.
   p.c = 1e-12;
   step = solve_linearized_step(p);
-  EXPECT_EQ(step.cpo_case, CpoCase::kNoStep);
-  EXPECT_FALSE(step.moves());
-  EXPECT_STRNE(step.reason, "");
-  // s = 0 with b^T b above the threshold is treated as negligible too (no division by s).
+  EXPECT_EQ(step.cpo_case, CpoCase::kInfeasibleDual);
+  EXPECT_LE(p.c + step.predicted_risk_change, 1e-15 * std::sqrt(p.s));
+  // c far beyond the reach: the recovery step, of the full trust region.
+  p.c = 1.0;
+  step = solve_linearized_step(p);
+  EXPECT_EQ(step.cpo_case, CpoCase::kRecovery);
+  EXPECT_NEAR(step.predicted_risk_change, -std::sqrt(2.0 * p.delta * p.s), 1e-20);
+  // s = 0 (whatever b^T b): no direction moves the risk; the trust-region step where c <= 0, no step
+  // where c > 0 (no division by s). A subnormal s is 0 for the guard.
   p.s = 0.0, p.b_norm_sq = 1.0, p.r = 0.0, p.c = 0.25;
   step = solve_linearized_step(p);
   EXPECT_EQ(step.cpo_case, CpoCase::kNoStep);
   EXPECT_TRUE(std::isfinite(step.predicted_gain));
+  p.c = -0.25;
+  EXPECT_EQ(solve_linearized_step(p).cpo_case, CpoCase::kNoConstraint);
+  p.s = std::numeric_limits<double>::denorm_min(), p.c = 0.25;
+  EXPECT_EQ(solve_linearized_step(p).cpo_case, CpoCase::kNoStep);
+}
+
+// A tiny b with a badly conditioned H: b^T b = 1e-10, far below the reference implementations' 1e-8,
+// while s = b^T H^-1 b = 1e-4 lets the trust region move the risk by sqrt(2 delta s) ~ 1.4e-3, more than
+// the slack -c = 5e-4. Dropping the constraint there (their case 4) breaks it by about 5e-4; the step
+// keeps it and matches a brute-force search of the feasible part of the trust region's boundary.
+TEST(CpoStep, TinyBWithABadlyConditionedHKeepsTheConstraint) {
+  const double angle = 0.3;
+  Eigen::Matrix2d rotation;
+  rotation << std::cos(angle), -std::sin(angle), std::sin(angle), std::cos(angle);
+  const Eigen::Matrix2d H = rotation * Eigen::Vector2d(1.0, 1e-6).asDiagonal() * rotation.transpose();
+  const Eigen::Vector2d b = rotation * Eigen::Vector2d(0.0, 1e-5), g = rotation * Eigen::Vector2d(1.0, 1e-3);
+  const double c = -5e-4, delta = 0.01;
+  ASSERT_LT(b.squaredNorm(), 1e-8);
+  LinearizedStep info;
+  const VectorXd x = solve_linearized_step(MatrixXd(H), VectorXd(g), VectorXd(b), c, delta, &info);
+  EXPECT_EQ(info.cpo_case, CpoCase::kPartlyFeasible);
+  EXPECT_LE(c + b.dot(x), 1e-12);
+  EXPECT_LE(0.5 * x.dot(H * x), delta * (1.0 + 1e-9));
+  // The case-4 step the references take: the trust region's boundary along H^-1 g, infeasible.
+  const Eigen::Vector2d x_g = H.llt().solve(g);
+  const Eigen::Vector2d x4 = std::sqrt(2.0 * delta / g.dot(x_g)) * x_g;
+  EXPECT_GT(c + b.dot(x4), 4e-4);
+  // Brute force: the best feasible point on the boundary 1/2 x^T H x = delta (with a linear objective
+  // the optimum lies there, at an end of the constraint's chord or where the boundary is tangent).
+  const Eigen::LLT<Eigen::Matrix2d> llt(H);
+  double best = -1e300;
+  const int n = 2000000;
+  for (int k = 0; k < n; ++k) {
+    const double t = 2.0 * M_PI * k / n;
+    const Eigen::Vector2d y = std::sqrt(2.0 * delta) * llt.matrixU().solve(Eigen::Vector2d(std::cos(t), std::sin(t)));
+    if (c + b.dot(y) <= 0.0) best = std::max(best, g.dot(y));
+  }
+  EXPECT_NEAR(g.dot(x), best, 1e-6 * std::sqrt(2.0 * delta * g.dot(x_g)));
+  EXPECT_GE(g.dot(x), best - 1e-9);
 }
 
 // The feasibility rule of docs/paper.md, erratum 1, in exactly representable numbers (no rounding at the

@@ -6,7 +6,7 @@
 // g the gradient of the reward surrogate (ascent), b the gradient of the risk surrogate, c = J_risk -
 // d_limit, H the Fisher matrix (positive definite). With x_g = H^-1 g and p = H^-1 b, the solution is
 // x = coef_g x_g + coef_b p, and it depends only on q = g^T x_g, r = g^T p, s = b^T p, c, delta and
-// whether b is negligible. The dual is derived for this MAXIMIZATION form
+// whether s is zero. The dual is derived for this MAXIMIZATION form
 // (docs/paper.md, "CPO as the reference implementations compute it"): nu*(lambda) = max(0, (lambda c + r) /
 // s), with a PLUS; the appendix's formulas are for the loss form and give wrong steps in cases 1 and 2 when
 // fed an ascent gradient.
@@ -22,8 +22,8 @@ enum class CpoCase : int {
   kInfeasibleDual = 1,  ///< c >= 0 and B >= 0: infeasible now, the trust region reaches feasibility
   kPartlyFeasible = 2,  ///< c < 0 and B >= 0: the constraint cuts the trust region
   kWhollyFeasible = 3,  ///< c < 0 and B < 0: the whole trust region is feasible; trust-region step
-  kNoConstraint = 4,    ///< b negligible and c <= 0: the constraint is irrelevant; trust-region step
-  kNoStep = 5,          ///< no step: b negligible with c > 0, or g negligible where only g could move
+  kNoConstraint = 4,    ///< s = 0 and c <= 0: no direction moves the risk; trust-region step
+  kNoStep = 5,          ///< no step: s = 0 with c > 0, or g negligible where only g could move
   kInvalid = 6,         ///< a non-finite or out-of-range input: no step
 };
 
@@ -37,12 +37,11 @@ struct LinearizedProblem {
   double s = 0.0;          ///< b^T H^-1 b (>= 0)
   double c = 0.0;          ///< constraint value at the current policy, J_risk - d_limit
   double delta = 0.0;      ///< trust-region size: 1/2 x^T H x <= delta (> 0)
-  double b_norm_sq = 0.0;  ///< b^T b, to recognize a negligible risk gradient
+  double b_norm_sq = 0.0;  ///< b^T b (checked for sign and finiteness; the cases decide on s)
 };
 
 /// Thresholds of the degenerate cases.
 struct LinearizedTolerances {
-  double b_negligible = 1e-8;   ///< b^T b at or below this: no direction moves the risk (omnisafe's value)
   double q_negligible = 1e-16;  ///< q at or below this: the reward gradient is zero for the step
   double relative = 1e-12;  ///< A = q - r^2 / s at or below relative * q: g is parallel to b in H's metric
 };
@@ -68,8 +67,11 @@ struct LinearizedStep {
 bool linearized_feasible(double c, double s, double delta);
 
 /// Solves the linearized problem: the case analysis, the dual (lambda*, nu*) in cases 1 and 2, the
-/// recovery step in case 0, the trust-region step in cases 3 and 4, and the guards (negligible b with
-/// c > 0, negligible g, g parallel to b, B = 0, non-finite input: no division by zero, ever).
+/// recovery step in case 0, the trust-region step in cases 3 and 4, and the guards (s = 0 with c > 0,
+/// negligible g, g parallel to b, B = 0, non-finite input: no division by zero, ever). The constraint
+/// is dropped only where s = b^T H^-1 b is zero or subnormal, never on b^T b alone (the reference
+/// implementations drop it for b^T b <= 1e-8, safety-starter-agents, or 1e-6, omnisafe, which with a
+/// badly conditioned H ignores a constraint the trust region reaches).
 LinearizedStep solve_linearized_step(const LinearizedProblem& problem, const LinearizedTolerances& tol = {});
 
 /// TRPO's step (Schulman et al. 2015, Appendix C): maximize g^T x subject to 1/2 x^T H x <= delta alone,
