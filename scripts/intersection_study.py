@@ -44,6 +44,10 @@ REPEAT10 = {"env.action_repeat": 10}
 DAMPING = {"cpo.damping": 0.01}
 FAST = {"cpo.fisher_fraction": 0.25, "cpo.cg_iterations": 30}
 FLOOR = {"policy.init_std": 2, "policy.std_floor": 1.5}
+BATCH2048 = {"train.steps_per_iteration": 512, "train.iterations_per_epoch": 12}  # 12 updates of 4 x 512
+BATCH4096 = {"train.steps_per_iteration": 1024, "train.iterations_per_epoch": 6}  # 6 updates of 4 x 1024
+# A lower floor for a continued run; init_std keeps init_std - std_floor (the sigma head's offset) at 0.5.
+FLOOR05 = {"policy.init_std": 1.0, "policy.std_floor": 0.5}
 
 
 def merged(*dicts):
@@ -58,10 +62,11 @@ STEP2 = merged(LARGE, UNDISCOUNTED)
 STEP3 = merged(STEP2, REPEAT10)
 STEP4 = merged(STEP3, DAMPING)
 STEP5 = merged(STEP4, FAST)
-PRESET = merged(STEP5, FLOOR)  # the shipped preset's learning settings, on the paper's preset
+STEP6 = merged(STEP5, FLOOR)
+PRESET = STEP6  # step 6: the preset before step 7 (the shipped one is step 7, 2048 decisions per update)
 
-# name: (kind, algorithm, epochs, overrides, question). kind "train" or "clone" (for a clone the
-# "algorithm" is the number of DAgger rounds). One epoch is 25 iterations: 40 epochs of 1024-sample
+# name: (kind, algorithm, epochs, overrides, question). kind "train", "clone" (for a clone the
+# "algorithm" is the number of DAgger rounds) or "continue" (a run from preset_cpo's final policy). One epoch is 25 iterations: 40 epochs of 1024-sample
 # updates are about 1 M decisions.
 EXPERIMENTS = {
     # 0. The paper's settings as they are (64 samples per update, gamma 0.95).
@@ -116,18 +121,51 @@ EXPERIMENTS = {
                         "6 with the trust region 0.05 instead of 0.01"),
     "step6_repeat5_cpo": ("train", "cpo", 80, merged(PRESET, CPO_LARGE, REPEAT5),
                           "6 deciding every 0.5 s instead of 1 s"),
-    # Ablations: the shipped preset (100 epochs) without one of its changes.
-    "preset_cpo": ("train", "cpo", 100, merged(PRESET, CPO_LARGE), "the shipped preset"),
+    # Ablations: step 6 (100 epochs) without one of its changes.
+    "preset_cpo": ("train", "cpo", 100, merged(PRESET, CPO_LARGE), "step 6 for 100 epochs"),
     "without_repeat_cpo": ("train", "cpo", 100, merged(PRESET, CPO_LARGE, {"env.action_repeat": 1}),
-                           "the preset deciding every 0.1 s"),
+                           "step 6 deciding every 0.1 s"),
     "without_gamma1_cpo": ("train", "cpo", 100,
                            merged(PRESET, CPO_LARGE, {"train.gamma": 0.95, "train.risk_gamma": 0.95}),
-                           "the preset with gamma 0.95"),
+                           "step 6 with gamma 0.95"),
     "without_damping_cpo": ("train", "cpo", 100, merged(PRESET, CPO_LARGE, {"cpo.damping": 1.0}),
-                            "the preset with damping 1.0"),
+                            "step 6 with damping 1.0"),
     "without_floor_cpo": ("train", "cpo", 100,
                           merged(PRESET, CPO_LARGE, {"policy.init_std": 1, "policy.std_floor": 0.001}),
-                          "the preset without the std floor (init_std 1)"),
+                          "step 6 without the std floor (init_std 1)"),
+    # 7. The collisions left (2% to 5%): what lowers them? "continue" runs start from preset_cpo's final
+    # policy (its critics are fitted anew) and train 40 more epochs with their own seed 11.
+    "continue_floor15_cpo": ("continue", "cpo", 40, merged(PRESET, CPO_LARGE),
+                             "40 more epochs of the preset (the control)"),
+    "continue_floor05_cpo": ("continue", "cpo", 40, merged(PRESET, CPO_LARGE, FLOOR05),
+                             "40 more epochs with the std floor 0.5 m/s^2"),
+    "continue_floor075_cpo": ("continue", "cpo", 40,
+                              merged(PRESET, CPO_LARGE, {"policy.init_std": 1.25, "policy.std_floor": 0.75}),
+                              "40 more epochs with the std floor 0.75 m/s^2"),
+    "continue_floor03_cpo": ("continue", "cpo", 40,
+                             merged(PRESET, CPO_LARGE, {"policy.init_std": 0.8, "policy.std_floor": 0.3}),
+                             "40 more epochs with the std floor 0.3 m/s^2"),
+    "continue_floor05_limit1_cpo": ("continue", "cpo", 40,
+                                    merged(PRESET, CPO_LARGE, FLOOR05, {"train.risk_limit": 1}),
+                                    "... and the safe limit 1"),
+    "continue_floor05_limit05_cpo": ("continue", "cpo", 40,
+                                     merged(PRESET, CPO_LARGE, FLOOR05, {"train.risk_limit": 0.5}),
+                                     "... and the safe limit 0.5"),
+    "continue_batch4096_cpo": ("continue", "cpo", 40, merged(PRESET, CPO_LARGE, BATCH4096),
+                               "40 more epochs with 4096 decisions per update"),
+    "continue_floor05_batch4096_cpo": ("continue", "cpo", 40, merged(PRESET, CPO_LARGE, FLOOR05, BATCH4096),
+                                       "... and the std floor 0.5 m/s^2"),
+    "step7_batch2048_cpo": ("train", "cpo", 100, merged(PRESET, CPO_LARGE, BATCH2048),
+                            "7: 2048 decisions per update (12 updates of 4 x 512 per epoch)"),
+    "step7_batch2048_pcpo": ("train", "pcpo", 100, merged(PRESET, CPO_LARGE, BATCH2048),
+                             "7: 2048 decisions per update (12 updates of 4 x 512 per epoch)"),
+    "step7_batch4096_cpo": ("train", "cpo", 100, merged(PRESET, CPO_LARGE, BATCH4096),
+                            "7 with 4096 decisions per update (6 updates of 4 x 1024 per epoch)"),
+    "step7_risklambda1_cpo": ("train", "cpo", 100,
+                              merged(PRESET, CPO_LARGE, BATCH2048, {"train.risk_gae_lambda": 1}),
+                              "7 with the risk's GAE lambda 1 (Monte Carlo risk advantages)"),
+    "step7_limit25_cpo": ("train", "cpo", 100, merged(PRESET, CPO_LARGE, BATCH2048, {"train.risk_limit": 2.5}),
+                          "7 with the safe limit 2.5 instead of 5"),
 }
 
 
@@ -198,6 +236,12 @@ def one(kerb, out, name, seed):
         else:
             cmd = [kerb, "train", *preset, "--algo", algo, "--epochs", str(epochs), "--seed", str(seed),
                    "--out", folder, "--force", "--threads", "1", *sets]
+            if kind == "continue":
+                start = os.path.join(out, f"preset_cpo_seed{seed}", "checkpoints", "final.kerbckpt")
+                if not os.path.exists(start):
+                    one(kerb, out, "preset_cpo", seed)
+                cmd[cmd.index("--seed") + 1] = "11"
+                cmd += ["--init-policy", start]
             if name.startswith("from_clone"):
                 clone = os.path.join(out, f"clone_dagger_seed{seed}", "checkpoints", "final.kerbckpt")
                 if not os.path.exists(clone):
@@ -215,7 +259,7 @@ def one(kerb, out, name, seed):
             f.write(f"{time.time() - started:.1f}\n")
     with open(eval_txt) as f:
         ev = parse_eval(f.read())
-    row = {"experiment": name, "seed": seed, "kind": kind, "algorithm": algo if kind == "train" else "clone"}
+    row = {"experiment": name, "seed": seed, "kind": kind, "algorithm": "clone" if kind == "clone" else algo}
     n = ev["episodes"]
     row.update({
         "eval_return": ev["mean_return"],
@@ -224,7 +268,7 @@ def one(kerb, out, name, seed):
         "eval_success_rate": ev["successes"] / n,
     })
     progress = os.path.join(folder, "progress.csv")
-    if kind == "train":
+    if kind != "clone":
         row["learners_return"] = final_level(progress, "mean_return")
         row["learners_risk"] = final_level(progress, "risk_estimate")
     else:
@@ -260,13 +304,19 @@ def main():
     with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         clones = [pool.submit(one, args.kerb, args.out, n, s) for n, s in order if n.startswith("clone")]
         rows += [f.result() for f in clones]
-        rest = [pool.submit(one, args.kerb, args.out, n, s) for n, s in order if not n.startswith("clone")]
-        for f in rest:
-            try:
-                rows.append(f.result())
-            except RuntimeError as e:
-                print(f"intersection_study: {e}", file=sys.stderr)
-                return 1
+        # Then the runs from scratch, then the continued ones (they start from preset_cpo's policy).
+        for phase in ("train", "continue"):
+            if phase == "continue" and any(EXPERIMENTS[n][0] == "continue" for n in names):
+                for s in seeds:  # each continued run's start, once per seed
+                    one(args.kerb, args.out, "preset_cpo", s)
+            runs = [pool.submit(one, args.kerb, args.out, n, s) for n, s in order
+                    if EXPERIMENTS[n][0] == phase]
+            for f in runs:
+                try:
+                    rows.append(f.result())
+                except RuntimeError as e:
+                    print(f"intersection_study: {e}", file=sys.stderr)
+                    return 1
     rows.sort(key=lambda r: (list(EXPERIMENTS).index(r["experiment"]), r["seed"]))
     columns = ["experiment", "seed", "kind", "algorithm", "eval_return", "eval_return_se",
                "eval_collision_rate", "eval_success_rate", "learners_return", "learners_risk", "seconds"]
