@@ -172,6 +172,12 @@ TEST(CpoMultiStep, RandomProblemsMatchTheBruteForce) {
       cancellation = 16.0 * std::numeric_limits<double>::epsilon() * q / std::max(v.dot(llt.solve(v)), 1e-300 * q);
     }
     const double region = 0.5 * x.dot(H * x);
+    // And x = coef_g H^-1 g + sum coef_b(i) H^-1 b_i sums terms much longer than x itself where the b's
+    // are nearly dependent (huge nu): rounding grows with the ratio of the terms' H-lengths to x's.
+    double terms = std::abs(info.coef_g) * std::sqrt(g.dot(llt.solve(g)));
+    for (Eigen::Index i = 0; i < m; ++i) terms += std::abs(info.coef_b(i)) * std::sqrt(B.col(i).dot(llt.solve(B.col(i))));
+    const double length = std::sqrt(2.0 * region);
+    if (length > 0.0) cancellation = std::max(cancellation, 16.0 * std::numeric_limits<double>::epsilon() * (terms / length) * (terms / length));
     EXPECT_LE(region, delta * (1.0 + 1e-8 + cancellation)) << label;  // rounding at a condition number up to 1e4
     EXPECT_NEAR(info.predicted_gain, g.dot(x), 1e-9 * R * gt.norm()) << label;
     ASSERT_EQ(ref.feasible, info.cpo_case != CpoCase::kRecovery) << label;
