@@ -5,11 +5,13 @@
 
 namespace kerb::algorithms {
 
-void Algorithm::restore(const AlgorithmState& state) {
+void require_no_state(std::string_view algorithm, const AlgorithmState& state) {
   if (!state.empty())
-    throw std::invalid_argument("algorithm state: " + std::string(name()) + " keeps none, the checkpoint has '" +
+    throw std::invalid_argument("algorithm state: " + std::string(algorithm) + " keeps none, the checkpoint has '" +
                                 state.front().first + "'");
 }
+
+void Algorithm::restore(const AlgorithmState& state) { require_no_state(name(), state); }
 
 void PooledSamples::gather(std::span<const LearnerBatch> batches, const std::vector<char>* selected) {
   auto taken = [&](std::size_t i) { return selected == nullptr || (*selected)[i] != 0; };
@@ -48,11 +50,16 @@ void PooledSamples::gather(std::span<const LearnerBatch> batches, const std::vec
   if (total > 0) risk_estimate = risk_sum / static_cast<double>(total);
 }
 
-void PooledSamples::standardize_advantages() {
-  if (advantages.size() == 0) return;
-  const double mean = advantages.mean();
-  const double sd = std::sqrt((advantages.array() - mean).square().mean());
-  advantages = (advantages.array() - mean) / (sd + 1e-8);
+void standardize(const Eigen::VectorXd& v, Eigen::VectorXd& out) {
+  if (v.size() == 0) {
+    out.resize(0);
+    return;
+  }
+  const double mean = v.mean();
+  const double sd = std::sqrt((v.array() - mean).square().mean());
+  out = (v.array() - mean) / (sd + 1e-8);
 }
+
+void PooledSamples::standardize_advantages() { standardize(advantages, advantages); }
 
 }  // namespace kerb::algorithms

@@ -61,20 +61,10 @@ CpoConfig load_cpo_config(sim::Config& cfg) {
 Cpo::Cpo(const CpoConfig& config, double risk_limit) : Cpo(config, risk_limit, true, nullptr) {}
 
 Cpo::Cpo(const CpoConfig& config, double risk_limit, bool constrained, std::unique_ptr<RiskMultiplier> multiplier)
-    : config_(config), risk_limit_(risk_limit), constrained_(constrained), multiplier_(std::move(multiplier)) {
+    : config_(config), risk_limit_(risk_limit), constrained_(constrained), penalty_(std::move(multiplier)) {
   check(config_);
   if (!std::isfinite(risk_limit)) throw std::invalid_argument("train.risk_limit must be finite");
-  if (constrained_ && multiplier_) throw std::logic_error("CPO takes no multiplier: its constraint is exact");
-}
-
-AlgorithmState Cpo::state() const { return multiplier_ ? multiplier_->state() : AlgorithmState{}; }
-
-void Cpo::restore(const AlgorithmState& state) {
-  if (multiplier_) {
-    multiplier_->restore(state);
-  } else {
-    Algorithm::restore(state);
-  }
+  if (constrained_ && penalty_.multiplier()) throw std::logic_error("CPO takes no multiplier: its constraint is exact");
 }
 
 Trpo::Trpo(const CpoConfig& config, double risk_limit, std::unique_ptr<RiskMultiplier> multiplier,
@@ -238,11 +228,8 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
   const double c = (std::isnan(plan_.risk_estimate) ? pooled_j_risk : plan_.risk_estimate) - risk_limit_;
   const double c_all = every_learner_risk(batches) - risk_limit_;  // for the diagnostics
   const Eigen::Index total = samples_.states.cols();
-  double lambda = 0.0;  // trpo-lag: the multiplier of this step, moved by the pool's J_risk first
-  if (multiplier_ && total > 0) {
-    lambda = multiplier_->update(pooled_j_risk);
-    penalize_advantages(samples_.advantages, samples_.risk_advantages, lambda, risk_scratch_);
-  }
+  // trpo-lag: the multiplier moves with the pool's J_risk first, then penalizes the step's advantages.
+  if (total > 0) penalty_.apply(pooled_j_risk, samples_.advantages, samples_.risk_advantages);
 
   LinearizedProblem problem;
   problem.c = c;
@@ -286,7 +273,7 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
       step = solve_trust_region_step(problem.q, problem.delta, config_.tolerances);
     } else if (plan_.recovery) {
       // The plan's recovery step (Parallel CPO: no feasible learner, or its rule's own test).
-      if (!(problem.s >= std::numeric_limits<double>::min()) || !std::isfinite(2.0 * config_.max_kl / problem.s)) {
+      if (risk_unmovable(problem.s, config_.max_kl)) {
         step.cpo_case = CpoCase::kNoStep;
         step.reason = "recovery planned but no direction moves the risk (b^T H^-1 b is 0)";
       } else {
@@ -366,11 +353,7 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
   for (std::size_t i = 0; i < learners; ++i)
     e.emplace_back("c_" + std::to_string(i), batches[i].risk_estimate - risk_limit_);
   for (std::size_t i = 0; i < learners; ++i) e.emplace_back("s_" + std::to_string(i), plan_.s_per_learner[i]);
-  if (multiplier_) {
-    e.emplace_back("lagrange_multiplier", lambda);
-    e.emplace_back("j_risk", pooled_j_risk);
-    for (auto& d : multiplier_->diagnostics()) e.push_back(std::move(d));
-  }
+  penalty_.append_diagnostics(e);
   return out;
 }
 

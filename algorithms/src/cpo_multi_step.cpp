@@ -41,6 +41,29 @@ Factor factor(const Eigen::MatrixXd& S_AA) {
   return f;
 }
 
+// The constraints some direction moves (S_ii not zero or subnormal); `stuck` is set when one that no
+// direction moves is violated (the problem is then infeasible). Satisfied unmovable ones drop out.
+std::vector<Eigen::Index> movable_constraints(const Eigen::MatrixXd& S, const Eigen::VectorXd& c, bool& stuck) {
+  std::vector<Eigen::Index> movable;
+  stuck = false;
+  for (Eigen::Index i = 0; i < c.size(); ++i) {
+    if (S(i, i) >= std::numeric_limits<double>::min()) {
+      movable.push_back(i);
+    } else if (c(i) > 0.0) {
+      stuck = true;
+    }
+  }
+  return movable;
+}
+
+// The members of `from` picked by the bits of `bits`: one active set of the 2^|from|.
+std::vector<Eigen::Index> active_set(unsigned bits, const std::vector<Eigen::Index>& from) {
+  std::vector<Eigen::Index> a;
+  for (std::size_t j = 0; j < from.size(); ++j)
+    if (bits & (1u << j)) a.push_back(from[j]);
+  return a;
+}
+
 // argmin_{nu >= 0} 1/2 nu^T S nu - nu^T t over the constraints `movable`, by trying every active set:
 // the one whose nu is >= 0 and whose gradient S nu - t is >= 0 off the set (KKT; the objective is
 // convex). Returns false when no set qualifies (the objective is unbounded below: S's null space).
@@ -54,9 +77,7 @@ bool nonnegative_qp(const Eigen::MatrixXd& S, const Eigen::VectorXd& t, const st
   Eigen::VectorXd candidate(m);
   const auto k = static_cast<unsigned>(movable.size());
   for (unsigned bits = 0; bits < (1u << k); ++bits) {
-    std::vector<Eigen::Index> a;
-    for (unsigned j = 0; j < k; ++j)
-      if (bits & (1u << j)) a.push_back(movable[j]);
+    const std::vector<Eigen::Index> a = active_set(bits, movable);
     candidate.setZero();
     if (!a.empty()) {
       const Factor f = factor(sub_matrix(S, a));
@@ -97,14 +118,9 @@ MultiLinearizedStep from_scalar(const LinearizedStep& s) {
 bool linearized_feasible(const Eigen::VectorXd& c, const Eigen::MatrixXd& S, double delta) {
   const Eigen::Index m = c.size();
   if (m == 1) return linearized_feasible(c(0), S(0, 0), delta);
-  std::vector<Eigen::Index> movable;
-  for (Eigen::Index i = 0; i < m; ++i) {
-    if (S(i, i) > 0.0) {
-      movable.push_back(i);
-    } else if (c(i) > 0.0) {
-      return false;  // violated, and no direction moves it
-    }
-  }
+  bool stuck = false;
+  const std::vector<Eigen::Index> movable = movable_constraints(S, c, stuck);
+  if (stuck) return false;  // violated, and no direction moves it
   Eigen::VectorXd nu = Eigen::VectorXd::Zero(m);
   if (!nonnegative_qp(S, c, movable, nu)) return false;
   return 0.5 * nu.dot(S * nu) <= delta;
@@ -146,15 +162,8 @@ MultiLinearizedStep solve_linearized_step(const MultiLinearizedProblem& p, const
 
   // Constraints no direction moves (S_ii = 0, b_i = 0): satisfied ones drop out; a violated one makes
   // the problem infeasible, and the recovery works on the others.
-  std::vector<Eigen::Index> movable;
   bool stuck = false;
-  for (Eigen::Index i = 0; i < m; ++i) {
-    if (p.S(i, i) >= std::numeric_limits<double>::min()) {
-      movable.push_back(i);
-    } else if (p.c(i) > 0.0) {
-      stuck = true;
-    }
-  }
+  const std::vector<Eigen::Index> movable = movable_constraints(p.S, p.c, stuck);
 
   auto finish = [&](MultiLinearizedStep& s) {
     s.predicted_gain = s.coef_g * p.q + s.coef_b.dot(p.r);
@@ -179,7 +188,7 @@ MultiLinearizedStep solve_linearized_step(const MultiLinearizedProblem& p, const
     Eigen::VectorXd violated = Eigen::VectorXd::Zero(m);
     for (const Eigen::Index i : movable) violated(i) = p.c(i) > 0.0 ? 1.0 : 0.0;
     const double s_v = violated.dot(p.S * violated);
-    if (!(s_v >= std::numeric_limits<double>::min()) || !std::isfinite(two_delta / s_v)) {
+    if (risk_unmovable(s_v, p.delta)) {
       out.cpo_case = CpoCase::kNoStep;
       out.reason = "infeasible, and no direction moves the violated constraints";
       return out;
@@ -220,9 +229,7 @@ MultiLinearizedStep solve_linearized_step(const MultiLinearizedProblem& p, const
   double best = kInf;
   const auto k = static_cast<unsigned>(movable.size());
   for (unsigned bits = 0; bits < (1u << k); ++bits) {
-    std::vector<Eigen::Index> a;
-    for (unsigned j = 0; j < k; ++j)
-      if (bits & (1u << j)) a.push_back(movable[j]);
+    const std::vector<Eigen::Index> a = active_set(bits, movable);
     double lambda = 0.0;
     Eigen::VectorXd nu = Eigen::VectorXd::Zero(m);
     if (a.empty()) {

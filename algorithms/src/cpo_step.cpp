@@ -71,6 +71,10 @@ const char* cpo_case_name(CpoCase c) {
   return "unknown";
 }
 
+bool risk_unmovable(double s, double delta) {
+  return !(s >= std::numeric_limits<double>::min()) || !std::isfinite(2.0 * delta / s);
+}
+
 bool linearized_feasible(double c, double s, double delta) {
   if (c <= 0.0) return true;
   // c^2 / s > 2 delta, written without the division. s = 0: infeasible for any c > 0, explicitly (for
@@ -96,12 +100,11 @@ LinearizedStep solve_linearized_step(const LinearizedProblem& p, const Linearize
 
   const double two_delta = 2.0 * p.delta;
   LinearizedStep step;
-  // The constraint is dropped only where no direction moves the linearized risk: s = b^T H^-1 b (the
-  // trust region reaches a risk change of sqrt(2 delta s)) zero, subnormal, or so small that 2 delta / s
-  // overflows. A tiny b^T b alone decides nothing: with a badly conditioned H, s can be thousands of
-  // times larger, and the trust region then reaches the constraint. For every other s the case analysis
-  // below is exact: a tiny s with c < 0 makes B < 0 (case 3), with c > 0 the recovery step.
-  if (!(p.s >= std::numeric_limits<double>::min()) || !std::isfinite(two_delta / p.s)) {
+  // The constraint is dropped only where no direction moves the linearized risk. A tiny b^T b alone
+  // decides nothing: with a badly conditioned H, s can be thousands of times larger, and the trust
+  // region then reaches the constraint. For every other s the case analysis below is exact: a tiny s
+  // with c < 0 makes B < 0 (case 3), with c > 0 the recovery step.
+  if (risk_unmovable(p.s, p.delta)) {
     if (p.c > 0.0) {
       step.cpo_case = CpoCase::kNoStep;
       step.reason = "no direction moves the risk (b^T H^-1 b is 0) while the constraint is violated";

@@ -158,10 +158,30 @@ std::vector<std::pair<std::string, double>> PidMultiplier::diagnostics() const {
 void penalize_advantages(Eigen::VectorXd& advantages, const Eigen::VectorXd& risk_advantages, double lambda,
                          Eigen::VectorXd& scratch) {
   if (lambda == 0.0 || advantages.size() == 0) return;
-  const double mean = risk_advantages.mean();
-  const double sd = std::sqrt((risk_advantages.array() - mean).square().mean());
-  scratch = (risk_advantages.array() - mean) / (sd + 1e-8);
+  standardize(risk_advantages, scratch);
   advantages = (advantages - lambda * scratch) / (1.0 + lambda);
+}
+
+void RiskPenalty::apply(double j_risk, Eigen::VectorXd& advantages, const Eigen::VectorXd& risk_advantages) {
+  if (!multiplier_) return;
+  j_risk_ = j_risk;
+  lambda_ = multiplier_->update(j_risk);
+  penalize_advantages(advantages, risk_advantages, lambda_, scratch_);
+}
+
+void RiskPenalty::append_diagnostics(std::vector<std::pair<std::string, double>>& extra) const {
+  if (!multiplier_) return;
+  extra.emplace_back("lagrange_multiplier", lambda_);
+  extra.emplace_back("j_risk", j_risk_);
+  for (auto& d : multiplier_->diagnostics()) extra.push_back(std::move(d));
+}
+
+void RiskPenalty::restore(const AlgorithmState& state, std::string_view algorithm) {
+  if (multiplier_) {
+    multiplier_->restore(state);
+  } else {
+    require_no_state(algorithm, state);
+  }
 }
 
 }  // namespace kerb::algorithms

@@ -58,7 +58,7 @@ double clipped_surrogate(const agents::GaussianPolicy& policy,
 Ppo::Ppo(Eigen::Index param_count, const PpoConfig& config, std::unique_ptr<RiskMultiplier> multiplier,
          std::string name)
     : config_(config),
-      multiplier_(std::move(multiplier)),
+      penalty_(std::move(multiplier)),
       name_(std::move(name)),
       adam_(param_count, adam_config(config)) {
   if (!(config.clip > 0.0 && config.clip < 1.0)) throw std::invalid_argument("ppo.clip must be in (0, 1)");
@@ -75,11 +75,7 @@ UpdateDiagnostics Ppo::update(std::span<const LearnerBatch> batches, agents::Gau
   const Eigen::Index total = samples_.size();
   if (total == 0) return UpdateDiagnostics{};
   samples_.standardize_advantages();
-  double lambda = 0.0;
-  if (multiplier_) {
-    lambda = multiplier_->update(samples_.risk_estimate);
-    penalize_advantages(samples_.advantages, samples_.risk_advantages, lambda, risk_scratch_);
-  }
+  penalty_.apply(samples_.risk_estimate, samples_.advantages, samples_.risk_advantages);
   const Eigen::Index obs_dim = policy.observation_dim(), act_dim = policy.action_dim();
 
   UpdateDiagnostics out;
@@ -136,22 +132,8 @@ UpdateDiagnostics Ppo::update(std::span<const LearnerBatch> batches, agents::Gau
   out.surrogate_after = surrogate;
   out.policy_changed = out.gradient_steps > 0;
   out.extra.emplace_back("clip_fraction", seen > 0.0 ? clipped / seen : 0.0);
-  if (multiplier_) {
-    out.extra.emplace_back("lagrange_multiplier", lambda);
-    out.extra.emplace_back("j_risk", samples_.risk_estimate);
-    for (auto& d : multiplier_->diagnostics()) out.extra.push_back(std::move(d));
-  }
+  penalty_.append_diagnostics(out.extra);
   return out;
-}
-
-AlgorithmState Ppo::state() const { return multiplier_ ? multiplier_->state() : AlgorithmState{}; }
-
-void Ppo::restore(const AlgorithmState& state) {
-  if (multiplier_) {
-    multiplier_->restore(state);
-  } else {
-    Algorithm::restore(state);
-  }
 }
 
 }  // namespace kerb::algorithms

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "kerb/algorithms/conjugate_gradient.hpp"
+#include "sample_batches.hpp"
 #include "training_setup.hpp"
 
 namespace kerb::algorithms {
@@ -96,40 +97,11 @@ TEST(ConjugateGradient, StopsOnNonPositiveCurvature) {
   EXPECT_TRUE(x.isZero());
 }
 
-// Four learners' sample sets drawn from a small policy, with risk estimates chosen per test.
-struct Fixture {
-  agents::GaussianPolicy policy{2, {-0.8}, {0.8}, agents::PolicyConfig{{16, 16}, 0.2, 1e-3, 0.5}};
-  std::vector<agents::SampleSet> sets;
-  std::vector<LearnerBatch> batches;
-
-  explicit Fixture(const std::vector<double>& risk_estimates, Eigen::Index steps = 16) {
-    sim::Rng rng(11, 0);
-    policy.init(rng);
-    sets.resize(risk_estimates.size());
-    batches.resize(risk_estimates.size());
-    agents::PolicyWorkspace ws;
-    for (std::size_t i = 0; i < sets.size(); ++i) {
-      agents::SampleSet& s = sets[i];
-      s.observations.resize(2, steps);
-      for (Eigen::Index t = 0; t < steps; ++t) s.observations.col(t) << rng.normal(), rng.normal();
-      s.actions = policy.sample(s.observations, rng, ws);
-      s.log_probs = policy.log_prob(s.observations, s.actions, ws);
-      s.old_mean = ws.mean;
-      s.old_std = ws.stddev;
-      s.rewards.setZero(steps);
-      LearnerBatch& b = batches[i];
-      b.samples = &s;
-      b.advantages.resize(steps);
-      b.risk_advantages.resize(steps);
-      for (Eigen::Index t = 0; t < steps; ++t) {
-        // Reward prefers actions above the mean, risk actions below it: the two gradients conflict.
-        const double z = (s.actions(0, t) - s.old_mean(0, t)) / s.old_std(0, t);
-        b.advantages(t) = z + 0.3 * rng.normal();
-        b.risk_advantages(t) = -2.0 * z + 0.5 * rng.normal();
-      }
-      b.risk_estimate = risk_estimates[i];
-    }
-  }
+// Four learners' sample sets drawn from a small policy, with risk estimates chosen per test. Reward
+// prefers actions above the mean, risk actions below it: the two gradients conflict.
+struct Fixture : test_support::SampleBatches {
+  explicit Fixture(const std::vector<double>& risk_estimates, Eigen::Index steps = 16)
+      : SampleBatches(risk_estimates, steps, -2.0, 0.5) {}
 };
 
 constexpr double kLimit = 1.0;

@@ -15,6 +15,7 @@
 #include "kerb/algorithms/cpo.hpp"
 #include "kerb/algorithms/ppo.hpp"
 #include "kerb/algorithms/registry.hpp"
+#include "sample_batches.hpp"
 #include "training_setup.hpp"
 
 namespace kerb::algorithms {
@@ -148,40 +149,12 @@ TEST(PenalizeAdvantages, CombinesTheStandardizedRiskAdvantages) {
   EXPECT_NEAR(a(3), (-0.5 - 1.0) / 2.0, 1e-7);
 }
 
-// Four learners' samples from a small policy; the reward prefers actions above the mean, and the risk
-// grows with the action: reward and risk conflict.
-struct Batches {
-  agents::GaussianPolicy policy{2, {-0.8}, {0.8}, agents::PolicyConfig{{16, 16}, 0.2, 1e-3, 0.5}};
-  std::vector<agents::SampleSet> sets;
-  std::vector<LearnerBatch> batches;
-  explicit Batches(double risk_estimate, double risk_scale = 1.0) {
-    sim::Rng rng(11, 0);
-    policy.init(rng);
-    sets.resize(4);
-    batches.resize(4);
-    agents::PolicyWorkspace ws;
-    const Eigen::Index steps = 32;
-    for (std::size_t i = 0; i < 4; ++i) {
-      agents::SampleSet& s = sets[i];
-      s.observations.resize(2, steps);
-      for (Eigen::Index t = 0; t < steps; ++t) s.observations.col(t) << rng.normal(), rng.normal();
-      s.actions = policy.sample(s.observations, rng, ws);
-      s.log_probs = policy.log_prob(s.observations, s.actions, ws);
-      s.old_mean = ws.mean;
-      s.old_std = ws.stddev;
-      s.rewards.setZero(steps);
-      LearnerBatch& b = batches[i];
-      b.samples = &s;
-      b.advantages.resize(steps);
-      b.risk_advantages.resize(steps);
-      for (Eigen::Index t = 0; t < steps; ++t) {
-        const double z = (s.actions(0, t) - s.old_mean(0, t)) / s.old_std(0, t);
-        b.advantages(t) = z + 0.3 * rng.normal();
-        b.risk_advantages(t) = risk_scale * (2.0 * z + 0.5 * rng.normal());
-      }
-      b.risk_estimate = risk_estimate;
-    }
-  }
+// Four learners' samples from a small policy, all with J_risk `risk_estimate`; the reward prefers
+// actions above the mean, and the risk grows with the action (scaled by `risk_scale`): reward and risk
+// conflict.
+struct Batches : test_support::SampleBatches {
+  explicit Batches(double risk_estimate, double risk_scale = 1.0)
+      : SampleBatches(std::vector<double>(4, risk_estimate), 32, 2.0 * risk_scale, 0.5 * risk_scale) {}
 };
 
 // The mean action at a fixed state after an update: which way the policy moved.

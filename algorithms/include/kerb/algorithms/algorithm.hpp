@@ -27,6 +27,9 @@ struct LearnerBatch {
       0.0;  ///< J_risk of the set: the mean of its discounted risk-to-go targets (docs/paper.md)
 };
 
+/// (v - mean(v)) / (std(v) + 1e-8), into `out` (which may be `v`): the standardization of advantages.
+void standardize(const Eigen::VectorXd& v, Eigen::VectorXd& out);
+
 /// Several learners' samples pooled in learner order (a fixed order: the same pool whatever the
 /// threads), as PPO and CPO update from them.
 struct PooledSamples {
@@ -58,6 +61,10 @@ struct UpdateDiagnostics {
 /// An algorithm's own state beyond the policy (e.g. a Lagrange multiplier), as checkpoints keep it:
 /// named vectors of reals.
 using AlgorithmState = agents::NamedValues;
+
+/// For an algorithm that keeps no state: throws std::invalid_argument naming `algorithm` unless `state`
+/// is empty.
+void require_no_state(std::string_view algorithm, const AlgorithmState& state);
 
 /// A policy-update rule. The trainer owns the critics; an algorithm changes only the policy.
 class Algorithm {

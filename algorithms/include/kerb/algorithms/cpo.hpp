@@ -71,8 +71,8 @@ class Cpo : public Algorithm {
   const CpoConfig& config() const { return config_; }
   /// The safe limit d_limit on J_risk.
   double risk_limit() const { return risk_limit_; }
-  AlgorithmState state() const override;
-  void restore(const AlgorithmState& state) override;
+  AlgorithmState state() const override { return penalty_.state(); }
+  void restore(const AlgorithmState& state) override { penalty_.restore(state, name()); }
 
  protected:
   /// TRPO's form (Trpo): `constrained` false steps by solve_trust_region_step() and its line search
@@ -137,7 +137,7 @@ class Cpo : public Algorithm {
   CpoConfig config_;
   double risk_limit_ = 0.0;
   bool constrained_ = true;                      // false: TRPO's step, no constraint
-  std::unique_ptr<RiskMultiplier> multiplier_;   // trpo-lag's multiplier, or null
+  RiskPenalty penalty_;                          // trpo-lag's multiplier; none for the others
   agents::PolicyWorkspace ws_;
   CgWorkspace cg_ws_;
   std::vector<Chunk> chunks_, fisher_chunks_;
@@ -149,7 +149,7 @@ class Cpo : public Algorithm {
   PooledSamples samples_;
   std::vector<char> in_reward_;
   Eigen::Index reward_samples_ = 0;
-  Eigen::VectorXd weights_, g_, b_, x_g_, p_, step_, theta_, risk_scratch_;
+  Eigen::VectorXd weights_, g_, b_, x_g_, p_, step_, theta_;
 };
 
 /// TRPO (Schulman et al. 2015) with CPO's machinery: the natural-gradient step

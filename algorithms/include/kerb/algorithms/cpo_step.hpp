@@ -60,6 +60,11 @@ struct LinearizedStep {
   bool moves() const { return coef_g != 0.0 || coef_b != 0.0; }
 };
 
+/// True when no direction moves the linearized risk: s = b^T H^-1 b (the trust region reaches a risk
+/// change of sqrt(2 delta s)) is zero, subnormal, or so small that 2 delta / s overflows. The one test
+/// that drops a constraint; b^T b alone decides nothing.
+bool risk_unmovable(double s, double delta);
+
 /// True unless the linearized problem is infeasible: infeasible iff c > 0 and c^2 / s > 2 delta (the
 /// risk c + b^T x can reach at best c - sqrt(2 delta s) inside the trust region). docs/paper.md, erratum
 /// 1: the paper's sentence states this case inverted and drops the factor 2. With s = 0 (no direction

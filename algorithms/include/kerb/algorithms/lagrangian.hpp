@@ -17,6 +17,7 @@
 #include <deque>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -115,5 +116,31 @@ class PidMultiplier final : public RiskMultiplier {
 /// (mean 0, std 1; into `scratch`). With lambda = 0 the advantages stay as they are, to the bit.
 void penalize_advantages(Eigen::VectorXd& advantages, const Eigen::VectorXd& risk_advantages, double lambda,
                          Eigen::VectorXd& scratch);
+
+/// The Lagrangian part of an update, as PPO and TRPO share it: an optional multiplier, moved by the
+/// update's pooled J_risk before the step, and the advantages it penalizes. Without a multiplier every
+/// call is a no-op and the state is empty.
+class RiskPenalty {
+ public:
+  /// A penalty from `multiplier` (nullptr: none).
+  explicit RiskPenalty(std::unique_ptr<RiskMultiplier> multiplier = nullptr) : multiplier_(std::move(multiplier)) {}
+  /// The multiplier, or nullptr.
+  const RiskMultiplier* multiplier() const { return multiplier_.get(); }
+  /// Moves lambda with `j_risk` and penalizes `advantages` (already standardized) with it.
+  void apply(double j_risk, Eigen::VectorXd& advantages, const Eigen::VectorXd& risk_advantages);
+  /// Appends lagrange_multiplier (the lambda of the last apply()), j_risk (the J_risk that moved it)
+  /// and the multiplier's own diagnostics; nothing without a multiplier.
+  void append_diagnostics(std::vector<std::pair<std::string, double>>& extra) const;
+  /// The multiplier's state (empty without one).
+  AlgorithmState state() const { return multiplier_ ? multiplier_->state() : AlgorithmState{}; }
+  /// Restores state(); without a multiplier only an empty state, else std::invalid_argument naming
+  /// `algorithm`.
+  void restore(const AlgorithmState& state, std::string_view algorithm);
+
+ private:
+  std::unique_ptr<RiskMultiplier> multiplier_;
+  double lambda_ = 0.0, j_risk_ = 0.0;
+  Eigen::VectorXd scratch_;  // the standardized risk advantages
+};
 
 }  // namespace kerb::algorithms

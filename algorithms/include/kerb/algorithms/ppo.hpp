@@ -53,10 +53,10 @@ class Ppo final : public Algorithm {
   Ppo(Eigen::Index param_count, const PpoConfig& config, std::unique_ptr<RiskMultiplier> multiplier = nullptr,
       std::string name = "ppo");
   std::string_view name() const override { return name_; }
-  AlgorithmState state() const override;
-  void restore(const AlgorithmState& state) override;
+  AlgorithmState state() const override { return penalty_.state(); }
+  void restore(const AlgorithmState& state) override { penalty_.restore(state, name_); }
   /// The multiplier, or nullptr for plain PPO.
-  const RiskMultiplier* multiplier() const { return multiplier_.get(); }
+  const RiskMultiplier* multiplier() const { return penalty_.multiplier(); }
   UpdateDiagnostics update(std::span<const LearnerBatch> batches, agents::GaussianPolicy& policy,
                            sim::Rng& rng) override;
   /// Settings.
@@ -64,7 +64,7 @@ class Ppo final : public Algorithm {
 
  private:
   PpoConfig config_;
-  std::unique_ptr<RiskMultiplier> multiplier_;
+  RiskPenalty penalty_;  // ppo-lag's and pid-lag's multiplier; none for PPO
   std::string name_;
   agents::Adam adam_;
   agents::PolicyWorkspace ws_;       // minibatch passes
@@ -73,7 +73,7 @@ class Ppo final : public Algorithm {
   // Pooled samples of the current update and minibatch scratch, kept to avoid reallocation.
   PooledSamples samples_;
   Eigen::MatrixXd mb_states_, mb_actions_;
-  Eigen::VectorXd mb_old_log_probs_, mb_advantages_, weights_, grad_, entropy_grad_, risk_scratch_;
+  Eigen::VectorXd mb_old_log_probs_, mb_advantages_, weights_, grad_, entropy_grad_;
   std::vector<Eigen::Index> order_;
 };
 
