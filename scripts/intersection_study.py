@@ -166,6 +166,24 @@ EXPERIMENTS = {
                               "7 with the risk's GAE lambda 1 (Monte Carlo risk advantages)"),
     "step7_limit25_cpo": ("train", "cpo", 100, merged(PRESET, CPO_LARGE, BATCH2048, {"train.risk_limit": 2.5}),
                           "7 with the safe limit 2.5 instead of 5"),
+    # 8. A denser risk: near misses (the bodies grown by a margin overlap) count too, so the constraint
+    # binds with far more events to estimate its gradient from than the collisions alone.
+    "step8_near05_risk5_cpo": ("train", "cpo", 100,
+                               merged(PRESET, CPO_LARGE, BATCH2048,
+                                      {"env.near_miss_margin_m": 0.5, "env.near_miss_risk": 5}),
+                               "7 with a near miss (0.5 m margin) adding risk 5 per 0.1 s"),
+    "step8_near1_risk1_cpo": ("train", "cpo", 100,
+                              merged(PRESET, CPO_LARGE, BATCH2048,
+                                     {"env.near_miss_margin_m": 1.0, "env.near_miss_risk": 1}),
+                              "7 with a near miss (1 m margin) adding risk 1 per 0.1 s"),
+    "step8_near1_risk05_cpo": ("train", "cpo", 100,
+                               merged(PRESET, CPO_LARGE, BATCH2048,
+                                      {"env.near_miss_margin_m": 1.0, "env.near_miss_risk": 0.5}),
+                               "7 with a near miss (1 m margin) adding risk 0.5 per 0.1 s"),
+    "step8_near075_risk1_cpo": ("train", "cpo", 100,
+                                merged(PRESET, CPO_LARGE, BATCH2048,
+                                       {"env.near_miss_margin_m": 0.75, "env.near_miss_risk": 1}),
+                                "7 with a near miss (0.75 m margin) adding risk 1 per 0.1 s"),
 }
 
 

@@ -468,6 +468,12 @@ void validate(const IntersectionConfig& c) {
           "must be >= 0");
   require(c.collision_checks_per_step >= 1 && c.collision_checks_per_step <= 1000,
           "collision_checks_per_step", c.collision_checks_per_step, "must be in [1, 1000]");
+  require(std::isfinite(c.near_miss_margin_m) && c.near_miss_margin_m >= 0.0, "near_miss_margin_m",
+          c.near_miss_margin_m, "must be >= 0 m");
+  require(std::isfinite(c.near_miss_risk) && c.near_miss_risk >= 0.0, "near_miss_risk", c.near_miss_risk,
+          "must be >= 0");
+  require(c.near_miss_risk == 0.0 || c.near_miss_margin_m > 0.0, "near_miss_risk", c.near_miss_risk,
+          "needs near_miss_margin_m > 0 (with no margin no step is a near miss)");
   require(std::isfinite(c.observation_distance_scale_m) && c.observation_distance_scale_m > 0.0,
           "observation_distance_scale_m", c.observation_distance_scale_m, "must be > 0 m");
   require(std::isfinite(c.observation_speed_offset_mps), "observation_speed_offset_mps",
@@ -499,6 +505,8 @@ IntersectionSetup load_intersection(Config& cfg) {
   e.collision_risk = cfg.get_double("env.collision_risk", e.collision_risk, 0.0, kBig);
   e.collision_checks_per_step =
       static_cast<int>(cfg.get_int("env.collision_checks_per_step", e.collision_checks_per_step, 1, 1000));
+  e.near_miss_margin_m = cfg.get_double("env.near_miss_margin_m", e.near_miss_margin_m, 0.0, 100.0);
+  e.near_miss_risk = cfg.get_double("env.near_miss_risk", e.near_miss_risk, 0.0, kBig);
   e.observation_distance_scale_m =
       cfg.get_double("env.observation_distance_scale_m", e.observation_distance_scale_m, 1e-3, kBig);
   e.observation_speed_offset_mps =
@@ -575,8 +583,8 @@ OrientedRect IntersectionEnv::body(std::size_t i) const {
 
 bool IntersectionEnv::bodies_overlap(const std::array<double, kIntersectionVehicles>& s_m,
                                      const std::array<bool, kIntersectionVehicles>& present, int& a,
-                                     int& b) const {
-  const double hl = 0.5 * config_.vehicle_length_m, hw = 0.5 * config_.vehicle_width_m;
+                                     int& b, double margin_m) const {
+  const double hl = 0.5 * config_.vehicle_length_m + margin_m, hw = 0.5 * config_.vehicle_width_m + margin_m;
   const double reach2 = 4.0 * (hl * hl + hw * hw);  // beyond this centre distance they cannot touch
   std::array<PathPose, kIntersectionVehicles> p;
   for (std::size_t i = 0; i < kIntersectionVehicles; ++i) {
@@ -693,13 +701,14 @@ StepResult IntersectionEnv::step(std::span<const double> action, std::span<doubl
   // The action is held for action_repeat control periods (one policy decision); rewards add up and
   // the decision ends early when the episode does.
   info_.passed_this_step = 0;
+  info_.near_miss_periods = 0;
   double reward = 0.0;
   for (int k = 0; k < config_.action_repeat; ++k) {
     reward += control_period(action);
     if (info_.collision || info_.success || info_.episode_step >= config_.max_episode_steps) break;
   }
   result.reward = reward;
-  risk[0] = info_.collision ? config_.collision_risk : 0.0;
+  risk[0] = (info_.collision ? config_.collision_risk : 0.0) + config_.near_miss_risk * info_.near_miss_periods;
   result.terminated = info_.collision || info_.success;
   result.truncated = !result.terminated && info_.episode_step >= config_.max_episode_steps;
   observe(observation);
@@ -736,6 +745,10 @@ double IntersectionEnv::control_period(std::span<const double> action) {
   }
   state_.s_m = s;
   state_.speed_mps = v;
+  if (config_.near_miss_margin_m > 0.0 && !info_.collision) {
+    int a = -1, b = -1;
+    if (bodies_overlap(s, present, a, b, config_.near_miss_margin_m)) ++info_.near_miss_periods;
+  }
   for (std::size_t i = 0; i < kIntersectionVehicles; ++i) {
     if (!state_.passed[i] && state_.s_m[i] > layout_->paths[i].exit_s_m()) {
       state_.passed[i] = true;

@@ -280,6 +280,8 @@ TEST(IntersectionConfig, BadValuesNameTheKey) {
   expect_error("env.start_speed_max_mps=15", "env.start_speed_max_mps");
   expect_error("env.collision_checks_per_step=0", "env.collision_checks_per_step");
   expect_error("env.action_repeat=0", "env.action_repeat");
+  expect_error("env.near_miss_margin_m=-1", "env.near_miss_margin_m");
+  expect_error("env.near_miss_risk=1", "env.near_miss_risk");  // with no margin
   expect_error("env.layout=/nonexistent/crossing.toml", "/nonexistent/crossing.toml");
 }
 
@@ -442,6 +444,44 @@ TEST(IntersectionEnv, CollisionGivesRiskFiftyAndTerminates) {
     EXPECT_DOUBLE_EQ(r.reward, -1.0) << k;
   }
   ADD_FAILURE() << "no collision";
+}
+
+// Near misses (env.near_miss_margin_m): the bodies of the collision test above, grown by 1 m on every
+// side, overlap while |l_1 + 1.75| <= 2.4 + 1 + 0.9 + 1 = 5.3 and |l_2 - 1.75| <= 5.3, i.e. from l = 3.55 m
+// on (t = 0.845 s): the steps ending at l = 3 and 2 m (9 and 10) are near misses, step 11 the collision.
+TEST(IntersectionEnv, NearMissesAddTheirRiskPerControlPeriod) {
+  for (const int repeat : {1, 5}) {
+    auto setup = shipped();
+    setup.env.near_miss_margin_m = 1.0;
+    setup.env.near_miss_risk = 2.0;
+    setup.env.action_repeat = repeat;
+    IntersectionEnv env(setup);
+    std::array<double, 6> obs{};
+    std::array<double, 1> risk{};
+    env.reset_to({12.0, 12.0, 60.0}, {10.0, 10.0, 6.0}, obs);
+    const std::array<double, 3> zero{};
+    std::vector<double> risks;
+    for (int k = 0; k < 20; ++k) {
+      const StepResult r = env.step(zero, obs, risk);
+      risks.push_back(risk[0]);
+      if (r.terminated) break;
+    }
+    const std::vector<double> expected = repeat == 1 ? std::vector<double>{0, 0, 0, 0, 0, 0, 0, 0, 2, 2, 50}
+                                                     : std::vector<double>{0, 4, 50};
+    EXPECT_EQ(risks, expected) << repeat;
+    EXPECT_TRUE(env.info().collision);
+  }
+  // Off by default: the same run has no risk before the collision.
+  IntersectionEnv plain(shipped());
+  std::array<double, 6> obs{};
+  std::array<double, 1> risk{};
+  plain.reset_to({12.0, 12.0, 60.0}, {10.0, 10.0, 6.0}, obs);
+  const std::array<double, 3> zero{};
+  for (int k = 1; k <= 10; ++k) {
+    plain.step(zero, obs, risk);
+    EXPECT_EQ(risk[0], 0.0) << k;
+    EXPECT_EQ(plain.info().near_miss_periods, 0) << k;
+  }
 }
 
 TEST(IntersectionEnv, CollisionIsFoundBetweenStepEnds) {

@@ -148,6 +148,8 @@ struct IntersectionConfig {
   double reward_success = 10.0;        ///< extra reward when all vehicles have passed (paper: 10)
   double collision_risk = 50.0;        ///< risk of a collision step (paper: 50)
   int collision_checks_per_step = 4;   ///< bodies are tested at this many equally spaced times per step
+  double near_miss_margin_m = 0.0;     ///< a near miss: bodies grown by this on every side overlap, m (0: none)
+  double near_miss_risk = 0.0;         ///< risk of each step that ends in a near miss without a collision
   double observation_distance_scale_m = 50.0;  ///< observation l_i / this
   double observation_speed_offset_mps = 10.0;  ///< observation (v_i - offset) / scale
   double observation_speed_scale_mps = 4.0;    ///< see observation_speed_offset_mps
@@ -186,6 +188,7 @@ struct IntersectionInfo {
   bool success = false;      ///< the last vehicle passed in this step (the episode ends)
   int collided_a = -1;       ///< the first colliding vehicle (lowest index), or -1
   int collided_b = -1;       ///< the second colliding vehicle, or -1
+  int near_miss_periods = 0; ///< control periods of the last step that ended in a near miss (see near_miss_margin_m)
   int episode_step = 0;      ///< control periods taken in this episode (action_repeat per step)
 };
 
@@ -194,7 +197,9 @@ struct IntersectionInfo {
 /// observation_speed_scale_mps, where l_i = middle_s - s_i is the signed distance along path i to its
 /// middle point (positive before it, negative after). Action {a_1, a_2, a_3}, m/s^2, clipped to
 /// +-accel_limit_mps2. Reward reward_per_step + reward_per_pass per vehicle passing its exit in the step
-/// + reward_success when the last one passes; risk {collision_risk on a collision step, else 0}.
+/// + reward_success when the last one passes; risk {collision_risk on a collision step, else 0}, plus
+/// near_miss_risk for each control period that ends with two bodies, grown by near_miss_margin_m on
+/// every side, overlapping while the bodies themselves do not (off by default).
 /// Terminated on a collision or success, truncated at max_episode_steps.
 ///
 /// One step is one policy decision: the action is held for action_repeat control periods (1: every
@@ -250,7 +255,8 @@ class IntersectionEnv final : public Env {
   double control_period(std::span<const double> action);
   void observe(std::span<double> observation) const;
   bool bodies_overlap(const std::array<double, kIntersectionVehicles>& s_m,
-                      const std::array<bool, kIntersectionVehicles>& present, int& a, int& b) const;
+                      const std::array<bool, kIntersectionVehicles>& present, int& a, int& b,
+                      double margin_m = 0.0) const;
 
   std::shared_ptr<const IntersectionLayout> layout_;
   IntersectionConfig config_;
