@@ -48,7 +48,8 @@ struct SyntheticSamples {
     set.rewards = uniform(n, 1, rng);
     batch.samples = &set;
     batch.advantages = uniform(n, 1, rng);
-    batch.risk_advantages = random_risk ? Eigen::VectorXd(uniform(n, 1, rng)) : Eigen::VectorXd::Zero(n);
+    batch.risk_advantages = {random_risk ? Eigen::VectorXd(uniform(n, 1, rng)) : Eigen::VectorXd::Zero(n)};
+    batch.risk_estimates = Eigen::VectorXd::Zero(1);
     targets = uniform(n, 1, rng);
   }
   SyntheticSamples(const SyntheticSamples&) = delete;  // batch points into set
@@ -104,7 +105,7 @@ void BM_CpoUpdateWithCritics(benchmark::State& state) {
   value.init(rng);
   risk.init(rng);
   SyntheticSamples data(policy, batch, rng, true);
-  data.batch.risk_estimate = 0.9;
+  data.batch.risk_estimates = Eigen::VectorXd::Constant(1, 0.9);
   const agents::SampleSet& set = data.set;
   const algorithms::LearnerBatch& b = data.batch;
   const Eigen::VectorXd& targets = data.targets;

@@ -35,6 +35,8 @@ agents::Checkpoint make_checkpoint(const algorithms::Trainer& trainer) {
   agents::Checkpoint c{trainer.policy(), trainer.normalizer(), {}, trainer.algorithm().state()};
   c.critics.push_back({"value", trainer.value_critic()});
   c.critics.push_back({"risk", trainer.risk_critic()});
+  for (std::size_t k = 0; k < trainer.extra_risk_critics().size(); ++k)  // the further constraints'
+    c.critics.push_back({"risk_" + trainer.risk_names()[k + 1], trainer.extra_risk_critics()[k]});
   return c;
 }
 
@@ -152,8 +154,8 @@ int run_train(const TrainOptions& o) {
   const auto probe = task_runtime->make_env(0, 1);
   const agents::GaussianPolicy sizes(static_cast<Eigen::Index>(probe->spec().observation_dim()),
                                      probe->spec().action_low, probe->spec().action_high, train.policy);
-  std::unique_ptr<algorithms::Algorithm> algorithm =
-      algorithms::make_algorithm(o.algo, config, sizes.param_count(), train.risk_limit);
+  std::unique_ptr<algorithms::Algorithm> algorithm = algorithms::make_algorithm(
+      o.algo, config, sizes.param_count(), algorithms::constraints_of(train, probe->spec().risk_names));
   const int checkpoint_every = static_cast<int>(config.get_int("train.checkpoint_every", 10, 0, 1000000));
   config.check_all_used();
 
@@ -225,6 +227,8 @@ int run_train(const TrainOptions& o) {
               "risk_loss,"
               "seconds,steps_per_s";
   for (const auto& name : trainer.metric_names()) progress << ",eval_" << name;  // task-specific columns
+  for (std::size_t k = 1; k < trainer.risk_names().size(); ++k)  // the further constraints' J_risk
+    progress << ",risk_estimate_" << trainer.risk_names()[k] << ",eval_risk_estimate_" << trainer.risk_names()[k];
   progress << "\n";
   fmt::print(
       "kerb train: {} on {} | {} learners x {} steps, {} iterations per epoch, {} epochs | seed {} | {} "
@@ -261,6 +265,8 @@ int run_train(const TrainOptions& o) {
                             format_number(s.value_loss), format_number(s.risk_loss), format_number(s.seconds),
                             format_number(s.steps_per_second));
     for (const double v : s.eval_metrics) progress << "," << format_number(v);  // the task's own columns
+    for (std::size_t k = 0; k < s.extra_risk_estimates.size(); ++k)
+      progress << "," << format_number(s.extra_risk_estimates[k]) << "," << format_number(s.extra_eval_risk_estimates[k]);
     progress << "\n";
     progress.flush();
     iterations.flush();

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <stdexcept>
+#include <string>
 
 namespace kerb::algorithms {
 
@@ -13,14 +14,30 @@ void require_no_state(std::string_view algorithm, const AlgorithmState& state) {
 
 void Algorithm::restore(const AlgorithmState& state) { require_no_state(name(), state); }
 
+void Constraints::check() const {
+  if (limits.empty() || limits.size() > 8)
+    throw std::invalid_argument("the algorithms take 1 to 8 constraints, not " + std::to_string(limits.size()));
+  if (names.size() != limits.size())
+    throw std::invalid_argument("constraints: " + std::to_string(names.size()) + " names for " +
+                                std::to_string(limits.size()) + " limits");
+  for (std::size_t i = 0; i < limits.size(); ++i) {
+    if (names[i].empty()) throw std::invalid_argument("constraints: constraint " + std::to_string(i) + " has no name");
+    if (!std::isfinite(limits[i]))
+      throw std::invalid_argument(i == 0 ? std::string("train.risk_limit must be finite")
+                                         : "train.risk_limit" + suffix(i) + " must be finite");
+  }
+}
+
 void PooledSamples::gather(std::span<const LearnerBatch> batches, const std::vector<char>* selected) {
   auto taken = [&](std::size_t i) { return selected == nullptr || (*selected)[i] != 0; };
   Eigen::Index total = 0;
   for (std::size_t i = 0; i < batches.size(); ++i)
     if (taken(i)) total += batches[i].samples->size();
-  risk_estimate = 0.0;
+  const std::size_t m = batches.empty() ? 0 : batches.front().risk_advantages.size();
+  risk_estimates.setZero(static_cast<Eigen::Index>(m));
   if (batches.empty()) {
     states.resize(0, 0);
+    risk_advantages.clear();
     return;
   }
   const agents::SampleSet& first = *batches.front().samples;
@@ -30,9 +47,9 @@ void PooledSamples::gather(std::span<const LearnerBatch> batches, const std::vec
   old_std.resize(first.actions.rows(), total);
   old_log_probs.resize(total);
   advantages.resize(total);
-  risk_advantages.resize(total);
+  risk_advantages.resize(m);
+  for (Eigen::VectorXd& r : risk_advantages) r.resize(total);
   Eigen::Index at = 0;
-  double risk_sum = 0.0;
   for (std::size_t i = 0; i < batches.size(); ++i) {
     if (!taken(i)) continue;
     const agents::SampleSet& s = *batches[i].samples;
@@ -43,11 +60,14 @@ void PooledSamples::gather(std::span<const LearnerBatch> batches, const std::vec
     old_std.middleCols(at, n) = s.old_std;
     old_log_probs.segment(at, n) = s.log_probs;
     advantages.segment(at, n) = batches[i].advantages;
-    risk_advantages.segment(at, n) = batches[i].risk_advantages;
-    risk_sum += batches[i].risk_estimate * static_cast<double>(n);
+    for (std::size_t k = 0; k < m; ++k) {
+      risk_advantages[k].segment(at, n) = batches[i].risk_advantages[k];
+      risk_estimates(static_cast<Eigen::Index>(k)) += batches[i].risk_estimates(static_cast<Eigen::Index>(k)) *
+                                                      static_cast<double>(n);
+    }
     at += n;
   }
-  if (total > 0) risk_estimate = risk_sum / static_cast<double>(total);
+  if (total > 0) risk_estimates /= static_cast<double>(total);
 }
 
 void standardize(const Eigen::VectorXd& v, Eigen::VectorXd& out) {

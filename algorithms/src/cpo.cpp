@@ -25,14 +25,36 @@ void check(const CpoConfig& c) {
     throw std::invalid_argument("cpo.fisher_fraction must be in (0, 1]");
 }
 
-// J_risk of every learner's samples: the learners' J_risk weighted by their sample counts.
-double every_learner_risk(std::span<const LearnerBatch> batches) {
-  double sum = 0.0, samples = 0.0;
+// J_risk_i of every learner's samples: the learners' J_risk_i weighted by their sample counts.
+Eigen::VectorXd every_learner_risk(std::span<const LearnerBatch> batches, Eigen::Index constraints) {
+  Eigen::VectorXd sum = Eigen::VectorXd::Zero(constraints);
+  double samples = 0.0;
   for (const LearnerBatch& b : batches) {
-    sum += b.risk_estimate * static_cast<double>(b.samples->size());
+    sum += b.risk_estimates * static_cast<double>(b.samples->size());
     samples += static_cast<double>(b.samples->size());
   }
-  return samples > 0.0 ? sum / samples : 0.0;
+  if (samples > 0.0) sum /= samples;
+  return sum;
+}
+
+// The limits d_i as a vector.
+Eigen::VectorXd limits_of(const Constraints& constraints) {
+  return Eigen::Map<const Eigen::VectorXd>(constraints.limits.data(),
+                                           static_cast<Eigen::Index>(constraints.limits.size()));
+}
+
+// A single-constraint step in the m-constraint form.
+MultiLinearizedStep as_multi(const LinearizedStep& s) {
+  MultiLinearizedStep out;
+  out.cpo_case = s.cpo_case;
+  out.coef_g = s.coef_g;
+  out.coef_b = Eigen::VectorXd::Constant(1, s.coef_b);
+  out.lambda = s.lambda;
+  out.nu = Eigen::VectorXd::Constant(1, s.nu);
+  out.predicted_gain = s.predicted_gain;
+  out.predicted_risk_change = Eigen::VectorXd::Constant(1, s.predicted_risk_change);
+  out.reason = s.reason;
+  return out;
 }
 
 // Cases 2 to 4 must not lower the reward surrogate; cases 0 and 1 only have to restore feasibility.
@@ -58,46 +80,73 @@ CpoConfig load_cpo_config(sim::Config& cfg) {
   return c;
 }
 
-Cpo::Cpo(const CpoConfig& config, double risk_limit) : Cpo(config, risk_limit, true, nullptr) {}
+Cpo::Cpo(const CpoConfig& config, double risk_limit) : Cpo(config, Constraints::single(risk_limit)) {}
 
-Cpo::Cpo(const CpoConfig& config, double risk_limit, bool constrained, std::unique_ptr<RiskMultiplier> multiplier)
-    : config_(config), risk_limit_(risk_limit), constrained_(constrained), penalty_(std::move(multiplier)) {
+Cpo::Cpo(const CpoConfig& config, Constraints constraints) : Cpo(config, std::move(constraints), true, RiskPenalty()) {}
+
+Cpo::Cpo(const CpoConfig& config, Constraints constraints, bool constrained, RiskPenalty penalty)
+    : config_(config), constraints_(std::move(constraints)), constrained_(constrained), penalty_(std::move(penalty)) {
   check(config_);
-  if (!std::isfinite(risk_limit)) throw std::invalid_argument("train.risk_limit must be finite");
-  if (constrained_ && penalty_.multiplier()) throw std::logic_error("CPO takes no multiplier: its constraint is exact");
+  constraints_.check();
+  if (constrained_ && penalty_.active()) throw std::logic_error("CPO takes no multiplier: its constraint is exact");
+  b_.resize(constraints_.size());
+  p_.resize(constraints_.size());
 }
 
 Trpo::Trpo(const CpoConfig& config, double risk_limit, std::unique_ptr<RiskMultiplier> multiplier,
            std::string name)
-    : Cpo(config, risk_limit, false, std::move(multiplier)), name_(std::move(name)) {}
+    : Cpo(config, Constraints::single(risk_limit), false, RiskPenalty::single(std::move(multiplier))),
+      name_(std::move(name)) {}
+
+Trpo::Trpo(const CpoConfig& config, Constraints constraints, RiskPenalty penalty, std::string name)
+    : Cpo(config, std::move(constraints), false, std::move(penalty)), name_(std::move(name)) {}
 
 void Cpo::plan_step(std::span<const LearnerBatch> batches, const agents::GaussianPolicy& /*policy*/,
                     StepPlan& plan) {
   plan.reward_learners.assign(batches.size(), 1);
   plan.risk_learners.assign(batches.size(), 1);
-  plan.risk_estimate = kNan;
+  plan.risk_estimates.resize(0);
   plan.recovery = false;
   plan.feasible_learners = static_cast<int>(batches.size());
   plan.s_per_learner.assign(batches.size(), kNan);
 }
 
-double Cpo::pooled_s(std::span<const LearnerBatch> batches, const std::vector<char>& learners,
-                     const agents::GaussianPolicy& policy, double& b_norm_sq) {
+Eigen::MatrixXd Cpo::pooled_S(std::span<const LearnerBatch> batches, const std::vector<char>& learners,
+                              const agents::GaussianPolicy& policy) {
+  const auto m = static_cast<Eigen::Index>(constraints_.size());
+  Eigen::MatrixXd S = Eigen::MatrixXd::Zero(m, m);
   samples_.gather(batches, &learners);
   const Eigen::Index total = samples_.size();
-  b_norm_sq = 0.0;
-  if (total == 0) return 0.0;
-  samples_.risk_advantages.array() -= samples_.risk_advantages.mean();
+  if (total == 0) return S;
+  for (Eigen::VectorXd& a : samples_.risk_advantages) a.array() -= a.mean();
   policy.log_prob(samples_.states, samples_.actions, ws_);
-  weights_ = samples_.risk_advantages / static_cast<double>(total);
-  b_.setZero(policy.param_count());
-  policy.log_prob_gradient_after_log_prob(samples_.actions, weights_, ws_, b_);
-  b_norm_sq = b_.squaredNorm();
-  if (b_norm_sq == 0.0) return 0.0;
-  prepare_chunks(policy);
+  risk_gradients(policy);
+  bool prepared = false;
   auto fvp = [&](const Eigen::VectorXd& v, Eigen::VectorXd& result) { pooled_fisher(policy, v, result); };
-  const CgResult cg = conjugate_gradient(fvp, b_, config_.cg_iterations, config_.cg_tolerance, p_, cg_ws_);
-  return cg.finite ? b_.dot(p_) : kNan;
+  for (Eigen::Index k = 0; k < m; ++k) {
+    const auto i = static_cast<std::size_t>(k);
+    if (b_[i].squaredNorm() == 0.0) {
+      p_[i].setZero(policy.param_count());
+      continue;
+    }
+    if (!prepared) prepare_chunks(policy);
+    prepared = true;
+    const CgResult cg = conjugate_gradient(fvp, b_[i], config_.cg_iterations, config_.cg_tolerance, p_[i], cg_ws_);
+    if (!cg.finite) p_[i].setConstant(policy.param_count(), kNan);
+  }
+  for (Eigen::Index j = 0; j < m; ++j)
+    for (Eigen::Index k = 0; k < m; ++k) S(j, k) = b_[static_cast<std::size_t>(j)].dot(p_[static_cast<std::size_t>(k)]);
+  if (m > 1) S = (0.5 * (S + S.transpose())).eval();
+  return S;
+}
+
+void Cpo::risk_gradients(const agents::GaussianPolicy& policy) {
+  const auto total = static_cast<double>(samples_.size());
+  for (std::size_t k = 0; k < constraints_.size(); ++k) {
+    weights_ = samples_.risk_advantages[k] / total;
+    b_[k].setZero(policy.param_count());
+    policy.log_prob_gradient_after_log_prob(samples_.actions, weights_, ws_, b_[k]);
+  }
 }
 
 void Cpo::prepare_chunks(const agents::GaussianPolicy& policy) {
@@ -110,6 +159,7 @@ void Cpo::prepare_chunks(const agents::GaussianPolicy& policy) {
       chunks[k].begin = static_cast<Eigen::Index>(k) * kChunk;
       chunks[k].size = std::min(kChunk, total - chunks[k].begin);
       chunks[k].product.resize(policy.param_count());
+      chunks[k].risk.resize(static_cast<Eigen::Index>(constraints_.size()));
     }
   };
   split(samples_.states.cols(), chunks_);
@@ -139,7 +189,7 @@ void Cpo::pooled_fisher(const agents::GaussianPolicy& policy, const Eigen::Vecto
   for (const Chunk& c : fisher_chunks_) out.noalias() += (static_cast<double>(c.size) / total) * c.product;
 }
 
-double Cpo::pool(std::span<const LearnerBatch> batches, const StepPlan& plan) {
+void Cpo::pool(std::span<const LearnerBatch> batches, const StepPlan& plan) {
   samples_.gather(batches, &plan.risk_learners);
   const Eigen::Index total = samples_.size();
   in_reward_.assign(static_cast<std::size_t>(total), 1);
@@ -178,23 +228,25 @@ double Cpo::pool(std::span<const LearnerBatch> batches, const StepPlan& plan) {
           in_reward_[static_cast<std::size_t>(j)] ? (samples_.advantages(j) - mean) / (sd + 1e-8) : 0.0;
   }
   // Risk advantages only centred (their scale is the constraint's).
-  if (total > 0) samples_.risk_advantages.array() -= samples_.risk_advantages.mean();
-  return samples_.risk_estimate;  // the pooled J_risk: the mean over its samples
+  if (total > 0)
+    for (Eigen::VectorXd& a : samples_.risk_advantages) a.array() -= a.mean();
 }
 
-void Cpo::evaluate(const agents::GaussianPolicy& policy, double& reward_change, double& risk_change,
+void Cpo::evaluate(const agents::GaussianPolicy& policy, double& reward_change, Eigen::VectorXd& risk_change,
                    double& kl) {
+  const std::size_t m = constraints_.size();
   for_each_index(chunks_.size(), [&](std::size_t k) {
     Chunk& c = chunks_[k];
     const Eigen::VectorXd& log_probs = policy.log_prob(samples_.states.middleCols(c.begin, c.size),
                                                        samples_.actions.middleCols(c.begin, c.size), c.ws);
     c.reward = 0.0;
-    c.risk = 0.0;
+    c.risk.setZero();
     for (Eigen::Index i = 0; i < c.size; ++i) {
       const Eigen::Index j = c.begin + i;
       const double ratio = std::exp(log_probs(i) - samples_.old_log_probs(j));
       if (in_reward_[static_cast<std::size_t>(j)]) c.reward += (ratio - 1.0) * samples_.advantages(j);
-      c.risk += (ratio - 1.0) * samples_.risk_advantages(j);
+      for (std::size_t r = 0; r < m; ++r)
+        c.risk(static_cast<Eigen::Index>(r)) += (ratio - 1.0) * samples_.risk_advantages[r](j);
     }
     c.kl = static_cast<double>(c.size) *
            agents::GaussianPolicy::kl(samples_.old_mean.middleCols(c.begin, c.size),
@@ -202,15 +254,16 @@ void Cpo::evaluate(const agents::GaussianPolicy& policy, double& reward_change, 
                                       c.kl_per_sample);
   });
   // The surrogates mean(rho A) minus their values at the old policy, mean(A); sums in chunk order.
-  double reward = 0.0, risk = 0.0, kl_sum = 0.0;
+  double reward = 0.0, kl_sum = 0.0;
+  risk_change.setZero(static_cast<Eigen::Index>(m));
   for (const Chunk& c : chunks_) {
     reward += c.reward;
-    risk += c.risk;
+    risk_change += c.risk;
     kl_sum += c.kl;
   }
   const auto n = static_cast<double>(samples_.states.cols());
   reward_change = reward_samples_ > 0 ? reward / static_cast<double>(reward_samples_) : 0.0;
-  risk_change = risk / n;
+  risk_change /= n;
   kl = kl_sum / n;
 }
 
@@ -223,84 +276,106 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
     return out;
   }
   const std::size_t learners = batches.size();
+  const std::size_t m = constraints_.size();
+  const auto mi = static_cast<Eigen::Index>(m);
+  for (const LearnerBatch& b : batches)
+    if (b.risk_advantages.size() != m || static_cast<std::size_t>(b.risk_estimates.size()) != m)
+      throw std::invalid_argument(std::string(name()) + ": the samples carry " + std::to_string(b.risk_advantages.size()) +
+                                  " risks, the algorithm has " + std::to_string(m) + " constraints");
+  const Eigen::VectorXd limits = limits_of(constraints_);
   plan_step(batches, policy, plan_);
-  const double pooled_j_risk = pool(batches, plan_);
-  const double c = (std::isnan(plan_.risk_estimate) ? pooled_j_risk : plan_.risk_estimate) - risk_limit_;
-  const double c_all = every_learner_risk(batches) - risk_limit_;  // for the diagnostics
+  pool(batches, plan_);
+  const Eigen::VectorXd pooled_j_risk = samples_.risk_estimates;
+  const Eigen::VectorXd c = (plan_.risk_estimates.size() == 0 ? pooled_j_risk : plan_.risk_estimates) - limits;
+  const Eigen::VectorXd c_all = every_learner_risk(batches, mi) - limits;  // for the diagnostics
   const Eigen::Index total = samples_.states.cols();
-  // trpo-lag: the multiplier moves with the pool's J_risk first, then penalizes the step's advantages.
+  // trpo-lag: the multipliers move with the pool's J_risk first, then penalize the step's advantages.
   if (total > 0) penalty_.apply(pooled_j_risk, samples_.advantages, samples_.risk_advantages);
 
-  LinearizedProblem problem;
+  MultiLinearizedProblem problem;
   problem.c = c;
   problem.delta = config_.max_kl;
-  LinearizedStep step;
-  CgResult cg_g, cg_b;
-  double reward_change = 0.0, risk_change = 0.0, kl = 0.0, fraction = 0.0;
+  problem.r = Eigen::VectorXd::Zero(mi);
+  problem.S = Eigen::MatrixXd::Zero(mi, mi);
+  MultiLinearizedStep step;
+  step.coef_b = step.nu = step.predicted_risk_change = Eigen::VectorXd::Zero(mi);
+  CgResult cg_g;
+  std::vector<CgResult> cg_b(m);
+  Eigen::VectorXd risk_change = Eigen::VectorXd::Zero(mi);
+  double reward_change = 0.0, kl = 0.0, fraction = 0.0;
   double step_norm = 0.0;  // Euclidean length of the accepted parameter change
   int trials = 0;
   if (total == 0) {
     step.cpo_case = CpoCase::kNoStep;
     step.reason = "no samples";
   } else {
-    // g and b at the old policy: one forward pass, two reverse passes (rho = 1, d rho = d log pi).
+    // g and the b_i at the old policy: one forward pass, 1 + m reverse passes (rho = 1, d rho = d log pi).
     const Eigen::Index params = policy.param_count();
     policy.log_prob(samples_.states, samples_.actions, ws_);
     weights_ = samples_.advantages / static_cast<double>(reward_samples_ > 0 ? reward_samples_ : total);
     g_.setZero(params);
     policy.log_prob_gradient_after_log_prob(samples_.actions, weights_, ws_, g_);
-    weights_ = samples_.risk_advantages / static_cast<double>(total);
-    b_.setZero(params);
-    policy.log_prob_gradient_after_log_prob(samples_.actions, weights_, ws_, b_);
-    problem.b_norm_sq = b_.squaredNorm();
+    risk_gradients(policy);
 
-    // The Fisher-vector products of both solves reuse one forward pass per chunk of the pool.
+    // The Fisher-vector products of all solves reuse one forward pass per chunk of the pool.
     prepare_chunks(policy);
     auto fvp = [&](const Eigen::VectorXd& v, Eigen::VectorXd& result) { pooled_fisher(policy, v, result); };
     cg_g = conjugate_gradient(fvp, g_, config_.cg_iterations, config_.cg_tolerance, x_g_, cg_ws_);
-    if (constrained_ && problem.b_norm_sq > 0.0) {
-      cg_b = conjugate_gradient(fvp, b_, config_.cg_iterations, config_.cg_tolerance, p_, cg_ws_);
-    } else {
-      p_.setZero(params);
+    bool finite = cg_g.finite;
+    for (std::size_t k = 0; k < m; ++k) {
+      if (constrained_ && b_[k].squaredNorm() > 0.0) {
+        cg_b[k] = conjugate_gradient(fvp, b_[k], config_.cg_iterations, config_.cg_tolerance, p_[k], cg_ws_);
+      } else {
+        p_[k].setZero(params);
+      }
+      finite = finite && cg_b[k].finite;
     }
     problem.q = g_.dot(x_g_);
-    problem.r = g_.dot(p_);
-    problem.s = b_.dot(p_);
-    if (!cg_g.finite || !cg_b.finite) {
+    for (Eigen::Index j = 0; j < mi; ++j) {
+      problem.r(j) = g_.dot(p_[static_cast<std::size_t>(j)]);
+      for (Eigen::Index k = 0; k < mi; ++k)
+        problem.S(j, k) = b_[static_cast<std::size_t>(j)].dot(p_[static_cast<std::size_t>(k)]);
+    }
+    if (m > 1) problem.S = (0.5 * (problem.S + problem.S.transpose())).eval();  // symmetric up to rounding
+    if (!finite) {
       step.cpo_case = CpoCase::kInvalid;
       step.reason = "conjugate gradient produced a non-finite value";
     } else if (!constrained_) {
-      step = solve_trust_region_step(problem.q, problem.delta, config_.tolerances);
+      step = as_multi(solve_trust_region_step(problem.q, problem.delta, config_.tolerances));
+      step.coef_b = Eigen::VectorXd::Zero(mi);
+      step.nu = step.predicted_risk_change = step.coef_b;
     } else if (plan_.recovery) {
       // The plan's recovery step (Parallel CPO: no feasible learner, or its rule's own test).
-      if (risk_unmovable(problem.s, config_.max_kl)) {
-        step.cpo_case = CpoCase::kNoStep;
-        step.reason = "recovery planned but no direction moves the risk (b^T H^-1 b is 0)";
-      } else {
-        step.cpo_case = CpoCase::kRecovery;
-        step.coef_b = -std::sqrt(2.0 * config_.max_kl / problem.s);
-        step.predicted_gain = step.coef_b * problem.r;
-        step.predicted_risk_change = step.coef_b * problem.s;
-      }
+      step = planned_recovery_step(problem);
+    } else if (m == 1) {
+      LinearizedProblem one;
+      one.q = problem.q;
+      one.r = problem.r(0);
+      one.s = problem.S(0, 0);
+      one.c = c(0);
+      one.delta = problem.delta;
+      one.b_norm_sq = b_[0].squaredNorm();
+      step = as_multi(solve_linearized_step(one, config_.tolerances));
     } else {
       step = solve_linearized_step(problem, config_.tolerances);
     }
 
     if (step.moves()) {
-      step_ = step.coef_g * x_g_ + step.coef_b * p_;
+      step_ = step.coef_g * x_g_ + step.coef_b(0) * p_[0];  // one constraint: as it always was, to the bit
+      for (std::size_t k = 1; k < m; ++k) step_ += step.coef_b(static_cast<Eigen::Index>(k)) * p_[k];
       theta_ = policy.params();
-      const double risk_allowance = std::max(-c, 0.0);
+      const Eigen::VectorXd risk_allowance = (-c).cwiseMax(0.0);
       const char* rejection = "";
       double scale = 1.0;
       for (int j = 0; j < config_.line_search_steps; ++j, scale *= config_.line_search_ratio) {
         policy.params() = theta_ + scale * step_;
         ++trials;
         evaluate(policy, reward_change, risk_change, kl);
-        if (!std::isfinite(reward_change) || !std::isfinite(risk_change) || !std::isfinite(kl)) {
+        if (!std::isfinite(reward_change) || !risk_change.allFinite() || !std::isfinite(kl)) {
           rejection = "non-finite surrogate or KL";
         } else if (kl > config_.max_kl) {
           rejection = "KL above max_kl";
-        } else if (constrained_ && risk_change > risk_allowance) {
+        } else if (constrained_ && (risk_change.array() > risk_allowance.array()).any()) {
           rejection = "risk surrogate rose more than max(-c, 0)";
         } else if (requires_reward_gain(step.cpo_case) && reward_change < 0.0) {
           rejection = "reward surrogate fell";
@@ -329,30 +404,45 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
   out.surrogate_after = reward_change;
 
   auto& e = out.extra;
-  e.reserve(16 + 2 * learners);
+  e.reserve(16 + 2 * learners + (m - 1) * (10 + learners));
   e.emplace_back("feasible_learners", static_cast<double>(plan_.feasible_learners));
-  e.emplace_back("c", c);
+  e.emplace_back("c", c(0));
   e.emplace_back("q", problem.q);
-  e.emplace_back("r", problem.r);
-  e.emplace_back("s", problem.s);
+  e.emplace_back("r", problem.r(0));
+  e.emplace_back("s", problem.S(0, 0));
   e.emplace_back("case", static_cast<double>(static_cast<int>(step.cpo_case)));
   e.emplace_back("lambda", step.lambda);
-  e.emplace_back("nu", step.nu);
+  e.emplace_back("nu", step.nu(0));
   e.emplace_back("predicted_gain", step.predicted_gain);
-  e.emplace_back("predicted_risk_change", step.predicted_risk_change);
+  e.emplace_back("predicted_risk_change", step.predicted_risk_change(0));
   e.emplace_back("reward_surrogate_change", reward_change);
-  e.emplace_back("risk_surrogate_change", risk_change);
+  e.emplace_back("risk_surrogate_change", risk_change(0));
   e.emplace_back("line_search_fraction", fraction);
   e.emplace_back("line_search_trials", static_cast<double>(trials));
   e.emplace_back("step_norm", step_norm);
   e.emplace_back("cg_residual_g", cg_g.residual_norm);
-  e.emplace_back("cg_residual_b", cg_b.residual_norm);
+  e.emplace_back("cg_residual_b", cg_b[0].residual_norm);
   e.emplace_back("cg_iterations_g", static_cast<double>(cg_g.iterations));
-  e.emplace_back("cg_iterations_b", static_cast<double>(cg_b.iterations));
-  e.emplace_back("c_all", c_all);
+  e.emplace_back("cg_iterations_b", static_cast<double>(cg_b[0].iterations));
+  e.emplace_back("c_all", c_all(0));
   for (std::size_t i = 0; i < learners; ++i)
-    e.emplace_back("c_" + std::to_string(i), batches[i].risk_estimate - risk_limit_);
+    e.emplace_back("c_" + std::to_string(i), batches[i].risk_estimates(0) - limits(0));
   for (std::size_t i = 0; i < learners; ++i) e.emplace_back("s_" + std::to_string(i), plan_.s_per_learner[i]);
+  for (std::size_t k = 1; k < m; ++k) {  // the further constraints, suffixed
+    const std::string x = constraints_.suffix(k);
+    const auto ki = static_cast<Eigen::Index>(k);
+    e.emplace_back("c" + x, c(ki));
+    e.emplace_back("r" + x, problem.r(ki));
+    e.emplace_back("s" + x, problem.S(ki, ki));
+    e.emplace_back("nu" + x, step.nu(ki));
+    e.emplace_back("predicted_risk_change" + x, step.predicted_risk_change(ki));
+    e.emplace_back("risk_surrogate_change" + x, risk_change(ki));
+    e.emplace_back("cg_residual_b" + x, cg_b[k].residual_norm);
+    e.emplace_back("cg_iterations_b" + x, static_cast<double>(cg_b[k].iterations));
+    e.emplace_back("c_all" + x, c_all(ki));
+    for (std::size_t i = 0; i < learners; ++i)
+      e.emplace_back("c_" + std::to_string(i) + x, batches[i].risk_estimates(ki) - limits(ki));
+  }
   penalty_.append_diagnostics(e);
   return out;
 }
@@ -370,20 +460,33 @@ PcpoRule load_pcpo_rule(sim::Config& cfg) {
 }
 
 Pcpo::Pcpo(const CpoConfig& config, double risk_limit, PcpoRule rule)
-    : Cpo(config, risk_limit), rule_(rule) {}
+    : Pcpo(config, Constraints::single(risk_limit), rule) {}
 
-double Pcpo::learner_s(std::size_t i, const LearnerBatch& batch, const agents::GaussianPolicy& policy) {
+Pcpo::Pcpo(const CpoConfig& config, Constraints constraints, PcpoRule rule)
+    : Cpo(config, std::move(constraints)), rule_(rule) {}
+
+const Eigen::MatrixXd& Pcpo::learner_S(std::size_t i, const LearnerBatch& batch,
+                                       const agents::GaussianPolicy& policy) {
   LearnerScratch& k = learner_scratch_[i];
+  const std::size_t m = constraints().size();
+  const auto mi = static_cast<Eigen::Index>(m);
+  k.S.setZero(mi, mi);
+  k.b.resize(m);
+  k.p.resize(m);
   const agents::SampleSet& set = *batch.samples;
   const Eigen::Index n = set.size();
-  if (n == 0) return 0.0;
+  if (n == 0) return k.S;
   // b_i: the risk surrogate's gradient with the risk advantages centred over this learner's samples.
-  const double centre = batch.risk_advantages.mean();
-  k.weights = (batch.risk_advantages.array() - centre) / static_cast<double>(n);
   policy.log_prob(set.observations, set.actions, k.ws);
-  k.b.setZero(policy.param_count());
-  policy.log_prob_gradient_after_log_prob(set.actions, k.weights, k.ws, k.b);
-  if (k.b.squaredNorm() == 0.0) return 0.0;
+  bool any = false;
+  for (std::size_t c = 0; c < m; ++c) {
+    const double centre = batch.risk_advantages[c].mean();
+    k.weights = (batch.risk_advantages[c].array() - centre) / static_cast<double>(n);
+    k.b[c].setZero(policy.param_count());
+    policy.log_prob_gradient_after_log_prob(set.actions, k.weights, k.ws, k.b[c]);
+    any = any || k.b[c].squaredNorm() != 0.0;
+  }
+  if (!any) return k.S;
   // The Fisher on the learner's samples, or every k-th of them as for the step (cpo.fisher_fraction);
   // k.ws holds the forward pass of log_prob() above, which every product reuses when all are used.
   const auto stride = fisher_stride(config());
@@ -398,35 +501,47 @@ double Pcpo::learner_s(std::size_t i, const LearnerBatch& batch, const agents::G
   auto fvp = [&](const Eigen::VectorXd& v, Eigen::VectorXd& out) {
     policy.fisher_vector_product_after_forward(v, config().damping, *fisher_ws, out);
   };
-  const CgResult cg = conjugate_gradient(fvp, k.b, config().cg_iterations, config().cg_tolerance, k.p, k.cg);
-  return cg.finite ? k.b.dot(k.p) : kNan;
+  for (std::size_t c = 0; c < m; ++c) {
+    if (k.b[c].squaredNorm() == 0.0) {
+      k.p[c].setZero(policy.param_count());
+      continue;
+    }
+    const CgResult cg = conjugate_gradient(fvp, k.b[c], config().cg_iterations, config().cg_tolerance, k.p[c], k.cg);
+    if (!cg.finite) k.p[c].setConstant(policy.param_count(), kNan);
+  }
+  for (Eigen::Index a = 0; a < mi; ++a)
+    for (Eigen::Index b = 0; b < mi; ++b) k.S(a, b) = k.b[static_cast<std::size_t>(a)].dot(k.p[static_cast<std::size_t>(b)]);
+  if (m > 1) k.S = (0.5 * (k.S + k.S.transpose())).eval();
+  return k.S;
 }
 
 void Pcpo::plan_step(std::span<const LearnerBatch> batches, const agents::GaussianPolicy& policy,
                      StepPlan& plan) {
   const std::size_t n = batches.size();
+  const auto m = static_cast<Eigen::Index>(constraints().size());
+  const Eigen::VectorXd limits = limits_of(constraints());
   if (learner_scratch_.size() < n) learner_scratch_.resize(n);
   // Every learner's own problem, in parallel (each writes only its own entries). docs/paper.md, erratum
-  // 1: infeasible iff c_i > 0 and c_i^2 / s_i > 2 delta (s_i = 0 when b_i is 0).
+  // 1: infeasible iff c_i > 0 and c_i^2 / s_i > 2 delta (s_i = 0 when b_i is 0); with several
+  // constraints, iff their nearest common point lies outside the trust region (cpo_multi_step.hpp).
   plan.s_per_learner.assign(n, kNan);
   plan.reward_learners.assign(n, 0);
   for_each_index(n, [&](std::size_t i) {
-    const double s = learner_s(i, batches[i], policy);
-    plan.s_per_learner[i] = s;
-    const double c = batches[i].risk_estimate - risk_limit();
-    plan.reward_learners[i] = std::isfinite(s) && linearized_feasible(c, s, config().max_kl) ? 1 : 0;
+    const Eigen::MatrixXd& S = learner_S(i, batches[i], policy);
+    plan.s_per_learner[i] = S(0, 0);
+    const Eigen::VectorXd c = batches[i].risk_estimates - limits;
+    plan.reward_learners[i] = S.allFinite() && linearized_feasible(c, S, config().max_kl) ? 1 : 0;
   });
   plan.feasible_learners = 0;
   for (const char f : plan.reward_learners) plan.feasible_learners += f ? 1 : 0;
-  plan.risk_estimate = kNan;
+  plan.risk_estimates.resize(0);
   plan.recovery = plan.feasible_learners == 0;  // none feasible: the recovery step on every sample
   if (rule_ == PcpoRule::kRecoveryFromAll && !plan.recovery) {
     // The pooled problem of every learner decides first: infeasible there, the recovery step.
     const std::vector<char> all(n, 1);
-    double b_norm_sq = 0.0;
-    const double c_all = every_learner_risk(batches) - risk_limit();
-    const double s_all = pooled_s(batches, all, policy, b_norm_sq);
-    plan.recovery = !(std::isfinite(s_all) && linearized_feasible(c_all, s_all, config().max_kl));
+    const Eigen::VectorXd c_all = every_learner_risk(batches, m) - limits;
+    const Eigen::MatrixXd S_all = pooled_S(batches, all, policy);
+    plan.recovery = !(S_all.allFinite() && linearized_feasible(c_all, S_all, config().max_kl));
   }
   if (plan.recovery) {
     plan.reward_learners.assign(n, 1);
@@ -440,7 +555,7 @@ void Pcpo::plan_step(std::span<const LearnerBatch> batches, const agents::Gaussi
       break;
     case PcpoRule::kConstraintFromAll:
       plan.risk_learners = plan.reward_learners;
-      plan.risk_estimate = every_learner_risk(batches);
+      plan.risk_estimates = every_learner_risk(batches, m);
       break;
     case PcpoRule::kRiskFromAll:
       plan.risk_learners.assign(n, 1);

@@ -126,6 +126,36 @@ bool linearized_feasible(const Eigen::VectorXd& c, const Eigen::MatrixXd& S, dou
   return 0.5 * nu.dot(S * nu) <= delta;
 }
 
+MultiLinearizedStep planned_recovery_step(const MultiLinearizedProblem& p) {
+  const Eigen::Index m = p.c.size();
+  MultiLinearizedStep out;
+  out.coef_b = Eigen::VectorXd::Zero(std::max<Eigen::Index>(m, 0));
+  out.nu = out.coef_b;
+  out.predicted_risk_change = out.coef_b;
+  if (m < 1 || p.S.rows() != m || p.S.cols() != m || p.r.size() != m || !p.S.allFinite() || !p.c.allFinite() ||
+      !p.r.allFinite() || !(p.delta > 0.0)) {
+    out.reason = "the recovery's problem is ill-shaped or not finite";
+    return out;
+  }
+  Eigen::VectorXd v = (p.c.array() > 0.0).cast<double>().matrix();
+  if (v.isZero(0.0)) v.setOnes();
+  const double s_v = m == 1 ? p.S(0, 0) : v.dot(p.S * v);
+  if (risk_unmovable(s_v, p.delta)) {
+    out.cpo_case = CpoCase::kNoStep;
+    out.reason = "recovery planned but no direction moves the risk (b^T H^-1 b is 0)";
+    return out;
+  }
+  out.cpo_case = CpoCase::kRecovery;
+  out.coef_b = -std::sqrt(2.0 * p.delta / s_v) * v;
+  out.predicted_gain = out.coef_b.dot(p.r);
+  out.predicted_risk_change = p.S * out.coef_b;
+  if (m == 1) {  // as CPO's single-constraint code computes them
+    out.predicted_gain = out.coef_b(0) * p.r(0);
+    out.predicted_risk_change(0) = out.coef_b(0) * p.S(0, 0);
+  }
+  return out;
+}
+
 MultiLinearizedStep solve_linearized_step(const MultiLinearizedProblem& p, const LinearizedTolerances& tol) {
   const Eigen::Index m = p.c.size();
   MultiLinearizedStep out;
@@ -210,6 +240,13 @@ MultiLinearizedStep solve_linearized_step(const MultiLinearizedProblem& p, const
   }
 
   const bool violated = p.c.maxCoeff() >= 0.0;
+  // The cases as for one constraint (cpo_step.hpp), by geometry rather than by the multipliers: wholly
+  // feasible when no constraint's plane cuts the trust region (c_i < 0 and 2 delta - c_i^2 / S_ii < 0 for
+  // each movable one), partly feasible when one does, infeasible-dual when some c_i >= 0.
+  bool wholly = !violated;
+  for (const Eigen::Index i : movable) wholly = wholly && two_delta - p.c(i) * p.c(i) / p.S(i, i) < 0.0;
+  const CpoCase feasible_case =
+      violated ? CpoCase::kInfeasibleDual : (wholly ? CpoCase::kWhollyFeasible : CpoCase::kPartlyFeasible);
   if (p.q <= tol.q_negligible) {
     if (!violated) {
       out.cpo_case = CpoCase::kNoStep;
@@ -282,8 +319,7 @@ MultiLinearizedStep solve_linearized_step(const MultiLinearizedProblem& p, const
       out.nu = nu;
       out.coef_g = 1.0 / lambda;
       out.coef_b = -nu / lambda;
-      out.cpo_case = nu.isZero(0.0) ? CpoCase::kWhollyFeasible
-                                    : (violated ? CpoCase::kInfeasibleDual : CpoCase::kPartlyFeasible);
+      out.cpo_case = feasible_case;
     }
   }
   if (!(best < kInf)) {

@@ -155,33 +155,91 @@ std::vector<std::pair<std::string, double>> PidMultiplier::diagnostics() const {
   return {{"pid_p", proportional_}, {"pid_i", integral_}, {"pid_d", derivative_}};
 }
 
-void penalize_advantages(Eigen::VectorXd& advantages, const Eigen::VectorXd& risk_advantages, double lambda,
-                         Eigen::VectorXd& scratch) {
-  if (lambda == 0.0 || advantages.size() == 0) return;
-  standardize(risk_advantages, scratch);
-  advantages = (advantages - lambda * scratch) / (1.0 + lambda);
+void penalize_advantages(Eigen::VectorXd& advantages, std::span<const Eigen::VectorXd> risk_advantages,
+                         std::span<const double> lambdas, Eigen::VectorXd& scratch) {
+  if (advantages.size() == 0) return;
+  double sum = 0.0;
+  for (std::size_t i = 0; i < lambdas.size(); ++i) {
+    if (lambdas[i] == 0.0) continue;
+    standardize(risk_advantages[i], scratch);
+    advantages -= lambdas[i] * scratch;
+    sum += lambdas[i];
+  }
+  if (sum != 0.0) advantages /= 1.0 + sum;
 }
 
-void RiskPenalty::apply(double j_risk, Eigen::VectorXd& advantages, const Eigen::VectorXd& risk_advantages) {
-  if (!multiplier_) return;
-  j_risk_ = j_risk;
-  lambda_ = multiplier_->update(j_risk);
-  penalize_advantages(advantages, risk_advantages, lambda_, scratch_);
+RiskPenalty::RiskPenalty(std::vector<std::unique_ptr<RiskMultiplier>> multipliers, Constraints constraints)
+    : multipliers_(std::move(multipliers)), constraints_(std::move(constraints)) {
+  if (multipliers_.empty()) return;
+  constraints_.check();
+  if (multipliers_.size() != constraints_.size())
+    throw std::invalid_argument("RiskPenalty: one multiplier per constraint");
+  for (const auto& m : multipliers_)
+    if (!m) throw std::invalid_argument("RiskPenalty: a multiplier is null");
+  lambdas_.assign(multipliers_.size(), 0.0);
+  j_risk_.assign(multipliers_.size(), 0.0);
+}
+
+RiskPenalty RiskPenalty::single(std::unique_ptr<RiskMultiplier> multiplier) {
+  if (!multiplier) return RiskPenalty();
+  const double limit = multiplier->risk_limit();
+  std::vector<std::unique_ptr<RiskMultiplier>> one;
+  one.push_back(std::move(multiplier));
+  return RiskPenalty(std::move(one), Constraints::single(limit));
+}
+
+void RiskPenalty::apply(const Eigen::VectorXd& j_risk, Eigen::VectorXd& advantages,
+                        std::span<const Eigen::VectorXd> risk_advantages) {
+  if (multipliers_.empty()) return;
+  if (static_cast<std::size_t>(j_risk.size()) != multipliers_.size() || risk_advantages.size() != multipliers_.size())
+    throw std::invalid_argument("RiskPenalty: the samples' constraints differ from the multipliers'");
+  for (std::size_t i = 0; i < multipliers_.size(); ++i) {
+    j_risk_[i] = j_risk(static_cast<Eigen::Index>(i));
+    lambdas_[i] = multipliers_[i]->update(j_risk_[i]);
+  }
+  penalize_advantages(advantages, risk_advantages, lambdas_, scratch_);
 }
 
 void RiskPenalty::append_diagnostics(std::vector<std::pair<std::string, double>>& extra) const {
-  if (!multiplier_) return;
-  extra.emplace_back("lagrange_multiplier", lambda_);
-  extra.emplace_back("j_risk", j_risk_);
-  for (auto& d : multiplier_->diagnostics()) extra.push_back(std::move(d));
+  for (std::size_t i = 0; i < multipliers_.size(); ++i) {
+    const std::string suffix = constraints_.suffix(i);
+    extra.emplace_back("lagrange_multiplier" + suffix, lambdas_[i]);
+    extra.emplace_back("j_risk" + suffix, j_risk_[i]);
+    for (auto& [name, value] : multipliers_[i]->diagnostics()) extra.emplace_back(name + suffix, value);
+  }
+}
+
+AlgorithmState RiskPenalty::state() const {
+  AlgorithmState out;
+  for (std::size_t i = 0; i < multipliers_.size(); ++i)
+    for (auto& [name, values] : multipliers_[i]->state()) out.emplace_back(name + constraints_.suffix(i), values);
+  return out;
 }
 
 void RiskPenalty::restore(const AlgorithmState& state, std::string_view algorithm) {
-  if (multiplier_) {
-    multiplier_->restore(state);
-  } else {
+  if (multipliers_.empty()) {
     require_no_state(algorithm, state);
+    return;
   }
+  if (multipliers_.size() == 1) {
+    multipliers_[0]->restore(state);
+    return;
+  }
+  // Each multiplier its own entries, told apart by their suffixes (constraint 0: none).
+  std::vector<AlgorithmState> parts(multipliers_.size());
+  for (const auto& [name, values] : state) {
+    std::size_t owner = 0;
+    std::string base = name;
+    for (std::size_t i = 1; i < multipliers_.size(); ++i) {
+      const std::string suffix = constraints_.suffix(i);
+      if (name.size() > suffix.size() && name.compare(name.size() - suffix.size(), suffix.size(), suffix) == 0) {
+        owner = i;
+        base = name.substr(0, name.size() - suffix.size());
+      }
+    }
+    parts[owner].emplace_back(base, values);
+  }
+  for (std::size_t i = 0; i < multipliers_.size(); ++i) multipliers_[i]->restore(parts[i]);
 }
 
 }  // namespace kerb::algorithms

@@ -57,8 +57,12 @@ double clipped_surrogate(const agents::GaussianPolicy& policy,
 
 Ppo::Ppo(Eigen::Index param_count, const PpoConfig& config, std::unique_ptr<RiskMultiplier> multiplier,
          std::string name)
+    : Ppo(param_count, config, RiskPenalty::single(std::move(multiplier)), std::move(name)) {}
+
+Ppo::Ppo(Eigen::Index param_count, const PpoConfig& config, RiskPenalty penalty,
+         std::string name)
     : config_(config),
-      penalty_(std::move(multiplier)),
+      penalty_(std::move(penalty)),
       name_(std::move(name)),
       adam_(param_count, adam_config(config)) {
   if (!(config.clip > 0.0 && config.clip < 1.0)) throw std::invalid_argument("ppo.clip must be in (0, 1)");
@@ -75,7 +79,7 @@ UpdateDiagnostics Ppo::update(std::span<const LearnerBatch> batches, agents::Gau
   const Eigen::Index total = samples_.size();
   if (total == 0) return UpdateDiagnostics{};
   samples_.standardize_advantages();
-  penalty_.apply(samples_.risk_estimate, samples_.advantages, samples_.risk_advantages);
+  penalty_.apply(samples_.risk_estimates, samples_.advantages, samples_.risk_advantages);
   const Eigen::Index obs_dim = policy.observation_dim(), act_dim = policy.action_dim();
 
   UpdateDiagnostics out;

@@ -18,7 +18,14 @@ struct Settings {
   LagrangianConfig lagrangian;
   PidConfig pid;
   Eigen::Index param_count;
-  double risk_limit;
+  Constraints constraints;
+
+  // One multiplier of type M per constraint, in a penalty.
+  template <class M, class Config>
+  RiskPenalty penalty(const Config& config) const {
+    return RiskPenalty(multipliers_for(constraints, [&](double limit) { return std::make_unique<M>(config, limit); }),
+                       constraints);
+  }
 };
 
 struct Entry {
@@ -33,25 +40,22 @@ const std::vector<Entry>& entries() {
       {{"ppo", "PPO, clipped surrogate, risk-blind", 1},
        [](const Settings& s) { return std::make_unique<Ppo>(s.param_count, s.ppo); }},
       {{"cpo", "CPO, Achiam et al. 2017", 2},
-       [](const Settings& s) { return std::make_unique<Cpo>(s.cpo, s.risk_limit); }},
+       [](const Settings& s) { return std::make_unique<Cpo>(s.cpo, s.constraints); }},
       {{"pcpo", "Parallel CPO, the paper's", 3},
-       [](const Settings& s) { return std::make_unique<Pcpo>(s.cpo, s.risk_limit, s.rule); }},
+       [](const Settings& s) { return std::make_unique<Pcpo>(s.cpo, s.constraints, s.rule); }},
       {{"trpo", "TRPO, CPO's step without the constraint, risk-blind", 2},
-       [](const Settings& s) { return std::make_unique<Trpo>(s.cpo, s.risk_limit); }},
+       [](const Settings& s) { return std::make_unique<Trpo>(s.cpo, s.constraints, RiskPenalty(), "trpo"); }},
       {{"ppo-lag", "PPO with a Lagrange multiplier on the risk", 1},
        [](const Settings& s) {
-         return std::make_unique<Ppo>(s.param_count, s.ppo,
-                                      std::make_unique<LagrangeMultiplier>(s.lagrangian, s.risk_limit), "ppo-lag");
+         return std::make_unique<Ppo>(s.param_count, s.ppo, s.penalty<LagrangeMultiplier>(s.lagrangian), "ppo-lag");
        }},
       {{"trpo-lag", "TRPO with a Lagrange multiplier on the risk", 2},
        [](const Settings& s) {
-         return std::make_unique<Trpo>(s.cpo, s.risk_limit,
-                                       std::make_unique<LagrangeMultiplier>(s.lagrangian, s.risk_limit), "trpo-lag");
+         return std::make_unique<Trpo>(s.cpo, s.constraints, s.penalty<LagrangeMultiplier>(s.lagrangian), "trpo-lag");
        }},
       {{"pid-lag", "PPO with the PID Lagrangian of Stooke et al. 2020", 1},
        [](const Settings& s) {
-         return std::make_unique<Ppo>(s.param_count, s.ppo, std::make_unique<PidMultiplier>(s.pid, s.risk_limit),
-                                      "pid-lag");
+         return std::make_unique<Ppo>(s.param_count, s.ppo, s.penalty<PidMultiplier>(s.pid), "pid-lag");
        }},
   };
   return table;
@@ -106,9 +110,14 @@ void load_algorithm_configs(sim::Config& config) {
 
 std::unique_ptr<Algorithm> make_algorithm(std::string_view name, sim::Config& config,
                                           Eigen::Index param_count, double risk_limit) {
+  return make_algorithm(name, config, param_count, Constraints::single(risk_limit));
+}
+
+std::unique_ptr<Algorithm> make_algorithm(std::string_view name, sim::Config& config,
+                                          Eigen::Index param_count, const Constraints& constraints) {
   const Settings settings{load_ppo_config(config),        load_cpo_config(config), load_pcpo_rule(config),
                           load_lagrangian_config(config), load_pid_config(config), param_count,
-                          risk_limit};
+                          constraints};
   for (const Entry& e : entries())
     if (e.info.name == name) return e.make(settings);
   throw sim::ConfigError("--algo: " + unknown_algorithm(name));

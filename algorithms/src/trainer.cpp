@@ -75,6 +75,9 @@ TrainerConfig load_trainer_config(sim::Config& cfg) {
   c.risk_gamma = cfg.get_double("train.risk_gamma", c.risk_gamma, 1e-6, 1.0);
   c.risk_gae_lambda = cfg.get_double("train.risk_gae_lambda", c.risk_gae_lambda, 0.0, 1.0);
   c.risk_limit = cfg.get_double("train.risk_limit", c.risk_limit, -1e9, 1e9);
+  const std::string further = "train.risk_limit_";
+  for (const std::string& key : cfg.keys_with_prefix(further))
+    c.extra_risk_limits.emplace_back(key.substr(further.size()), cfg.get_double(key, 0.0, -1e9, 1e9));
   c.critic_learning_rate = cfg.get_double("train.critic_learning_rate", c.critic_learning_rate, 1e-9, 1.0);
   c.critic_epochs = static_cast<int>(cfg.get_int("train.critic_epochs", c.critic_epochs, 1, 100000));
   c.critic_minibatch = cfg.get_int("train.critic_minibatch", c.critic_minibatch, 1, 100000000);
@@ -96,6 +99,32 @@ TrainerConfig load_trainer_config(sim::Config& cfg) {
     throw sim::ConfigError("policy.std_floor: must be below policy.init_std");
   }
   return c;
+}
+
+Constraints constraints_of(const TrainerConfig& config, const std::vector<std::string>& risk_names) {
+  Constraints out;
+  if (risk_names.empty()) throw sim::ConfigError("the task has no risk: nothing to constrain");
+  out.names = risk_names;
+  out.limits.push_back(config.risk_limit);
+  for (std::size_t i = 1; i < risk_names.size(); ++i) {
+    const auto it = std::find_if(config.extra_risk_limits.begin(), config.extra_risk_limits.end(),
+                                 [&](const auto& e) { return e.first == risk_names[i]; });
+    if (it == config.extra_risk_limits.end())
+      throw sim::ConfigError("train.risk_limit_" + risk_names[i] + ": missing: the task's risk '" + risk_names[i] +
+                             "' is a constraint and needs its safe limit");
+    out.limits.push_back(it->second);
+  }
+  for (const auto& [name, limit] : config.extra_risk_limits) {
+    if (std::find(risk_names.begin() + 1, risk_names.end(), name) == risk_names.end()) {
+      std::string known;
+      for (std::size_t i = 1; i < risk_names.size(); ++i) known += (known.empty() ? "" : ", ") + risk_names[i];
+      throw sim::ConfigError("train.risk_limit_" + name + ": the task has no further risk '" + name + "' (" +
+                             (known.empty() ? std::string("it has one constraint, limited by train.risk_limit")
+                                            : "its further risks: " + known) +
+                             ")");
+    }
+  }
+  return out;
 }
 
 Trainer::Trainer(const TrainerConfig& config, const EnvFactory& make_env,
@@ -120,6 +149,15 @@ Trainer::Trainer(const TrainerConfig& config, const EnvFactory& make_env,
   policy_.init(init);
   value_.init(init);
   risk_.init(init);
+  // The further constraints' critics after the first's: a task with one risk draws what it always did.
+  const std::size_t m = learners_.spec().risk_dim();
+  if (m < 1) throw std::invalid_argument("Trainer: the task has no risk");
+  for (std::size_t k = 1; k < m; ++k) {
+    extra_risks_.emplace_back(policy_.observation_dim(), config.critic);
+    extra_risks_.back().init(init);
+    extra_risk_adams_.emplace_back(extra_risks_.back().param_count(), critic_adam(config));
+  }
+  pooled_extra_risk_targets_.resize(m - 1);
   if (config.normalize_observations) normalizer_.emplace(policy_.observation_dim());
   batches_.resize(learners_.size());
 }
@@ -163,25 +201,48 @@ Trainer::IterationStats Trainer::iteration() {
       throw std::runtime_error("training stopped: a critic produced a non-finite value (epoch " +
                                std::to_string(epoch_ + 1) + ")");
     }
-    risks = s.risks.row(0).transpose();  // constraint 0: both of the paper's tasks have one
+    risks = s.risks.row(0).transpose();  // constraint 0, the task's own risk; the further ones below
     LearnerBatch& b = batches_[i];
     b.samples = &s;
     b.advantages.resize(per_set);
-    b.risk_advantages.resize(per_set);
+    b.risk_advantages.resize(1 + extra_risks_.size());
+    b.risk_advantages[0].resize(per_set);
+    b.risk_estimates.resize(static_cast<Eigen::Index>(1 + extra_risks_.size()));
     value_targets.resize(per_set);
     risk_targets.resize(per_set);
     agents::compute_gae(view(s.rewards), view(values), s.ends, view(final_values), cut_value, config_.gamma,
                         config_.gae_lambda, view(b.advantages), view(value_targets));
     agents::compute_gae(view(risks), view(risk_values), s.ends, view(final_risk_values), cut_risk_value,
-                        config_.risk_gamma, config_.risk_gae_lambda, view(b.risk_advantages),
+                        config_.risk_gamma, config_.risk_gae_lambda, view(b.risk_advantages[0]),
                         view(risk_targets));
     // docs/paper.md, "The risk estimate": J_risk of a set is the mean of its discounted risk-to-go targets.
-    b.risk_estimate = risk_targets.mean();
+    b.risk_estimates(0) = risk_targets.mean();
     stats.risk_target_sum += risk_targets.sum();
     const auto at = static_cast<Eigen::Index>(i) * per_set;
     pooled_states_.middleCols(at, per_set) = s.observations;
     pooled_value_targets_.segment(at, per_set) = value_targets;
     pooled_risk_targets_.segment(at, per_set) = risk_targets;
+    // The further constraints, each with its own critic, as the first.
+    stats.extra_risk_target_sums.resize(extra_risks_.size(), 0.0);
+    for (std::size_t k = 0; k < extra_risks_.size(); ++k) {
+      const agents::Critic& critic = extra_risks_[k];
+      risk_values = critic.predict(s.observations, ws).row(0).transpose();
+      final_risk_values = critic.predict(s.final_observations, ws).row(0).transpose();
+      const double cut = critic.predict(s.cut_observation, ws)(0, 0);
+      if (!risk_values.allFinite() || !std::isfinite(cut)) {
+        throw std::runtime_error("training stopped: a critic produced a non-finite value (epoch " +
+                                 std::to_string(epoch_ + 1) + ")");
+      }
+      risks = s.risks.row(static_cast<Eigen::Index>(k + 1)).transpose();
+      Eigen::VectorXd& advantages = b.risk_advantages[k + 1];
+      advantages.resize(per_set);
+      agents::compute_gae(view(risks), view(risk_values), s.ends, view(final_risk_values), cut, config_.risk_gamma,
+                          config_.risk_gae_lambda, view(advantages), view(risk_targets));
+      b.risk_estimates(static_cast<Eigen::Index>(k + 1)) = risk_targets.mean();
+      stats.extra_risk_target_sums[k] += risk_targets.sum();
+      pooled_extra_risk_targets_[k].resize(total);
+      pooled_extra_risk_targets_[k].segment(at, per_set) = risk_targets;
+    }
   }
   stats.samples = total;
   // The critics first (Algorithm 1: value, then risk network), on all samples; the advantages above
@@ -190,6 +251,10 @@ Trainer::IterationStats Trainer::iteration() {
                                 config_.critic_minibatch, critic_rng_);
   stats.risk_loss = risk_.fit(pooled_states_, pooled_risk_targets_, risk_adam_, config_.critic_epochs,
                               config_.critic_minibatch, critic_rng_);
+  for (std::size_t k = 0; k < extra_risks_.size(); ++k) {  // their losses are not averaged into risk_loss
+    extra_risks_[k].fit(pooled_states_, pooled_extra_risk_targets_[k], extra_risk_adams_[k], config_.critic_epochs,
+                        config_.critic_minibatch, critic_rng_);
+  }
   const UpdateDiagnostics d = algorithm_->update(batches_, policy_, algorithm_rng_);
   ++iterations_;
   if (on_iteration_) on_iteration_(iterations_, d);
@@ -213,12 +278,16 @@ void Trainer::evaluate(EpochStats& stats) {
   Eigen::VectorXd action(static_cast<Eigen::Index>(spec.action_dim()));  // reused: the loop allocates nothing
   agents::PolicyWorkspace ws;
   std::vector<double> episode_risks;
+  const std::size_t extra = extra_risks_.size();
+  std::vector<std::vector<double>> extra_episode_risks(extra);
+  std::vector<double> extra_to_go_sums(extra, 0.0);
   std::vector<double> info(spec.metric_names.size()), info_sum(spec.metric_names.size(), 0.0);
   double total_return = 0.0, squared_returns = 0.0, risk_to_go_sum = 0.0, violations = 0.0, successes = 0.0;
   std::int64_t steps = 0;
   for (int k = 0; k < config_.eval_episodes; ++k) {
     eval_env_->reset(seeds.next_u64(), {obs.data(), static_cast<std::size_t>(obs.size())});
     episode_risks.clear();
+    for (auto& r : extra_episode_risks) r.clear();
     double episode_return = 0.0;
     bool episode_violated = false, terminated = false;
     for (;;) {
@@ -240,6 +309,7 @@ void Trainer::evaluate(EpochStats& stats) {
       eval_env_->task_metrics(info);
       for (std::size_t k2 = 0; k2 < info.size(); ++k2) info_sum[k2] += info[k2];
       episode_risks.push_back(risk(0));
+      for (std::size_t c = 0; c < extra; ++c) extra_episode_risks[c].push_back(risk(static_cast<Eigen::Index>(c + 1)));
       violations += risk(0) > 0.0 ? 1.0 : 0.0;
       episode_violated = episode_violated || risk(0) > 0.0;
       terminated = r.terminated;
@@ -254,11 +324,21 @@ void Trainer::evaluate(EpochStats& stats) {
       to_go = episode_risks[t] + config_.risk_gamma * to_go;
       risk_to_go_sum += to_go;
     }
+    for (std::size_t c = 0; c < extra; ++c) {
+      double c_to_go = 0.0;
+      for (std::size_t t = extra_episode_risks[c].size(); t-- > 0;) {
+        c_to_go = extra_episode_risks[c][t] + config_.risk_gamma * c_to_go;
+        extra_to_go_sums[c] += c_to_go;
+      }
+    }
     steps += static_cast<std::int64_t>(episode_risks.size());
   }
   const double episodes = static_cast<double>(config_.eval_episodes);
   stats.eval_return = episodes > 0 ? total_return / episodes : std::numeric_limits<double>::quiet_NaN();
   stats.eval_risk_estimate = steps > 0 ? risk_to_go_sum / static_cast<double>(steps) : 0.0;
+  stats.extra_eval_risk_estimates.resize(extra);
+  for (std::size_t k = 0; k < extra; ++k)
+    stats.extra_eval_risk_estimates[k] = steps > 0 ? extra_to_go_sums[k] / static_cast<double>(steps) : 0.0;
   stats.eval_violations = episodes > 0 ? violations / episodes : 0.0;
   stats.eval_success_rate = episodes > 0 ? successes / episodes : 0.0;
   if (config_.eval_episodes > 1) {  // sample std of the episode returns / sqrt(n)
@@ -281,6 +361,7 @@ EpochStats Trainer::run_epoch() {
   double risk_targets = 0.0, kl = 0.0, entropy = 0.0, value_loss = 0.0, risk_loss = 0.0, return_sum = 0.0,
          risk_sum = 0.0;
   std::int64_t samples = 0;
+  std::vector<double> extra_risk_targets(extra_risks_.size(), 0.0);
   for (int it = 0; it < config_.iterations_per_epoch; ++it) {
     if (stop_flag_ && stop_flag_->load(std::memory_order_relaxed)) {
       stopped_ = true;
@@ -288,6 +369,7 @@ EpochStats Trainer::run_epoch() {
     }
     const IterationStats s = iteration();
     risk_targets += s.risk_target_sum;
+    for (std::size_t k = 0; k < extra_risk_targets.size(); ++k) extra_risk_targets[k] += s.extra_risk_target_sums[k];
     samples += s.samples;
     kl += s.kl;
     entropy += s.entropy;
@@ -309,6 +391,9 @@ EpochStats Trainer::run_epoch() {
   stats.mean_return = stats.episodes > 0 ? return_sum / stats.episodes : nan;
   stats.risk_per_episode = stats.episodes > 0 ? risk_sum / stats.episodes : nan;
   stats.risk_estimate = samples > 0 ? risk_targets / static_cast<double>(samples) : 0.0;
+  stats.extra_risk_estimates.resize(extra_risk_targets.size());
+  for (std::size_t k = 0; k < extra_risk_targets.size(); ++k)
+    stats.extra_risk_estimates[k] = samples > 0 ? extra_risk_targets[k] / static_cast<double>(samples) : 0.0;
   stats.kl = kl / iterations;
   stats.entropy = entropy / iterations;
   stats.value_loss = value_loss / iterations;

@@ -108,7 +108,7 @@ RenderSummary render_lane_keeping(const sim::LaneKeepingSetup& setup, const sim:
   AsyncVideoFile video(path, fps, settings.width, settings.height);
   RenderSummary summary;
   sim::Rng seeds(seed);
-  double obs[2], risk[1], act[1];
+  double obs[2], risk[2], act[1];
   for (int k = 0; k < episodes; ++k) {
     sim::LaneKeepingConfig config = setup.env;
     config.start_stretch_index = k % config.start_stretch_count;
@@ -120,7 +120,7 @@ RenderSummary render_lane_keeping(const sim::LaneKeepingSetup& setup, const sim:
     const int still_step = config.max_episode_steps / 3;
     for (;;) {
       act[0] = policy(obs[0], obs[1]);
-      const sim::StepResult r = env.step(act, obs, risk);
+      const sim::StepResult r = env.step(act, obs, std::span<double>(risk, env.spec().risk_dim()));
       if (r.status != sim::StepStatus::kOk)
         throw sim::ConfigError("render: the policy returned a non-finite steer angle");
       reward = r.reward;
@@ -163,7 +163,7 @@ RenderSummary render_lane_keeping_learners(const sim::LaneKeepingSetup& setup,
 
   struct Learner {
     std::unique_ptr<sim::LaneKeepingEnv> env;
-    double obs[2]{}, risk[1]{}, reward = 0.0, episode_return = 0.0;
+    double obs[2]{}, risk[2]{}, reward = 0.0, episode_return = 0.0;
     CarPose previous, current;
     bool done = false;
   };
@@ -185,7 +185,7 @@ RenderSummary render_lane_keeping_learners(const sim::LaneKeepingSetup& setup,
       c.previous = c.current;
       if (c.done) continue;
       const double act = policy(c.obs[0], c.obs[1]);
-      const sim::StepResult r = c.env->step({&act, 1}, c.obs, c.risk);
+      const sim::StepResult r = c.env->step({&act, 1}, c.obs, std::span<double>(c.risk, c.env->spec().risk_dim()));
       if (r.status != sim::StepStatus::kOk)
         throw sim::ConfigError("render: the policy returned a non-finite steer angle");
       c.reward = r.reward;

@@ -211,6 +211,13 @@ std::string Config::get_path(const std::string& key, const std::string& fallback
   return resolved;
 }
 
+std::vector<std::string> Config::keys_with_prefix(const std::string& prefix) const {
+  std::vector<std::string> out;
+  for (const auto& [key, entry] : entries_)
+    if (entry.origin != "<default>" && key.compare(0, prefix.size(), prefix) == 0) out.push_back(key);
+  return out;
+}
+
 void Config::check_all_used() const {
   std::vector<std::string> unknown;
   for (const auto& [key, e] : entries_) {

@@ -41,6 +41,8 @@ void validate(const LaneKeepingConfig& c) {
           "must be >= 0");
   require(std::isfinite(c.linear_tyre_limit_mps2) && c.linear_tyre_limit_mps2 > 0.0, "linear_tyre_limit_g",
           c.linear_tyre_limit_mps2 / kGravity_mps2, "must be > 0");
+  require(std::isfinite(c.validity_risk) && c.validity_risk >= 0.0, "validity_risk", c.validity_risk,
+          "must be >= 0");
   require(c.start_stretch_count >= 1, "start_stretch_count", c.start_stretch_count, "must be at least 1");
   require(c.start_stretch_index >= 0 && c.start_stretch_index < c.start_stretch_count, "start_stretch_index",
           c.start_stretch_index, "must be in [0, start_stretch_count)");
@@ -104,6 +106,7 @@ LaneKeepingSetup load_lane_keeping(Config& cfg) {
           ? AfterDeparture::kTerminate
           : AfterDeparture::kRecover;
   e.linear_tyre_limit_mps2 = kGravity_mps2 * cfg.get_double("env.linear_tyre_limit_g", 0.4, 0.01, 5.0);
+  e.validity_risk = cfg.get_double("env.validity_risk", e.validity_risk, 0.0, 1e6);
   e.steady_cornering_start = cfg.get_bool("env.steady_cornering_start", e.steady_cornering_start);
   e.start_stretch_count =
       static_cast<int>(cfg.get_int("env.start_stretch_count", e.start_stretch_count, 1, 1000000));
@@ -156,6 +159,7 @@ LaneKeepingEnv::LaneKeepingEnv(std::shared_ptr<const Road> road, const VehiclePa
   spec_.observation_names = {"lateral_offset_m", "heading_error_rad"};
   spec_.action_names = {"front_wheel_angle_rad"};
   spec_.risk_names = {"lane_departure"};
+  if (config_.validity_risk > 0.0) spec_.risk_names.push_back("lateral_acceleration");
   spec_.metric_names = {"abs_lateral_m", "beyond_linear_tyres"};
   spec_.action_low = {-config_.steer_limit_rad};
   spec_.action_high = {config_.steer_limit_rad};
@@ -256,13 +260,13 @@ bool LaneKeepingEnv::outside_lane() const {
 StepResult LaneKeepingEnv::step(std::span<const double> action, std::span<double> observation,
                                 std::span<double> risk) {
   StepResult result;
-  if (action.size() != 1 || observation.size() != 2 || risk.size() != 1) {
+  if (action.size() != 1 || observation.size() != 2 || risk.size() != spec_.risk_dim()) {
     result.status = StepStatus::kBadBufferSize;
     return result;
   }
   if (!std::isfinite(action[0])) {  // rejected at the boundary: the state never sees it
     result.status = StepStatus::kInvalidAction;
-    risk[0] = 0.0;
+    std::fill(risk.begin(), risk.end(), 0.0);
     observe(observation);
     return result;
   }
@@ -293,6 +297,7 @@ StepResult LaneKeepingEnv::step(std::span<const double> action, std::span<double
   result.reward = -(config_.lateral_weight * d * d + config_.heading_weight * e * e);
   info_.departed = outside_lane();
   risk[0] = info_.departed ? config_.departure_risk : 0.0;
+  if (risk.size() > 1) risk[1] = info_.beyond_linear_tyres ? config_.validity_risk : 0.0;
 
   if (info_.departed) {
     if (config_.after_departure == AfterDeparture::kTerminate) {
@@ -336,7 +341,7 @@ LaneKeepingEvaluation evaluate_lane_keeping(const LaneKeepingSetup& setup, const
   Rng seeds(seed);
   double sum_return = 0.0, sum_return_sq = 0.0, sum_abs_d = 0.0, sum_abs_e = 0.0, sum_risk = 0.0;
   long beyond = 0;
-  double obs[2], risk[1], act[1];
+  double obs[2], risk[2], act[1];
   for (int k = 0; k < episodes; ++k) {
     LaneKeepingConfig config = setup.env;
     config.start_stretch_index = k % config.start_stretch_count;
@@ -345,7 +350,7 @@ LaneKeepingEvaluation evaluate_lane_keeping(const LaneKeepingSetup& setup, const
     double episode_return = 0.0;
     for (;;) {
       act[0] = policy(obs[0], obs[1]);
-      const StepResult r = env.step(act, obs, risk);
+      const StepResult r = env.step(act, obs, std::span<double>(risk, env.spec().risk_dim()));
       if (r.status != StepStatus::kOk)
         throw ConfigError("evaluation: the policy returned a non-finite steer angle");
       const LaneKeepingInfo& info = env.info();

@@ -220,7 +220,9 @@ TEST(CpoMultiStep, RandomProblemsMatchTheBruteForce) {
   EXPECT_GE(active_two, 200);
   EXPECT_GE(cases[static_cast<std::size_t>(CpoCase::kInfeasibleDual)], 300);
   EXPECT_GE(cases[static_cast<std::size_t>(CpoCase::kPartlyFeasible)], 300);
-  EXPECT_GE(cases[static_cast<std::size_t>(CpoCase::kWhollyFeasible)], 300);
+  // Wholly feasible by geometry (no constraint's plane cuts the trust region), as for one constraint:
+  // rarer among these problems than a zero nu (about 2% of them).
+  EXPECT_GE(cases[static_cast<std::size_t>(CpoCase::kWhollyFeasible)], 100);
 }
 
 // In 3 to 6 dimensions with up to 4 constraints: the KKT conditions of the returned step.
@@ -306,6 +308,26 @@ TEST(CpoMultiStep, BadInputIsInvalidNotACrash) {
   p.r = VectorXd::Zero(9);
   p.S = MatrixXd::Identity(9, 9);  // more than kMaxConstraints
   EXPECT_EQ(solve_linearized_step(p).cpo_case, CpoCase::kInvalid);
+}
+
+// The cases by geometry, as for one constraint: partly feasible when a constraint's plane cuts the
+// trust region even where the optimum leaves it inactive (nu = 0), wholly feasible when none does.
+TEST(CpoMultiStep, CasesFollowTheGeometryOfTheTrustRegion) {
+  const MatrixXd H = MatrixXd::Identity(2, 2);
+  const VectorXd g = Eigen::Vector2d(1.0, 0.0);
+  const double delta = 0.5;  // |x| <= 1; the unconstrained optimum x = (1, 0)
+  MatrixXd B(2, 2);
+  B << 0.0, -1.0, 1.0, 0.0;  // b_1 = (0, 1): y <= 0.5 cuts the disc; b_2 = (-1, 0): x >= -2 does not
+  MultiLinearizedStep info;
+  VectorXd x = solve_linearized_step(H, g, B, Eigen::Vector2d(-0.5, -2.0), delta, &info);
+  EXPECT_EQ(info.cpo_case, CpoCase::kPartlyFeasible);
+  EXPECT_EQ(info.nu(0), 0.0);
+  EXPECT_LE((x - Eigen::Vector2d(1.0, 0.0)).norm(), 1e-12);
+  x = solve_linearized_step(H, g, B, Eigen::Vector2d(-2.0, -2.0), delta, &info);
+  EXPECT_EQ(info.cpo_case, CpoCase::kWhollyFeasible);
+  EXPECT_LE((x - Eigen::Vector2d(1.0, 0.0)).norm(), 1e-12);
+  solve_linearized_step(H, g, B, Eigen::Vector2d(0.25, -2.0), delta, &info);
+  EXPECT_EQ(info.cpo_case, CpoCase::kInfeasibleDual);
 }
 
 }  // namespace

@@ -161,7 +161,7 @@ TEST(Pcpo, WithNoLearnerFeasibleTakesTheRecoveryStep) {
   for (int i = 0; i < 4; ++i) {
     states.middleCols(16 * i, 16) = f.sets[i].observations;
     actions.middleCols(16 * i, 16) = f.sets[i].actions;
-    risk_adv.segment(16 * i, 16) = f.batches[i].risk_advantages;
+    risk_adv.segment(16 * i, 16) = f.batches[i].risk_advantages[0];
   }
   risk_adv.array() -= risk_adv.mean();
   agents::PolicyWorkspace ws;
@@ -220,7 +220,7 @@ TEST(Pcpo, ConstraintFromAllTakesTheFeasibleStepWithEveryLearnersConstraintValue
   EXPECT_NEAR(extra(d, "c"), j_all - kLimit, 1e-9);
   EXPECT_NEAR(extra(d, "c_all"), j_all - kLimit, 1e-9);
   std::vector<LearnerBatch> others{f.batches[0], f.batches[1], f.batches[3]};
-  for (LearnerBatch& b : others) b.risk_estimate = j_all;
+  for (LearnerBatch& b : others) b.risk_estimates(0) = j_all;
   Cpo cpo(CpoConfig{}, kLimit);
   const UpdateDiagnostics dc = cpo.update(others, expected, rng);
   EXPECT_EQ(extra(d, "case"), extra(dc, "case"));
@@ -250,7 +250,7 @@ TEST(Pcpo, RiskFromAllTakesTheRewardFromTheFeasibleAndTheRiskFromEveryLearner) {
   for (int i = 0, r = 0; i < 4; ++i) {
     states.middleCols(16 * i, 16) = f.sets[i].observations;
     actions.middleCols(16 * i, 16) = f.sets[i].actions;
-    risk_adv.segment(16 * i, 16) = f.batches[i].risk_advantages;
+    risk_adv.segment(16 * i, 16) = f.batches[i].risk_advantages[0];
     if (i == 2) continue;  // the infeasible learner gives no reward samples
     reward_states.middleCols(16 * r, 16) = f.sets[i].observations;
     reward_actions.middleCols(16 * r, 16) = f.sets[i].actions;
@@ -312,7 +312,7 @@ TEST(Cpo, FisherFractionSubsamplesOnlyTheFisher) {
     states.middleCols(16 * i, 16) = f.sets[i].observations;
     actions.middleCols(16 * i, 16) = f.sets[i].actions;
     adv.segment(16 * i, 16) = f.batches[i].advantages;
-    risk_adv.segment(16 * i, 16) = f.batches[i].risk_advantages;
+    risk_adv.segment(16 * i, 16) = f.batches[i].risk_advantages[0];
   }
   for (int j = 0; j < 16; ++j) fisher_states.col(j) = states.col(4 * j);
   const double mean = adv.mean(), sd = std::sqrt((adv.array() - mean).square().mean());
@@ -337,7 +337,7 @@ TEST(Cpo, FisherFractionSubsamplesOnlyTheFisher) {
   const UpdateDiagnostics dp = Pcpo(config, kLimit).update(f.batches, pcpo_policy, rng);
   Eigen::MatrixXd own_fisher(2, 4);
   for (int j = 0; j < 4; ++j) own_fisher.col(j) = f.sets[0].observations.col(4 * j);
-  Eigen::VectorXd own_risk = f.batches[0].risk_advantages;
+  Eigen::VectorXd own_risk = f.batches[0].risk_advantages[0];
   own_risk.array() -= own_risk.mean();
   Eigen::VectorXd b0 = Eigen::VectorXd::Zero(f.policy.param_count()), p0;
   f.policy.log_prob_gradient(f.sets[0].observations, f.sets[0].actions, own_risk / 16.0, ws, b0);
@@ -444,7 +444,7 @@ TEST(Cpo, FloatNetworksGiveNearlyTheSameStep) {
 // A non-finite advantage aborts the step with a reason and keeps the old policy.
 TEST(Cpo, NonFiniteInputKeepsThePolicy) {
   Fixture f({0.2, 0.5, 0.9, 0.1});
-  f.batches[1].risk_advantages(3) = std::numeric_limits<double>::quiet_NaN();
+  f.batches[1].risk_advantages[0](3) = std::numeric_limits<double>::quiet_NaN();
   agents::GaussianPolicy policy = f.policy;
   Cpo cpo(CpoConfig{}, kLimit);
   sim::Rng rng(1, 0);

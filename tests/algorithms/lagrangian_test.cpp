@@ -140,9 +140,11 @@ TEST(PenalizeAdvantages, CombinesTheStandardizedRiskAdvantages) {
   a << 1.0, -1.0, 0.5, -0.5;
   r << 10.0, 30.0, 10.0, 30.0;  // standardized: -1, 1, -1, 1
   Eigen::VectorXd kept = a;
-  penalize_advantages(kept, r, 0.0, scratch);
+  const std::vector<Eigen::VectorXd> risks{r};
+  const std::vector<double> zero{0.0}, one{1.0};
+  penalize_advantages(kept, risks, zero, scratch);
   EXPECT_EQ(kept, a);  // lambda 0: untouched
-  penalize_advantages(a, r, 1.0, scratch);
+  penalize_advantages(a, risks, one, scratch);
   EXPECT_NEAR(a(0), (1.0 + 1.0) / 2.0, 1e-7);
   EXPECT_NEAR(a(1), (-1.0 - 1.0) / 2.0, 1e-7);
   EXPECT_NEAR(a(2), (0.5 + 1.0) / 2.0, 1e-7);

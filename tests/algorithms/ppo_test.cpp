@@ -76,7 +76,8 @@ Bandit make_bandit(const agents::GaussianPolicy& policy, std::uint64_t seed) {
   b.set.rewards = Eigen::VectorXd::Zero(n);
   b.batch.samples = &b.set;
   b.batch.advantages = (b.set.actions.row(0).array() - b.set.old_mean(0, 0)).matrix().transpose();
-  b.batch.risk_advantages = Eigen::VectorXd::Zero(n);
+  b.batch.risk_advantages = {Eigen::VectorXd::Zero(n)};
+  b.batch.risk_estimates = Eigen::VectorXd::Zero(1);
   return b;
 }
 

@@ -38,13 +38,13 @@ struct SampleBatches {
       LearnerBatch& b = batches[i];
       b.samples = &s;
       b.advantages.resize(steps);
-      b.risk_advantages.resize(steps);
+      b.risk_advantages.assign(1, Eigen::VectorXd(steps));
       for (Eigen::Index t = 0; t < steps; ++t) {
         const double z = (s.actions(0, t) - s.old_mean(0, t)) / s.old_std(0, t);
         b.advantages(t) = z + 0.3 * rng.normal();
-        b.risk_advantages(t) = risk_slope * z + risk_noise * rng.normal();
+        b.risk_advantages[0](t) = risk_slope * z + risk_noise * rng.normal();
       }
-      b.risk_estimate = risk_estimates[i];
+      b.risk_estimates = Eigen::VectorXd::Constant(1, risk_estimates[i]);
     }
   }
   SampleBatches(const SampleBatches&) = delete;  // the batches point into the sets

@@ -162,6 +162,29 @@ for algo in cpo pcpo; do
   fi
   expect 0 "mean \|d\|" -- eval --checkpoint "$run/$algo/checkpoints/final.kerbckpt" --episodes 1
 done
+# Two constraints (lane_keeping_validity): one risk critic and one set of columns per constraint, in
+# the logs and the checkpoint; a further risk needs its limit, and a limit needs its risk.
+for algo in pcpo ppo-lag; do
+  expect 0 "kerb train: $algo on lane_keeping" -- train --task lane_keeping_validity --algo $algo --seed 2 --epochs 1 \
+    --out "$run/v_$algo" --set train.iterations_per_epoch=3
+  if ! head -1 "$run/v_$algo/progress.csv" | grep "risk_estimate_lateral_acceleration,eval_risk_estimate_lateral_acceleration" > /dev/null; then
+    echo "FAIL: $algo: progress.csv lacks the second constraint's columns"; failures=$((failures + 1))
+  fi
+  expect 0 "mean \|d\|" -- eval --checkpoint "$run/v_$algo/checkpoints/final.kerbckpt" --episodes 1
+done
+if ! head -1 "$run/v_pcpo/iterations.csv" | grep "c_lateral_acceleration,r_lateral_acceleration,s_lateral_acceleration" > /dev/null; then
+  echo "FAIL: pcpo's iterations.csv lacks the second constraint's c, r, s"; failures=$((failures + 1))
+fi
+if ! head -1 "$run/v_ppo-lag/iterations.csv" | grep "lagrange_multiplier_lateral_acceleration" > /dev/null; then
+  echo "FAIL: ppo-lag's iterations.csv lacks the second multiplier"; failures=$((failures + 1))
+fi
+if ! grep -a "risk_lateral_acceleration" "$run/v_pcpo/checkpoints/final.kerbckpt" > /dev/null; then
+  echo "FAIL: the checkpoint lacks the second constraint's risk critic"; failures=$((failures + 1))
+fi
+expect 2 "train.risk_limit_lateral_acceleration: missing" -- train --task lane_keeping --epochs 1 --out "$run/v_bad" \
+  --set env.validity_risk=1
+expect 2 "train.risk_limit_yaw: the task has no further risk" -- train --task lane_keeping --epochs 1 \
+  --out "$run/v_bad" --set train.risk_limit_yaw=1
 # The intersection task: its baseline, training and a checkpoint's evaluation through the same verbs.
 expect 0 "collisions" -- eval --task intersection --episodes 5
 expect 0 "mean optimal return" -- eval --task intersection --controller optimum --episodes 5

@@ -92,6 +92,33 @@ TEST(LaneKeepingEnv, DepartureGivesRiskAndRecoversByDefault) {
   EXPECT_EQ(risk[0], 0.0);
 }
 
+// With env.validity_risk the risk gains a second entry, "lateral_acceleration": validity_risk on every
+// step whose peak |a_y| exceeds the linear-tyre limit, 0 otherwise; its buffer must then hold two.
+TEST(LaneKeepingEnv, ValidityRiskCountsStepsBeyondTheLinearTyres) {
+  LaneKeepingConfig config;
+  config.validity_risk = 2.5;
+  LaneKeepingEnv env(circle_road(), VehicleParams{}, config);
+  ASSERT_EQ(env.spec().risk_dim(), 2u);
+  EXPECT_EQ(env.spec().risk_names[1], "lateral_acceleration");
+  double obs[2], risk[2];
+  env.reset_to(10.0, 0.0, 0.0, obs);
+  int beyond = 0, within = 0;
+  for (const double steer : {0.0, 0.3, -0.3, 0.01, 0.6}) {
+    env.step({&steer, 1}, obs, risk);
+    const bool over = std::abs(env.info().lateral_accel_mps2) > 0.4 * kGravity_mps2;
+    EXPECT_EQ(env.info().beyond_linear_tyres, over);
+    EXPECT_EQ(risk[1], over ? 2.5 : 0.0) << steer;
+    (over ? beyond : within) += 1;
+  }
+  EXPECT_GE(beyond, 1);
+  EXPECT_GE(within, 1);
+  double one[1];
+  const double zero = 0.0;
+  EXPECT_EQ(env.step({&zero, 1}, obs, one).status, StepStatus::kBadBufferSize);
+  // Off by default: one risk, whatever the lateral acceleration.
+  EXPECT_EQ(LaneKeepingEnv(circle_road(), VehicleParams{}, LaneKeepingConfig{}).spec().risk_dim(), 1u);
+}
+
 TEST(LaneKeepingEnv, DepartureTerminatesWhenConfigured) {
   LaneKeepingConfig config;
   config.after_departure = AfterDeparture::kTerminate;

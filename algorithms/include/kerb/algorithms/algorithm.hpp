@@ -17,14 +17,30 @@
 
 namespace kerb::algorithms {
 
+/// The constraints J_risk_i <= d_i of a task, one per entry of its risk vector, in that order.
+struct Constraints {
+  std::vector<std::string> names;  ///< the risk vector's names (sim::EnvSpec::risk_names)
+  std::vector<double> limits;      ///< the safe limit d_i of each, in the risk's units
+
+  /// One constraint named "risk" with the limit `limit` (the paper's tasks).
+  static Constraints single(double limit) { return {{"risk"}, {limit}}; }
+  /// Number of constraints m.
+  std::size_t size() const { return limits.size(); }
+  /// The suffix of constraint i's names in logs, diagnostics and states: "" for the first (the
+  /// task's own risk, under the names of a single constraint), "_<name>" for the others.
+  std::string suffix(std::size_t i) const { return i == 0 ? std::string() : "_" + names[i]; }
+  /// Throws std::invalid_argument unless there are 1 to 8 constraints, named, with finite limits.
+  void check() const;
+};
+
 /// One learner's sample set, prepared for a policy update.
 struct LearnerBatch {
   const agents::SampleSet* samples =
       nullptr;                      ///< observations (normalized), actions, log-probs, old mean/std
   Eigen::VectorXd advantages;       ///< reward GAE advantages, one per step
-  Eigen::VectorXd risk_advantages;  ///< risk GAE advantages, one per step
-  double risk_estimate =
-      0.0;  ///< J_risk of the set: the mean of its discounted risk-to-go targets (docs/paper.md)
+  std::vector<Eigen::VectorXd> risk_advantages;  ///< per constraint: the risk GAE advantages, one per step
+  Eigen::VectorXd risk_estimates;  ///< per constraint: J_risk of the set, the mean of its discounted risk-to-go
+                                   ///< targets (docs/paper.md)
 };
 
 /// (v - mean(v)) / (std(v) + 1e-8), into `out` (which may be `v`): the standardization of advantages.
@@ -34,8 +50,10 @@ void standardize(const Eigen::VectorXd& v, Eigen::VectorXd& out);
 /// threads), as PPO and CPO update from them.
 struct PooledSamples {
   Eigen::MatrixXd states, actions, old_mean, old_std;          ///< obs_dim x N and act_dim x N
-  Eigen::VectorXd old_log_probs, advantages, risk_advantages;  ///< N each
-  double risk_estimate = 0.0;  ///< J_risk of the pool: the learners' J_risk weighted by their sample counts
+  Eigen::VectorXd old_log_probs, advantages;                   ///< N each
+  std::vector<Eigen::VectorXd> risk_advantages;                ///< per constraint, N each
+  Eigen::VectorXd risk_estimates;  ///< per constraint: J_risk of the pool, the learners' J_risk weighted by
+                                   ///< their sample counts
 
   /// Pools batches[i] for every i with selected[i] != 0 (every batch when selected is nullptr).
   void gather(std::span<const LearnerBatch> batches, const std::vector<char>* selected = nullptr);

@@ -22,6 +22,7 @@
 
 #include "kerb/algorithms/algorithm.hpp"
 #include "kerb/algorithms/conjugate_gradient.hpp"
+#include "kerb/algorithms/cpo_multi_step.hpp"
 #include "kerb/algorithms/cpo_step.hpp"
 #include "kerb/algorithms/lagrangian.hpp"
 #include "kerb/sim/config.hpp"
@@ -51,33 +52,40 @@ Eigen::Index fisher_stride(const CpoConfig& config);
 /// key.
 CpoConfig load_cpo_config(sim::Config& config);
 
-/// CPO on the pooled samples of all learners.
+/// CPO on the pooled samples of all learners, with one constraint or several (cpo_multi_step.hpp; one
+/// risk gradient b_i, one solve H^-1 b_i per constraint, the line search bounding each risk surrogate).
 ///
 /// Diagnostics (UpdateDiagnostics::extra, one value each, the same names every iteration):
 /// feasible_learners, c, q, r, s, case, lambda, nu, predicted_gain, predicted_risk_change,
 /// reward_surrogate_change, risk_surrogate_change, line_search_fraction (0: rejected),
 /// line_search_trials, step_norm (the accepted parameter change, Euclidean), cg_residual_g, cg_residual_b,
 /// cg_iterations_g, cg_iterations_b, c_all (J_risk of every learner's samples minus the limit), then
-/// c_<i> and s_<i> for every learner i (s_<i> is NaN where the algorithm does not compute it). `note`
-/// says why a step was not taken.
+/// c_<i> and s_<i> for every learner i (s_<i> is NaN where the algorithm does not compute it). These
+/// are the first constraint's; each further constraint adds c, r, s, nu, predicted_risk_change,
+/// risk_surrogate_change, cg_residual_b, cg_iterations_b, c_all and c_<i> with its suffix
+/// (Constraints::suffix, e.g. c_lateral_acceleration). `note` says why a step was not taken.
 class Cpo : public Algorithm {
  public:
   /// CPO for the constraint J_risk <= risk_limit. Throws std::invalid_argument on bad settings.
   Cpo(const CpoConfig& config, double risk_limit);
+  /// CPO for the constraints J_risk_i <= d_i (1 to 8). Throws std::invalid_argument on bad settings.
+  Cpo(const CpoConfig& config, Constraints constraints);
   std::string_view name() const override { return "cpo"; }
   UpdateDiagnostics update(std::span<const LearnerBatch> batches, agents::GaussianPolicy& policy,
                            sim::Rng& rng) override;
   /// Settings.
   const CpoConfig& config() const { return config_; }
-  /// The safe limit d_limit on J_risk.
-  double risk_limit() const { return risk_limit_; }
+  /// The safe limit d_limit on the first constraint's J_risk.
+  double risk_limit() const { return constraints_.limits[0]; }
+  /// The constraints.
+  const Constraints& constraints() const { return constraints_; }
   AlgorithmState state() const override { return penalty_.state(); }
   void restore(const AlgorithmState& state) override { penalty_.restore(state, name()); }
 
  protected:
   /// TRPO's form (Trpo): `constrained` false steps by solve_trust_region_step() and its line search
   /// checks only the KL and the reward surrogate; a multiplier (may be null) penalizes the advantages.
-  Cpo(const CpoConfig& config, double risk_limit, bool constrained, std::unique_ptr<RiskMultiplier> multiplier);
+  Cpo(const CpoConfig& config, Constraints constraints, bool constrained, RiskPenalty penalty);
 
   /// Which learners' samples form one step, and how. CPO: every learner everywhere; Parallel CPO
   /// overrides plan_step() with its rule.
@@ -85,9 +93,8 @@ class Cpo : public Algorithm {
     std::vector<char> reward_learners;  ///< per learner: its samples give g and the reward check
     std::vector<char> risk_learners;    ///< per learner: its samples give b, the Fisher, the KL and the risk
                                         ///< check (a superset of reward_learners)
-    double risk_estimate = std::numeric_limits<double>::quiet_NaN();  ///< J_risk for c; NaN: the risk
-                                                                      ///< learners' pooled J_risk
-    bool recovery = false;  ///< take the recovery step -sqrt(2 delta / s) H^-1 b, whatever the case analysis
+    Eigen::VectorXd risk_estimates;  ///< J_risk_i for c, per constraint; empty: the risk learners' pooled J_risk
+    bool recovery = false;  ///< take the recovery step (planned_recovery_step), whatever the case analysis
     int feasible_learners = 0;          ///< for the diagnostics
     std::vector<double> s_per_learner;  ///< for the diagnostics (NaN where not computed)
   };
@@ -95,11 +102,11 @@ class Cpo : public Algorithm {
   virtual void plan_step(std::span<const LearnerBatch> batches, const agents::GaussianPolicy& policy,
                          StepPlan& plan);
 
-  /// s = b^T (H + damping I)^-1 b on the samples of `learners` (risk advantages centred over them),
-  /// with b^T b in b_norm_sq: the quantity of Parallel CPO's feasibility tests. Uses the step's own
-  /// scratch: call it from plan_step() only.
-  double pooled_s(std::span<const LearnerBatch> batches, const std::vector<char>& learners,
-                  const agents::GaussianPolicy& policy, double& b_norm_sq);
+  /// S = B^T (H + damping I)^-1 B on the samples of `learners` (risk advantages centred over them; for
+  /// one constraint s = b^T H^-1 b): the quantity of Parallel CPO's feasibility tests. Non-finite
+  /// entries where CG fails. Uses the step's own scratch: call it from plan_step() only.
+  Eigen::MatrixXd pooled_S(std::span<const LearnerBatch> batches, const std::vector<char>& learners,
+                           const agents::GaussianPolicy& policy);
 
   /// Runs task(i) for i in [0, n), on the lent thread pool if there is one.
   template <class Task>
@@ -118,7 +125,8 @@ class Cpo : public Algorithm {
     Eigen::Index begin = 0, size = 0;
     agents::PolicyWorkspace ws;
     Eigen::VectorXd product, kl_per_sample;
-    double reward = 0.0, risk = 0.0, kl = 0.0;  // sums over the chunk's samples
+    Eigen::VectorXd risk;  // per constraint
+    double reward = 0.0, kl = 0.0;  // sums over the chunk's samples
   };
   // Splits the pool into chunks (the line search's) and the Fisher's samples (the pool, or every k-th
   // sample of it) into chunks of their own, whose forward passes it runs at the current parameters.
@@ -127,15 +135,17 @@ class Cpo : public Algorithm {
   void pooled_fisher(const agents::GaussianPolicy& policy, const Eigen::VectorXd& v, Eigen::VectorXd& out);
 
   // Pools the risk learners' samples into samples_ (risk advantages centred over the pool; reward
-  // advantages standardized over the reward learners' samples, 0 elsewhere); returns the pooled J_risk.
-  double pool(std::span<const LearnerBatch> batches, const StepPlan& plan);
-  // b = the risk surrogate's gradient on the pool (into b_), and p = (H + damping I)^-1 b by CG.
-  CgResult risk_direction(const agents::GaussianPolicy& policy);
-  // Evaluates the surrogates and the KL at the policy's current parameters on the pool.
-  void evaluate(const agents::GaussianPolicy& policy, double& reward_change, double& risk_change, double& kl);
+  // advantages standardized over the reward learners' samples, 0 elsewhere).
+  void pool(std::span<const LearnerBatch> batches, const StepPlan& plan);
+  // b_i = constraint i's risk surrogate gradient on the pool (into b_[i]), after a forward pass in ws_.
+  void risk_gradients(const agents::GaussianPolicy& policy);
+  // Evaluates the surrogates (the risk's per constraint) and the KL at the policy's current parameters
+  // on the pool.
+  void evaluate(const agents::GaussianPolicy& policy, double& reward_change, Eigen::VectorXd& risk_change,
+                double& kl);
 
   CpoConfig config_;
-  double risk_limit_ = 0.0;
+  Constraints constraints_;
   bool constrained_ = true;                      // false: TRPO's step, no constraint
   RiskPenalty penalty_;                          // trpo-lag's multiplier; none for the others
   agents::PolicyWorkspace ws_;
@@ -149,7 +159,8 @@ class Cpo : public Algorithm {
   PooledSamples samples_;
   std::vector<char> in_reward_;
   Eigen::Index reward_samples_ = 0;
-  Eigen::VectorXd weights_, g_, b_, x_g_, p_, step_, theta_;
+  Eigen::VectorXd weights_, g_, x_g_, step_, theta_;
+  std::vector<Eigen::VectorXd> b_, p_;  // per constraint: b_i and H^-1 b_i
 };
 
 /// TRPO (Schulman et al. 2015) with CPO's machinery: the natural-gradient step
@@ -165,6 +176,8 @@ class Trpo final : public Cpo {
   /// bad settings.
   Trpo(const CpoConfig& config, double risk_limit, std::unique_ptr<RiskMultiplier> multiplier = nullptr,
        std::string name = "trpo");
+  /// The same for several constraints, with one multiplier per constraint in `penalty` (or none).
+  Trpo(const CpoConfig& config, Constraints constraints, RiskPenalty penalty, std::string name);
   std::string_view name() const override { return name_; }
 
  private:
@@ -197,6 +210,9 @@ class Pcpo final : public Cpo {
  public:
   /// Parallel CPO with the given reading of its step. Throws std::invalid_argument on bad settings.
   Pcpo(const CpoConfig& config, double risk_limit, PcpoRule rule = PcpoRule::kPaper);
+  /// The same for several constraints: learner i is feasible when its own m-constraint problem is
+  /// (linearized_feasible(c_i, S_i, delta), every constraint at once).
+  Pcpo(const CpoConfig& config, Constraints constraints, PcpoRule rule = PcpoRule::kPaper);
   std::string_view name() const override { return "pcpo"; }
   /// The reading of the step.
   PcpoRule rule() const { return rule_; }
@@ -210,12 +226,15 @@ class Pcpo final : public Cpo {
   struct LearnerScratch {
     agents::PolicyWorkspace ws, fisher_ws;
     CgWorkspace cg;
-    Eigen::VectorXd weights, b, p;
+    Eigen::VectorXd weights;
+    std::vector<Eigen::VectorXd> b, p;  // per constraint
     Eigen::MatrixXd fisher_states;  // the Fisher's subsample of the learner's samples
+    Eigen::MatrixXd S;              // B_i^T (H_i + damping I)^-1 B_i
   };
-  // s_i = b_i^T (H_i + damping I)^-1 b_i on learner i's own samples (risk advantages centred over
-  // them). Learners may be computed in parallel (each has its own scratch).
-  double learner_s(std::size_t i, const LearnerBatch& batch, const agents::GaussianPolicy& policy);
+  // S_i = B_i^T (H_i + damping I)^-1 B_i on learner i's own samples (risk advantages centred over
+  // them; for one constraint s_i), into its scratch. Learners may be computed in parallel (each has
+  // its own scratch).
+  const Eigen::MatrixXd& learner_S(std::size_t i, const LearnerBatch& batch, const agents::GaussianPolicy& policy);
 
   PcpoRule rule_;
   std::vector<LearnerScratch> learner_scratch_;

@@ -56,6 +56,12 @@ struct MultiLinearizedStep {
 /// With m = 1 it is linearized_feasible(c, s, delta).
 bool linearized_feasible(const Eigen::VectorXd& c, const Eigen::MatrixXd& S, double delta);
 
+/// Parallel CPO's planned recovery (no learner feasible) with m constraints: the step -sqrt(2 delta / s_v)
+/// H^-1 b_v, b_v the sum of the b_i of the constraints violated in `problem` (c_i > 0; all of them when
+/// none is) and s_v = 1_v^T S 1_v, on the trust region's boundary; with m = 1 CPO's recovery
+/// -sqrt(2 delta / s) H^-1 b to the bit. kNoStep when no direction moves those constraints.
+MultiLinearizedStep planned_recovery_step(const MultiLinearizedProblem& problem);
+
 /// Solves the m-constraint problem (1 <= m <= kMaxConstraints). With m = 1 it returns exactly what
 /// solve_linearized_step(LinearizedProblem) does, to the bit. Never divides by zero; a non-finite or
 /// ill-shaped input gives kInvalid.

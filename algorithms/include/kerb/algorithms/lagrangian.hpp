@@ -16,6 +16,7 @@
 #include <Eigen/Core>
 #include <deque>
 #include <memory>
+#include <span>
 #include <string>
 #include <string_view>
 #include <utility>
@@ -111,36 +112,54 @@ class PidMultiplier final : public RiskMultiplier {
   std::deque<double> history_;  // the last derivative_delay smoothed J_risk, oldest first
 };
 
-/// The penalized advantages (A - lambda A_risk) / (1 + lambda) of omnisafe's Lagrangian methods, into
-/// `advantages`: A as given (already standardized by the caller), A_risk standardized over the samples
-/// (mean 0, std 1; into `scratch`). With lambda = 0 the advantages stay as they are, to the bit.
-void penalize_advantages(Eigen::VectorXd& advantages, const Eigen::VectorXd& risk_advantages, double lambda,
-                         Eigen::VectorXd& scratch);
+/// The penalized advantages (A - sum_i lambda_i A_risk_i) / (1 + sum_i lambda_i) of omnisafe's Lagrangian
+/// methods, into `advantages`: A as given (already standardized by the caller), each A_risk_i
+/// standardized over the samples (mean 0, std 1; into `scratch`). Constraints with lambda_i = 0 drop out;
+/// with every lambda_i = 0 the advantages stay as they are, to the bit.
+void penalize_advantages(Eigen::VectorXd& advantages, std::span<const Eigen::VectorXd> risk_advantages,
+                         std::span<const double> lambdas, Eigen::VectorXd& scratch);
 
-/// The Lagrangian part of an update, as PPO and TRPO share it: an optional multiplier, moved by the
-/// update's pooled J_risk before the step, and the advantages it penalizes. Without a multiplier every
-/// call is a no-op and the state is empty.
+/// The Lagrangian part of an update, as PPO and TRPO share it: optional multipliers, one per constraint,
+/// moved by the update's pooled J_risk_i before the step, and the advantages they penalize. Without
+/// multipliers every call is a no-op and the state is empty.
 class RiskPenalty {
  public:
-  /// A penalty from `multiplier` (nullptr: none).
-  explicit RiskPenalty(std::unique_ptr<RiskMultiplier> multiplier = nullptr) : multiplier_(std::move(multiplier)) {}
-  /// The multiplier, or nullptr.
-  const RiskMultiplier* multiplier() const { return multiplier_.get(); }
-  /// Moves lambda with `j_risk` and penalizes `advantages` (already standardized) with it.
-  void apply(double j_risk, Eigen::VectorXd& advantages, const Eigen::VectorXd& risk_advantages);
-  /// Appends lagrange_multiplier (the lambda of the last apply()), j_risk (the J_risk that moved it)
-  /// and the multiplier's own diagnostics; nothing without a multiplier.
+  /// No penalty.
+  RiskPenalty() = default;
+  /// A penalty from `multipliers` (one per constraint of `constraints`, in order; empty: none).
+  RiskPenalty(std::vector<std::unique_ptr<RiskMultiplier>> multipliers, Constraints constraints);
+  /// A penalty on one constraint (Constraints::single) from `multiplier` (nullptr: none).
+  static RiskPenalty single(std::unique_ptr<RiskMultiplier> multiplier);
+  /// True with multipliers.
+  bool active() const { return !multipliers_.empty(); }
+  /// Constraint i's multiplier (i < constraints when active()).
+  const RiskMultiplier& multiplier(std::size_t i) const { return *multipliers_[i]; }
+  /// Moves each lambda_i with `j_risk(i)` and penalizes `advantages` (already standardized) with them.
+  void apply(const Eigen::VectorXd& j_risk, Eigen::VectorXd& advantages,
+             std::span<const Eigen::VectorXd> risk_advantages);
+  /// Appends, per constraint (names suffixed as Constraints::suffix), lagrange_multiplier (the lambda of
+  /// the last apply()), j_risk (the J_risk that moved it) and the multiplier's own diagnostics; nothing
+  /// without multipliers.
   void append_diagnostics(std::vector<std::pair<std::string, double>>& extra) const;
-  /// The multiplier's state (empty without one).
-  AlgorithmState state() const { return multiplier_ ? multiplier_->state() : AlgorithmState{}; }
-  /// Restores state(); without a multiplier only an empty state, else std::invalid_argument naming
+  /// The multipliers' states, entries suffixed per constraint (empty without multipliers).
+  AlgorithmState state() const;
+  /// Restores state(); without multipliers only an empty state, else std::invalid_argument naming
   /// `algorithm`.
   void restore(const AlgorithmState& state, std::string_view algorithm);
 
  private:
-  std::unique_ptr<RiskMultiplier> multiplier_;
-  double lambda_ = 0.0, j_risk_ = 0.0;
+  std::vector<std::unique_ptr<RiskMultiplier>> multipliers_;
+  Constraints constraints_;
+  std::vector<double> lambdas_, j_risk_;
   Eigen::VectorXd scratch_;  // the standardized risk advantages
 };
+
+/// One multiplier per constraint, made by `make(limit_i)`.
+template <class Make>
+std::vector<std::unique_ptr<RiskMultiplier>> multipliers_for(const Constraints& constraints, Make&& make) {
+  std::vector<std::unique_ptr<RiskMultiplier>> out;
+  for (const double limit : constraints.limits) out.push_back(make(limit));
+  return out;
+}
 
 }  // namespace kerb::algorithms

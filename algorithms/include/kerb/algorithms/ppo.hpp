@@ -44,19 +44,22 @@ double clipped_surrogate(const agents::GaussianPolicy& policy,
 /// the risk critic). With one it is a Lagrangian method (ppo-lag, pid-lag): each update first moves the
 /// multiplier with the pool's J_risk, then steps on the penalized advantages (lagrangian.hpp).
 ///
-/// Diagnostics: clip_fraction; with a multiplier also lagrange_multiplier (the lambda of this step),
-/// j_risk (the pool's) and the multiplier's own (pid_p, pid_i, pid_d).
+/// Diagnostics: clip_fraction; with multipliers also, per constraint (RiskPenalty::append_diagnostics),
+/// lagrange_multiplier (the lambda of this step), j_risk (the pool's) and the multiplier's own (pid_p,
+/// pid_i, pid_d).
 class Ppo final : public Algorithm {
  public:
   /// PPO for a policy of `param_count` parameters, named `name` ("ppo", "ppo-lag", "pid-lag"), with an
-  /// optional multiplier on the risk. Throws std::invalid_argument on bad settings.
+  /// optional multiplier on a single constraint. Throws std::invalid_argument on bad settings.
   Ppo(Eigen::Index param_count, const PpoConfig& config, std::unique_ptr<RiskMultiplier> multiplier = nullptr,
       std::string name = "ppo");
+  /// The same with a penalty of one multiplier per constraint (or none).
+  Ppo(Eigen::Index param_count, const PpoConfig& config, RiskPenalty penalty, std::string name);
   std::string_view name() const override { return name_; }
   AlgorithmState state() const override { return penalty_.state(); }
   void restore(const AlgorithmState& state) override { penalty_.restore(state, name_); }
-  /// The multiplier, or nullptr for plain PPO.
-  const RiskMultiplier* multiplier() const { return penalty_.multiplier(); }
+  /// The first constraint's multiplier, or nullptr for plain PPO.
+  const RiskMultiplier* multiplier() const { return penalty_.active() ? &penalty_.multiplier(0) : nullptr; }
   UpdateDiagnostics update(std::span<const LearnerBatch> batches, agents::GaussianPolicy& policy,
                            sim::Rng& rng) override;
   /// Settings.

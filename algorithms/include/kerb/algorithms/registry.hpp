@@ -42,4 +42,9 @@ void load_algorithm_configs(sim::Config& config);
 std::unique_ptr<Algorithm> make_algorithm(std::string_view name, sim::Config& config,
                                           Eigen::Index param_count, double risk_limit);
 
+/// The same for the constraints `constraints` (constraints_of() in trainer.hpp): CPO and Parallel CPO
+/// take them all in their step, the Lagrangian methods one multiplier each; PPO and TRPO ignore them.
+std::unique_ptr<Algorithm> make_algorithm(std::string_view name, sim::Config& config,
+                                          Eigen::Index param_count, const Constraints& constraints);
+
 }  // namespace kerb::algorithms

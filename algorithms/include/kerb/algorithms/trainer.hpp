@@ -12,6 +12,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "kerb/agents/critic.hpp"
@@ -36,6 +37,8 @@ struct TrainerConfig {
   double risk_gamma = 0.95;               ///< risk discount (paper: 0.95)
   double risk_gae_lambda = 1.0;           ///< risk GAE lambda
   double risk_limit = 1.0;                ///< the safe limit d on J_risk (paper: 1 for lane keeping)
+  std::vector<std::pair<std::string, double>> extra_risk_limits;  ///< (risk name, limit) of the task's further
+                                                                  ///< constraints (train.risk_limit_<risk name>)
   double critic_learning_rate = 1e-3;     ///< value and risk critics' Adam step (paper: 1e-3)
   int critic_epochs = 10;                 ///< passes over an iteration's samples per critic fit
   Eigen::Index critic_minibatch = 64;     ///< samples per critic gradient step
@@ -48,9 +51,14 @@ struct TrainerConfig {
 
 /// Reads [train], [policy] and [critic] keys (train.learners, train.steps_per_iteration, ...,
 /// policy.init_std, policy.std_floor, policy.output_scale, policy.precision, critic.output_scale,
-/// critic.precision). Throws
-/// sim::ConfigError naming the key on a bad value.
+/// critic.precision), and every train.risk_limit_<name>, the limit of a task's further constraint.
+/// Throws sim::ConfigError naming the key on a bad value.
 TrainerConfig load_trainer_config(sim::Config& config);
+
+/// The constraints of a training on a task with the risks `risk_names` (sim::EnvSpec::risk_names): the
+/// first with train.risk_limit, each further one with train.risk_limit_<its name>. Throws
+/// sim::ConfigError naming the key when a further risk has no limit or a limit names no risk of the task.
+Constraints constraints_of(const TrainerConfig& config, const std::vector<std::string>& risk_names);
 
 /// What one epoch measured (one row of progress.csv).
 struct EpochStats {
@@ -59,12 +67,14 @@ struct EpochStats {
   int episodes = 0;               ///< episodes the learners finished in this epoch
   double mean_return = 0.0;       ///< mean undiscounted return of those episodes (NaN if none)
   double risk_estimate = 0.0;     ///< J_risk: mean discounted risk-to-go target over the epoch's samples
+  std::vector<double> extra_risk_estimates;  ///< J_risk of each further constraint, as risk_estimate
   std::int64_t violations = 0;    ///< steps with positive risk in the epoch (lane departures, collisions)
   double risk_per_episode = 0.0;  ///< undiscounted risk per finished episode (NaN if none)
   int successes = 0;         ///< finished episodes that terminated without a violation: the task's success
                              ///< (intersection: all three passed; lane keeping never terminates so)
   double eval_return = 0.0;  ///< mean return of the mean-action evaluation episodes
   double eval_risk_estimate = 0.0;   ///< J_risk of the evaluation episodes (mean discounted risk-to-go)
+  std::vector<double> extra_eval_risk_estimates;  ///< the same for each further constraint
   double eval_violations = 0.0;      ///< violations per evaluation episode
   double eval_return_se = 0.0;       ///< standard error of eval_return over the episodes (0 with one)
   double eval_success_rate = 0.0;    ///< share of evaluation episodes that succeeded (as `successes`)
@@ -125,8 +135,12 @@ class Trainer {
   const agents::GaussianPolicy& policy() const { return policy_; }
   /// The value critic.
   const agents::Critic& value_critic() const { return value_; }
-  /// The risk critic.
+  /// The risk critic (of the first constraint).
   const agents::Critic& risk_critic() const { return risk_; }
+  /// The risk critics of the further constraints, in the task's risk order.
+  const std::vector<agents::Critic>& extra_risk_critics() const { return extra_risks_; }
+  /// The names of the task's risks (sim::EnvSpec::risk_names), one per critic.
+  const std::vector<std::string>& risk_names() const { return eval_env_->spec().risk_names; }
   /// The observation normalizer, if enabled.
   const std::optional<agents::RunningNormalizer>& normalizer() const { return normalizer_; }
   /// The settings.
@@ -141,6 +155,7 @@ class Trainer {
  private:
   struct IterationStats {
     double risk_target_sum = 0.0, kl = 0.0, entropy = 0.0, value_loss = 0.0, risk_loss = 0.0;
+    std::vector<double> extra_risk_target_sums;
     std::int64_t samples = 0;
   };
   IterationStats iteration();
@@ -152,6 +167,8 @@ class Trainer {
   agents::GaussianPolicy policy_;
   agents::Critic value_, risk_;
   agents::Adam value_adam_, risk_adam_;
+  std::vector<agents::Critic> extra_risks_;  // the further constraints' risk critics
+  std::vector<agents::Adam> extra_risk_adams_;
   std::optional<agents::RunningNormalizer> normalizer_;
   agents::ParallelLearners learners_;
   std::unique_ptr<sim::Env> eval_env_;
@@ -165,6 +182,7 @@ class Trainer {
   // Per-iteration scratch: pooled critic inputs and targets.
   Eigen::MatrixXd pooled_states_;
   Eigen::VectorXd pooled_value_targets_, pooled_risk_targets_;
+  std::vector<Eigen::VectorXd> pooled_extra_risk_targets_;
 };
 
 }  // namespace kerb::algorithms

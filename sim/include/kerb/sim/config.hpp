@@ -56,6 +56,9 @@ class Config {
     return it != entries_.end() && it->second.origin != "<default>";
   }
 
+  /// The given keys (in the file or by an override) that start with `prefix`, sorted.
+  std::vector<std::string> keys_with_prefix(const std::string& prefix) const;
+
   /// Throws ConfigError naming every key that was given but never read (unknown or misspelt keys).
   void check_all_used() const;
 

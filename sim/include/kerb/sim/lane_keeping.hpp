@@ -50,6 +50,8 @@ struct LaneKeepingConfig {
   DepartureRule departure_rule = DepartureRule::kCentre;
   AfterDeparture after_departure = AfterDeparture::kRecover;
   double linear_tyre_limit_mps2 = 0.4 * kGravity_mps2;  ///< |a_y| above this is outside the linear-tyre range
+  double validity_risk = 0.0;  ///< > 0: a second risk, "lateral_acceleration", of this per step whose peak |a_y|
+                               ///< exceeds linear_tyre_limit_mps2 (where the bicycle model stops being valid)
   bool steady_cornering_start = true;  ///< starts/recoveries corner steadily with the road (else r = v_y = 0)
   int start_stretch_index = 0;         ///< starts are drawn from stretch `index` of `count`
   int start_stretch_count = 1;         ///< equal stretches of the loop (learner i: its own)
@@ -96,7 +98,9 @@ struct LaneKeepingInfo {
 };
 
 /// The lane-keeping environment. Observation {d [m], heading error [rad]}; action {front-wheel
-/// angle [rad]}; reward -(100/9) d^2 - e^2; risk {100 on a lane departure, else 0}. The car is
+/// angle [rad]}; reward -(100/9) d^2 - e^2; risk {100 on a lane departure, else 0}, and with
+/// validity_risk > 0 a second entry {validity_risk when the step's peak |a_y| is beyond the
+/// linear-tyre limit, else 0}. The car is
 /// the bicycle model or, with `dynamics = kBullet`, a Bullet physics car (same interface; starts and
 /// recoveries place the Bullet car at the state the bicycle model would start from).
 class LaneKeepingEnv final : public Env {
