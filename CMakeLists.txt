@@ -72,6 +72,12 @@ set(KERB_ASSETS_DIR "${PROJECT_SOURCE_DIR}/assets" CACHE PATH "Directory of kerb
 add_subdirectory(sim)
 add_subdirectory(agents)
 add_subdirectory(algorithms)
+# The fuzzing build (preset "fuzz", clang): the libraries and the loaders' libFuzzer harnesses only.
+option(KERB_FUZZ "Build only the libraries and the libFuzzer harnesses of tests/fuzz (clang)" OFF)
+if(KERB_FUZZ)
+  add_subdirectory(tests/fuzz)
+  return()
+endif()
 add_subdirectory(render)
 add_subdirectory(cli)
 

@@ -15,6 +15,8 @@ packages=(
   libcli11-dev libtomlplusplus-dev libfmt-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev
+  # fuzzing (tests/fuzz, the "fuzz" preset): clang and its libFuzzer runtime
+  clang libclang-rt-14-dev
   # figures (kerb validate's plots)
   python3 python3-matplotlib
 )
