@@ -372,7 +372,8 @@ std::vector<AlgorithmSummary> summarize(const std::vector<RunProgress>& runs,
     s.algorithm = algorithm;
     std::vector<double> ret, eval_ret, risk, dev, success, eval_viol, eval_success, conv, viol, over, secs,
         sps;
-    std::vector<double> policy_ret, policy_se, policy_viol, policy_success;
+    std::vector<double> policy_ret, policy_se, policy_viol, policy_success, beyond;
+    std::vector<std::pair<std::string, std::vector<double>>> further;
     for (const auto& r : runs) {
       if (r.algorithm != algorithm) continue;
       ++s.runs;
@@ -380,6 +381,14 @@ std::vector<AlgorithmSummary> summarize(const std::vector<RunProgress>& runs,
       ret.push_back(final_level(r, "mean_return", rule));
       eval_ret.push_back(final_level(r, "eval_return", rule));
       risk.push_back(final_level(r, "risk_estimate", rule));
+      for (const std::string& column : r.columns) {  // the further constraints' J_risk, by name
+        if (column.rfind("risk_estimate_", 0) != 0) continue;
+        const std::string name = column.substr(std::string("risk_estimate_").size());
+        auto it = std::find_if(further.begin(), further.end(), [&](const auto& f) { return f.first == name; });
+        if (it == further.end()) it = further.insert(further.end(), {name, {}});
+        it->second.push_back(final_level(r, column, rule));
+      }
+      if (has_column(r, "eval_beyond_linear_tyres")) beyond.push_back(final_level(r, "eval_beyond_linear_tyres", rule));
       if (!task.deviation_column.empty()) dev.push_back(final_level(r, task.deviation_column, rule));
       if (task.successes) success.push_back(final_level(r, "success_rate", rule));
       eval_viol.push_back(final_level_if_present(r, "eval_violations", rule));
@@ -409,6 +418,8 @@ std::vector<AlgorithmSummary> summarize(const std::vector<RunProgress>& runs,
     s.final_return = stats_of(ret);
     s.final_eval_return = stats_of(eval_ret);
     s.final_risk = stats_of(risk);
+    for (const auto& [name, values] : further) s.final_further_risks.emplace_back(name, stats_of(values));
+    s.final_beyond_linear_tyres = stats_of(beyond);
     s.final_deviation = stats_of(dev);
     s.final_success_rate = stats_of(success);
     s.final_eval_violations = stats_of(eval_viol);
@@ -464,6 +475,10 @@ std::string summary_json(const ComparisonInfo& info, const std::vector<Algorithm
     out += fmt::format("      \"final_return\": {},\n", json_stats(s.final_return));
     out += fmt::format("      \"final_eval_return\": {},\n", json_stats(s.final_eval_return));
     out += fmt::format("      \"final_risk\": {},\n", json_stats(s.final_risk));
+    for (const auto& [name, stats] : s.final_further_risks)
+      out += fmt::format("      {}: {},\n", json_string("final_risk_" + name), json_stats(stats));
+    if (s.final_beyond_linear_tyres.n > 0)
+      out += fmt::format("      \"final_eval_beyond_linear_tyres\": {},\n", json_stats(s.final_beyond_linear_tyres));
     if (!info.task.deviation_column.empty())
       out += fmt::format("      \"final_deviation_m\": {},\n", json_stats(s.final_deviation));
     if (info.task.successes)
@@ -521,6 +536,20 @@ std::string summary_md(const ComparisonInfo& info, const std::vector<AlgorithmSu
   line("final evaluation return (mean action)",
        [](const AlgorithmSummary& s) { return md_stats(s.final_eval_return, 2); });
   line("final risk estimate J_risk", [](const AlgorithmSummary& s) { return md_stats(s.final_risk, 3); });
+  // The further constraints (one row each, in the first summary's order) and the model's validity.
+  if (!summaries.empty()) {
+    for (std::size_t k = 0; k < summaries.front().final_further_risks.size(); ++k) {
+      const std::string name = summaries.front().final_further_risks[k].first;
+      line("final risk estimate J_risk of " + name, [&](const AlgorithmSummary& s) {
+        for (const auto& [n, stats] : s.final_further_risks)
+          if (n == name) return md_stats(stats, 3);
+        return std::string("–");
+      });
+    }
+    if (summaries.front().final_beyond_linear_tyres.n > 0)
+      line("final evaluation share of steps beyond 0.4 g",
+           [](const AlgorithmSummary& s) { return md_stats(s.final_beyond_linear_tyres, 4); });
+  }
   if (deviation)
     line("final evaluation mean \\|d\\| (m)",
          [](const AlgorithmSummary& s) { return md_stats(s.final_deviation, 4); });

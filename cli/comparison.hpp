@@ -153,6 +153,9 @@ struct AlgorithmSummary {
   Stats final_return;             ///< learners' mean episode return, final level (ConvergenceRule's L epochs)
   Stats final_eval_return;        ///< mean-action evaluation return, final level
   Stats final_risk;               ///< learners' risk estimate J_risk, final level
+  std::vector<std::pair<std::string, Stats>> final_further_risks;  ///< per further constraint (the columns
+                                                                   ///< risk_estimate_<name>): its J_risk, final level
+  Stats final_beyond_linear_tyres;  ///< evaluation's share of steps beyond 0.4 g (lane keeping), final level
   Stats final_deviation;          ///< evaluation's mean |d| (lane keeping), final level; n = 0 otherwise
   Stats final_success_rate;       ///< learners' success_rate (add_rates), final level; n = 0 unless successes
   Stats final_eval_violations;    ///< evaluation's violations per episode (eval_violations), final level

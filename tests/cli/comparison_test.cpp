@@ -283,6 +283,34 @@ TEST_F(ComparisonTest, SummariesCountViolationsRiskAndTime) {
   EXPECT_THAT(md, HasSubstr("lane departures during learning, all runs | 20 |"));
 }
 
+// A task with a further constraint: its J_risk (risk_estimate_<name>) and the evaluation's share of steps
+// beyond 0.4 g get a final level each, a row of the summary and an entry of the JSON.
+TEST_F(ComparisonTest, FurtherConstraintsAndTheModelsValidityAreSummarized) {
+  const fs::path file = dir_ / "v" / "progress.csv";
+  fs::create_directories(file.parent_path());
+  std::ofstream out(file);
+  out << "epoch,mean_return,risk_estimate,eval_return,violations,seconds,env_steps,eval_abs_lateral_m,"
+         "eval_beyond_linear_tyres,risk_estimate_lateral_acceleration,eval_risk_estimate_lateral_acceleration\n";
+  for (int e = 1; e <= 10; ++e)
+    out << e << ",-1,0.5,-1,0,0.5," << 100 * e << ",0.01,0.02," << (e <= 5 ? 3.0 : 0.25) << ",0.1\n";
+  out.close();
+  const std::vector<AlgorithmSummary> s =
+      summarize({read_progress(file, "cpo", 1)}, {"cpo"}, task_columns("lane_keeping", 1.0), ConvergenceRule{});
+  ASSERT_EQ(s.size(), 1u);
+  ASSERT_EQ(s[0].final_further_risks.size(), 1u);
+  EXPECT_EQ(s[0].final_further_risks[0].first, "lateral_acceleration");
+  EXPECT_DOUBLE_EQ(s[0].final_further_risks[0].second.mean, 0.25);  // the last 5 epochs
+  EXPECT_DOUBLE_EQ(s[0].final_beyond_linear_tyres.mean, 0.02);
+  ComparisonInfo info;
+  info.task = task_columns("lane_keeping", 1.0);
+  info.algorithms = {"cpo"};
+  info.seeds = {1};
+  info.epochs = 10;
+  EXPECT_THAT(summary_md(info, s, ConvergenceRule{}), HasSubstr("| final risk estimate J_risk of lateral_acceleration | 0.250"));
+  EXPECT_THAT(summary_md(info, s, ConvergenceRule{}), HasSubstr("| final evaluation share of steps beyond 0.4 g | 0.0200"));
+  EXPECT_THAT(summary_json(info, s, ConvergenceRule{}), HasSubstr("\"final_risk_lateral_acceleration\": {"));
+}
+
 TEST_F(ComparisonTest, RatesPerEpisodeComeFromTheCounts) {
   const fs::path file = dir_ / "i" / "progress.csv";
   fs::create_directories(file.parent_path());
