@@ -43,19 +43,6 @@ Eigen::VectorXd limits_of(const Constraints& constraints) {
                                            static_cast<Eigen::Index>(constraints.limits.size()));
 }
 
-// A single-constraint step in the m-constraint form.
-MultiLinearizedStep as_multi(const LinearizedStep& s) {
-  MultiLinearizedStep out;
-  out.cpo_case = s.cpo_case;
-  out.coef_g = s.coef_g;
-  out.coef_b = Eigen::VectorXd::Constant(1, s.coef_b);
-  out.lambda = s.lambda;
-  out.nu = Eigen::VectorXd::Constant(1, s.nu);
-  out.predicted_gain = s.predicted_gain;
-  out.predicted_risk_change = Eigen::VectorXd::Constant(1, s.predicted_risk_change);
-  out.reason = s.reason;
-  return out;
-}
 
 // Cases 2 to 4 must not lower the reward surrogate; cases 0 and 1 only have to restore feasibility.
 bool requires_reward_gain(CpoCase c) {

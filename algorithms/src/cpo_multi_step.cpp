@@ -100,7 +100,10 @@ bool nonnegative_qp(const Eigen::MatrixXd& S, const Eigen::VectorXd& t, const st
   return found;
 }
 
-MultiLinearizedStep from_scalar(const LinearizedStep& s) {
+
+}  // namespace
+
+MultiLinearizedStep as_multi(const LinearizedStep& s) {
   MultiLinearizedStep out;
   out.cpo_case = s.cpo_case;
   out.coef_g = s.coef_g;
@@ -112,8 +115,6 @@ MultiLinearizedStep from_scalar(const LinearizedStep& s) {
   out.reason = s.reason;
   return out;
 }
-
-}  // namespace
 
 bool linearized_feasible(const Eigen::VectorXd& c, const Eigen::MatrixXd& S, double delta) {
   const Eigen::Index m = c.size();
@@ -174,7 +175,7 @@ MultiLinearizedStep solve_linearized_step(const MultiLinearizedProblem& p, const
     one.c = p.c(0);
     one.delta = p.delta;
     one.b_norm_sq = 0.0;  // not used to decide: the cases read s
-    return from_scalar(solve_linearized_step(one, tol));
+    return as_multi(solve_linearized_step(one, tol));
   }
   if (!std::isfinite(p.q) || !p.r.allFinite() || !p.S.allFinite() || !p.c.allFinite() || !std::isfinite(p.delta)) {
     out.reason = "a non-finite q, r, S, c or delta";

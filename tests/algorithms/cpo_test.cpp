@@ -20,12 +20,7 @@
 namespace kerb::algorithms {
 namespace {
 
-double extra(const UpdateDiagnostics& d, const std::string& name) {
-  for (const auto& [n, v] : d.extra)
-    if (n == name) return v;
-  ADD_FAILURE() << "no diagnostic " << name;
-  return std::numeric_limits<double>::quiet_NaN();
-}
+using test_support::extra;
 
 Eigen::MatrixXd random_spd(int n, sim::Rng& rng, double condition) {
   Eigen::MatrixXd m(n, n);

@@ -24,12 +24,7 @@ namespace {
 using ::testing::HasSubstr;
 using ::testing::ThrowsMessage;
 
-double extra(const UpdateDiagnostics& d, const std::string& name) {
-  for (const auto& [key, value] : d.extra)
-    if (key == name) return value;
-  ADD_FAILURE() << "no diagnostic " << name;
-  return std::numeric_limits<double>::quiet_NaN();
-}
+using test_support::extra;
 
 TEST(LagrangeMultiplier, FollowsTheErrorByProjectedGradientAscent) {
   LagrangeMultiplier m(LagrangianConfig{.initial = 0.5, .learning_rate = 0.1, .max = 2.0}, 5.0);

@@ -21,12 +21,7 @@
 namespace kerb::algorithms {
 namespace {
 
-double extra(const UpdateDiagnostics& d, const std::string& name) {
-  for (const auto& [n, v] : d.extra)
-    if (n == name) return v;
-  ADD_FAILURE() << "no diagnostic " << name;
-  return std::numeric_limits<double>::quiet_NaN();
-}
+using test_support::extra;
 
 // Four learners' samples with two risks: the first risk prefers actions below the mean (against the
 // reward), the second a mix of that and its own direction (advantage z^2 - 1: away from the mean).

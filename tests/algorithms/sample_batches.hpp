@@ -2,6 +2,10 @@
 // algorithm tests (CPO, Parallel CPO, TRPO and the Lagrangian methods).
 #pragma once
 
+#include <gtest/gtest.h>
+
+#include <limits>
+#include <string>
 #include <vector>
 
 #include "kerb/agents/learners.hpp"
@@ -10,6 +14,14 @@
 #include "kerb/sim/rng.hpp"
 
 namespace kerb::algorithms::test_support {
+
+/// The diagnostic `name` of an update (UpdateDiagnostics::extra); a test failure and NaN when absent.
+inline double extra(const UpdateDiagnostics& d, const std::string& name) {
+  for (const auto& [key, value] : d.extra)
+    if (key == name) return value;
+  ADD_FAILURE() << "no diagnostic " << name;
+  return std::numeric_limits<double>::quiet_NaN();
+}
 
 /// One sample set per entry of `risk_estimates`, `steps` samples each, from a 2-input, 1-action policy
 /// (hidden 16 x 16). With z an action's offset from the policy's mean in standard deviations, the

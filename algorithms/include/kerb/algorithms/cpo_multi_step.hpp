@@ -52,6 +52,9 @@ struct MultiLinearizedStep {
   bool moves() const { return coef_g != 0.0 || (coef_b.size() > 0 && !coef_b.isZero(0.0)); }
 };
 
+/// A single-constraint step in the m-constraint form (m = 1).
+MultiLinearizedStep as_multi(const LinearizedStep& step);
+
 /// True unless the m-constraint problem is infeasible: 1/2 nu*^T S nu* > delta (see the file comment).
 /// With m = 1 it is linearized_feasible(c, s, delta).
 bool linearized_feasible(const Eigen::VectorXd& c, const Eigen::MatrixXd& S, double delta);
