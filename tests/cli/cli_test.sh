@@ -185,6 +185,21 @@ expect 2 "train.risk_limit_lateral_acceleration: missing" -- train --task lane_k
   --set env.validity_risk=1
 expect 2 "train.risk_limit_yaw: the task has no further risk" -- train --task lane_keeping --epochs 1 \
   --out "$run/v_bad" --set train.risk_limit_yaw=1
+# Golden regression: a short seeded run's final checkpoint hashes as recorded for this build's flags
+# (tests/cli/golden.tsv; flags without a recorded hash are reported, not compared).
+expect 0 "kerb train: done" -- train --task lane_keeping --algo pcpo --seed 5 --epochs 3 --threads 2 \
+  --set train.iterations_per_epoch=5 --out "$run/golden"
+flags=$(sed -n 's/^cxx_flags = "\(.*\)"$/\1/p' "$run/golden/run.toml")
+want=$(grep -v '^#' "$(dirname "$0")/golden.tsv" | awk -F'\t' -v f="$flags" '$1 == f {print $2}')
+got=$(sha256sum "$run/golden/checkpoints/final.kerbckpt" | cut -d' ' -f1)
+if [ -z "$want" ]; then
+  echo "ok: golden regression not compared: no recorded hash for the flags '$flags'"
+elif [ "$got" != "$want" ]; then
+  echo "FAIL: golden regression: the final checkpoint hashes $got, recorded $want (flags '$flags')"
+  failures=$((failures + 1))
+else
+  echo "ok: golden regression: the final checkpoint hashes as recorded"
+fi
 # The intersection task: its baseline, training and a checkpoint's evaluation through the same verbs.
 expect 0 "collisions" -- eval --task intersection --episodes 5
 expect 0 "mean optimal return" -- eval --task intersection --controller optimum --episodes 5
