@@ -37,6 +37,17 @@ Eigen::VectorXd every_learner_risk(std::span<const LearnerBatch> batches, Eigen:
   return sum;
 }
 
+// S = B^T H^-1 B from the b_i and p_i = H^-1 b_i, symmetrized (it is, up to rounding) when m > 1; for
+// one constraint b^T p.
+Eigen::MatrixXd risk_gram(const std::vector<Eigen::VectorXd>& b, const std::vector<Eigen::VectorXd>& p) {
+  const auto m = static_cast<Eigen::Index>(b.size());
+  Eigen::MatrixXd S(m, m);
+  for (Eigen::Index j = 0; j < m; ++j)
+    for (Eigen::Index k = 0; k < m; ++k) S(j, k) = b[static_cast<std::size_t>(j)].dot(p[static_cast<std::size_t>(k)]);
+  if (m > 1) S = (0.5 * (S + S.transpose())).eval();
+  return S;
+}
+
 // The limits d_i as a vector.
 Eigen::VectorXd limits_of(const Constraints& constraints) {
   return Eigen::Map<const Eigen::VectorXd>(constraints.limits.data(),
@@ -121,10 +132,7 @@ Eigen::MatrixXd Cpo::pooled_S(std::span<const LearnerBatch> batches, const std::
     const CgResult cg = conjugate_gradient(fvp, b_[i], config_.cg_iterations, config_.cg_tolerance, p_[i], cg_ws_);
     if (!cg.finite) p_[i].setConstant(policy.param_count(), kNan);
   }
-  for (Eigen::Index j = 0; j < m; ++j)
-    for (Eigen::Index k = 0; k < m; ++k) S(j, k) = b_[static_cast<std::size_t>(j)].dot(p_[static_cast<std::size_t>(k)]);
-  if (m > 1) S = (0.5 * (S + S.transpose())).eval();
-  return S;
+  return risk_gram(b_, p_);
 }
 
 void Cpo::risk_gradients(const agents::GaussianPolicy& policy) {
@@ -318,12 +326,8 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
       finite = finite && cg_b[k].finite;
     }
     problem.q = g_.dot(x_g_);
-    for (Eigen::Index j = 0; j < mi; ++j) {
-      problem.r(j) = g_.dot(p_[static_cast<std::size_t>(j)]);
-      for (Eigen::Index k = 0; k < mi; ++k)
-        problem.S(j, k) = b_[static_cast<std::size_t>(j)].dot(p_[static_cast<std::size_t>(k)]);
-    }
-    if (m > 1) problem.S = (0.5 * (problem.S + problem.S.transpose())).eval();  // symmetric up to rounding
+    for (Eigen::Index j = 0; j < mi; ++j) problem.r(j) = g_.dot(p_[static_cast<std::size_t>(j)]);
+    problem.S = risk_gram(b_, p_);
     if (!finite) {
       step.cpo_case = CpoCase::kInvalid;
       step.reason = "conjugate gradient produced a non-finite value";
@@ -496,9 +500,7 @@ const Eigen::MatrixXd& Pcpo::learner_S(std::size_t i, const LearnerBatch& batch,
     const CgResult cg = conjugate_gradient(fvp, k.b[c], config().cg_iterations, config().cg_tolerance, k.p[c], k.cg);
     if (!cg.finite) k.p[c].setConstant(policy.param_count(), kNan);
   }
-  for (Eigen::Index a = 0; a < mi; ++a)
-    for (Eigen::Index b = 0; b < mi; ++b) k.S(a, b) = k.b[static_cast<std::size_t>(a)].dot(k.p[static_cast<std::size_t>(b)]);
-  if (m > 1) k.S = (0.5 * (k.S + k.S.transpose())).eval();
+  k.S = risk_gram(k.b, k.p);
   return k.S;
 }
 

@@ -157,7 +157,7 @@ Trainer::Trainer(const TrainerConfig& config, const EnvFactory& make_env,
     extra_risks_.back().init(init);
     extra_risk_adams_.emplace_back(extra_risks_.back().param_count(), critic_adam(config));
   }
-  pooled_extra_risk_targets_.resize(m - 1);
+  pooled_risk_targets_.resize(m);
   if (config.normalize_observations) normalizer_.emplace(policy_.observation_dim());
   batches_.resize(learners_.size());
 }
@@ -179,7 +179,13 @@ Trainer::IterationStats Trainer::iteration() {
   const auto total = static_cast<Eigen::Index>(sets.size()) * per_set;
   pooled_states_.resize(policy_.observation_dim(), total);
   pooled_value_targets_.resize(total);
-  pooled_risk_targets_.resize(total);
+  const std::size_t m = 1 + extra_risks_.size();  // constraints
+  for (Eigen::VectorXd& t : pooled_risk_targets_) t.resize(total);
+  stats.risk_target_sums.assign(m, 0.0);
+  auto critic_failed = [&] {
+    return std::runtime_error("training stopped: a critic produced a non-finite value (epoch " +
+                              std::to_string(epoch_ + 1) + ")");
+  };
   agents::MlpWorkspace ws;
   Eigen::VectorXd values, final_values, risk_values, final_risk_values, risks, value_targets, risk_targets;
   for (std::size_t i = 0; i < sets.size(); ++i) {
@@ -193,55 +199,35 @@ Trainer::IterationStats Trainer::iteration() {
     values = value_.predict(s.observations, ws).row(0).transpose();
     final_values = value_.predict(s.final_observations, ws).row(0).transpose();
     const double cut_value = value_.predict(s.cut_observation, ws)(0, 0);
-    risk_values = risk_.predict(s.observations, ws).row(0).transpose();
-    final_risk_values = risk_.predict(s.final_observations, ws).row(0).transpose();
-    const double cut_risk_value = risk_.predict(s.cut_observation, ws)(0, 0);
-    if (!values.allFinite() || !risk_values.allFinite() || !std::isfinite(cut_value) ||
-        !std::isfinite(cut_risk_value)) {
-      throw std::runtime_error("training stopped: a critic produced a non-finite value (epoch " +
-                               std::to_string(epoch_ + 1) + ")");
-    }
-    risks = s.risks.row(0).transpose();  // constraint 0, the task's own risk; the further ones below
+    if (!values.allFinite() || !std::isfinite(cut_value)) throw critic_failed();
     LearnerBatch& b = batches_[i];
     b.samples = &s;
     b.advantages.resize(per_set);
-    b.risk_advantages.resize(1 + extra_risks_.size());
-    b.risk_advantages[0].resize(per_set);
-    b.risk_estimates.resize(static_cast<Eigen::Index>(1 + extra_risks_.size()));
+    b.risk_advantages.resize(m);
+    b.risk_estimates.resize(static_cast<Eigen::Index>(m));
     value_targets.resize(per_set);
     risk_targets.resize(per_set);
     agents::compute_gae(view(s.rewards), view(values), s.ends, view(final_values), cut_value, config_.gamma,
                         config_.gae_lambda, view(b.advantages), view(value_targets));
-    agents::compute_gae(view(risks), view(risk_values), s.ends, view(final_risk_values), cut_risk_value,
-                        config_.risk_gamma, config_.risk_gae_lambda, view(b.risk_advantages[0]),
-                        view(risk_targets));
-    // docs/paper.md, "The risk estimate": J_risk of a set is the mean of its discounted risk-to-go targets.
-    b.risk_estimates(0) = risk_targets.mean();
-    stats.risk_target_sum += risk_targets.sum();
     const auto at = static_cast<Eigen::Index>(i) * per_set;
     pooled_states_.middleCols(at, per_set) = s.observations;
     pooled_value_targets_.segment(at, per_set) = value_targets;
-    pooled_risk_targets_.segment(at, per_set) = risk_targets;
-    // The further constraints, each with its own critic, as the first.
-    stats.extra_risk_target_sums.resize(extra_risks_.size(), 0.0);
-    for (std::size_t k = 0; k < extra_risks_.size(); ++k) {
-      const agents::Critic& critic = extra_risks_[k];
+    // Every constraint's risk, with its own critic (constraint 0: the task's own risk).
+    for (std::size_t k = 0; k < m; ++k) {
+      const agents::Critic& critic = risk_critic(k);
       risk_values = critic.predict(s.observations, ws).row(0).transpose();
       final_risk_values = critic.predict(s.final_observations, ws).row(0).transpose();
-      const double cut = critic.predict(s.cut_observation, ws)(0, 0);
-      if (!risk_values.allFinite() || !std::isfinite(cut)) {
-        throw std::runtime_error("training stopped: a critic produced a non-finite value (epoch " +
-                                 std::to_string(epoch_ + 1) + ")");
-      }
-      risks = s.risks.row(static_cast<Eigen::Index>(k + 1)).transpose();
-      Eigen::VectorXd& advantages = b.risk_advantages[k + 1];
-      advantages.resize(per_set);
-      agents::compute_gae(view(risks), view(risk_values), s.ends, view(final_risk_values), cut, config_.risk_gamma,
-                          config_.risk_gae_lambda, view(advantages), view(risk_targets));
-      b.risk_estimates(static_cast<Eigen::Index>(k + 1)) = risk_targets.mean();
-      stats.extra_risk_target_sums[k] += risk_targets.sum();
-      pooled_extra_risk_targets_[k].resize(total);
-      pooled_extra_risk_targets_[k].segment(at, per_set) = risk_targets;
+      const double cut_risk_value = critic.predict(s.cut_observation, ws)(0, 0);
+      if (!risk_values.allFinite() || !std::isfinite(cut_risk_value)) throw critic_failed();
+      risks = s.risks.row(static_cast<Eigen::Index>(k)).transpose();
+      b.risk_advantages[k].resize(per_set);
+      agents::compute_gae(view(risks), view(risk_values), s.ends, view(final_risk_values), cut_risk_value,
+                          config_.risk_gamma, config_.risk_gae_lambda, view(b.risk_advantages[k]),
+                          view(risk_targets));
+      // docs/paper.md, "The risk estimate": J_risk of a set is the mean of its discounted risk-to-go targets.
+      b.risk_estimates(static_cast<Eigen::Index>(k)) = risk_targets.mean();
+      stats.risk_target_sums[k] += risk_targets.sum();
+      pooled_risk_targets_[k].segment(at, per_set) = risk_targets;
     }
   }
   stats.samples = total;
@@ -249,11 +235,10 @@ Trainer::IterationStats Trainer::iteration() {
   // come from the critics before this fit.
   stats.value_loss = value_.fit(pooled_states_, pooled_value_targets_, value_adam_, config_.critic_epochs,
                                 config_.critic_minibatch, critic_rng_);
-  stats.risk_loss = risk_.fit(pooled_states_, pooled_risk_targets_, risk_adam_, config_.critic_epochs,
-                              config_.critic_minibatch, critic_rng_);
-  for (std::size_t k = 0; k < extra_risks_.size(); ++k) {  // their losses are not averaged into risk_loss
-    extra_risks_[k].fit(pooled_states_, pooled_extra_risk_targets_[k], extra_risk_adams_[k], config_.critic_epochs,
-                        config_.critic_minibatch, critic_rng_);
+  for (std::size_t k = 0; k < m; ++k) {  // risk_loss is the first constraint's critic's
+    const double loss = risk_critic(k).fit(pooled_states_, pooled_risk_targets_[k], k == 0 ? risk_adam_ : extra_risk_adams_[k - 1],
+                                           config_.critic_epochs, config_.critic_minibatch, critic_rng_);
+    if (k == 0) stats.risk_loss = loss;
   }
   const UpdateDiagnostics d = algorithm_->update(batches_, policy_, algorithm_rng_);
   ++iterations_;
@@ -277,17 +262,15 @@ void Trainer::evaluate(EpochStats& stats) {
   Eigen::MatrixXd state(obs.size(), 1);
   Eigen::VectorXd action(static_cast<Eigen::Index>(spec.action_dim()));  // reused: the loop allocates nothing
   agents::PolicyWorkspace ws;
-  std::vector<double> episode_risks;
-  const std::size_t extra = extra_risks_.size();
-  std::vector<std::vector<double>> extra_episode_risks(extra);
-  std::vector<double> extra_to_go_sums(extra, 0.0);
+  const std::size_t m = spec.risk_dim();
+  std::vector<std::vector<double>> episode_risks(m);  // per constraint, the episode's risks
+  std::vector<double> risk_to_go_sums(m, 0.0);
   std::vector<double> info(spec.metric_names.size()), info_sum(spec.metric_names.size(), 0.0);
-  double total_return = 0.0, squared_returns = 0.0, risk_to_go_sum = 0.0, violations = 0.0, successes = 0.0;
+  double total_return = 0.0, squared_returns = 0.0, violations = 0.0, successes = 0.0;
   std::int64_t steps = 0;
   for (int k = 0; k < config_.eval_episodes; ++k) {
     eval_env_->reset(seeds.next_u64(), {obs.data(), static_cast<std::size_t>(obs.size())});
-    episode_risks.clear();
-    for (auto& r : extra_episode_risks) r.clear();
+    for (auto& r : episode_risks) r.clear();
     double episode_return = 0.0;
     bool episode_violated = false, terminated = false;
     for (;;) {
@@ -308,8 +291,7 @@ void Trainer::evaluate(EpochStats& stats) {
       episode_return += r.reward;
       eval_env_->task_metrics(info);
       for (std::size_t k2 = 0; k2 < info.size(); ++k2) info_sum[k2] += info[k2];
-      episode_risks.push_back(risk(0));
-      for (std::size_t c = 0; c < extra; ++c) extra_episode_risks[c].push_back(risk(static_cast<Eigen::Index>(c + 1)));
+      for (std::size_t c = 0; c < m; ++c) episode_risks[c].push_back(risk(static_cast<Eigen::Index>(c)));
       violations += risk(0) > 0.0 ? 1.0 : 0.0;
       episode_violated = episode_violated || risk(0) > 0.0;
       terminated = r.terminated;
@@ -319,26 +301,20 @@ void Trainer::evaluate(EpochStats& stats) {
     squared_returns += episode_return * episode_return;
     successes += terminated && !episode_violated ? 1.0 : 0.0;  // the learners' definition of a success
     // Discounted risk-to-go at every step of the episode (the risk estimate's definition).
-    double to_go = 0.0;
-    for (std::size_t t = episode_risks.size(); t-- > 0;) {
-      to_go = episode_risks[t] + config_.risk_gamma * to_go;
-      risk_to_go_sum += to_go;
-    }
-    for (std::size_t c = 0; c < extra; ++c) {
-      double c_to_go = 0.0;
-      for (std::size_t t = extra_episode_risks[c].size(); t-- > 0;) {
-        c_to_go = extra_episode_risks[c][t] + config_.risk_gamma * c_to_go;
-        extra_to_go_sums[c] += c_to_go;
+    for (std::size_t c = 0; c < m; ++c) {
+      double to_go = 0.0;
+      for (std::size_t t = episode_risks[c].size(); t-- > 0;) {
+        to_go = episode_risks[c][t] + config_.risk_gamma * to_go;
+        risk_to_go_sums[c] += to_go;
       }
     }
-    steps += static_cast<std::int64_t>(episode_risks.size());
+    steps += static_cast<std::int64_t>(episode_risks[0].size());
   }
   const double episodes = static_cast<double>(config_.eval_episodes);
   stats.eval_return = episodes > 0 ? total_return / episodes : std::numeric_limits<double>::quiet_NaN();
-  stats.eval_risk_estimate = steps > 0 ? risk_to_go_sum / static_cast<double>(steps) : 0.0;
-  stats.extra_eval_risk_estimates.resize(extra);
-  for (std::size_t k = 0; k < extra; ++k)
-    stats.extra_eval_risk_estimates[k] = steps > 0 ? extra_to_go_sums[k] / static_cast<double>(steps) : 0.0;
+  for (std::size_t c = 0; c < m; ++c) risk_to_go_sums[c] = steps > 0 ? risk_to_go_sums[c] / static_cast<double>(steps) : 0.0;
+  stats.eval_risk_estimate = risk_to_go_sums[0];
+  stats.extra_eval_risk_estimates.assign(risk_to_go_sums.begin() + 1, risk_to_go_sums.end());
   stats.eval_violations = episodes > 0 ? violations / episodes : 0.0;
   stats.eval_success_rate = episodes > 0 ? successes / episodes : 0.0;
   if (config_.eval_episodes > 1) {  // sample std of the episode returns / sqrt(n)
@@ -358,18 +334,16 @@ EpochStats Trainer::run_epoch() {
   ++epoch_;
   EpochStats stats;
   stats.epoch = epoch_;
-  double risk_targets = 0.0, kl = 0.0, entropy = 0.0, value_loss = 0.0, risk_loss = 0.0, return_sum = 0.0,
-         risk_sum = 0.0;
+  double kl = 0.0, entropy = 0.0, value_loss = 0.0, risk_loss = 0.0, return_sum = 0.0, risk_sum = 0.0;
   std::int64_t samples = 0;
-  std::vector<double> extra_risk_targets(extra_risks_.size(), 0.0);
+  std::vector<double> risk_targets(1 + extra_risks_.size(), 0.0);  // per constraint
   for (int it = 0; it < config_.iterations_per_epoch; ++it) {
     if (stop_flag_ && stop_flag_->load(std::memory_order_relaxed)) {
       stopped_ = true;
       return stats;
     }
     const IterationStats s = iteration();
-    risk_targets += s.risk_target_sum;
-    for (std::size_t k = 0; k < extra_risk_targets.size(); ++k) extra_risk_targets[k] += s.extra_risk_target_sums[k];
+    for (std::size_t k = 0; k < risk_targets.size(); ++k) risk_targets[k] += s.risk_target_sums[k];
     samples += s.samples;
     kl += s.kl;
     entropy += s.entropy;
@@ -390,10 +364,9 @@ EpochStats Trainer::run_epoch() {
   stats.env_steps = env_steps_;
   stats.mean_return = stats.episodes > 0 ? return_sum / stats.episodes : nan;
   stats.risk_per_episode = stats.episodes > 0 ? risk_sum / stats.episodes : nan;
-  stats.risk_estimate = samples > 0 ? risk_targets / static_cast<double>(samples) : 0.0;
-  stats.extra_risk_estimates.resize(extra_risk_targets.size());
-  for (std::size_t k = 0; k < extra_risk_targets.size(); ++k)
-    stats.extra_risk_estimates[k] = samples > 0 ? extra_risk_targets[k] / static_cast<double>(samples) : 0.0;
+  for (double& t : risk_targets) t = samples > 0 ? t / static_cast<double>(samples) : 0.0;
+  stats.risk_estimate = risk_targets[0];
+  stats.extra_risk_estimates.assign(risk_targets.begin() + 1, risk_targets.end());
   stats.kl = kl / iterations;
   stats.entropy = entropy / iterations;
   stats.value_loss = value_loss / iterations;

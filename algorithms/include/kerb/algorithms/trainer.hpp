@@ -154,11 +154,13 @@ class Trainer {
 
  private:
   struct IterationStats {
-    double risk_target_sum = 0.0, kl = 0.0, entropy = 0.0, value_loss = 0.0, risk_loss = 0.0;
-    std::vector<double> extra_risk_target_sums;
+    std::vector<double> risk_target_sums;  // per constraint
+    double kl = 0.0, entropy = 0.0, value_loss = 0.0, risk_loss = 0.0;
     std::int64_t samples = 0;
   };
   IterationStats iteration();
+  // Constraint k's risk critic: risk_ for the first, extra_risks_[k - 1] after it.
+  agents::Critic& risk_critic(std::size_t k) { return k == 0 ? risk_ : extra_risks_[k - 1]; }
   void evaluate(EpochStats& stats);
 
   TrainerConfig config_;
@@ -181,8 +183,8 @@ class Trainer {
   IterationCallback on_iteration_;
   // Per-iteration scratch: pooled critic inputs and targets.
   Eigen::MatrixXd pooled_states_;
-  Eigen::VectorXd pooled_value_targets_, pooled_risk_targets_;
-  std::vector<Eigen::VectorXd> pooled_extra_risk_targets_;
+  Eigen::VectorXd pooled_value_targets_;
+  std::vector<Eigen::VectorXd> pooled_risk_targets_;  // per constraint
 };
 
 }  // namespace kerb::algorithms
