@@ -221,10 +221,6 @@ void RiskPenalty::restore(const AlgorithmState& state, std::string_view algorith
     require_no_state(algorithm, state);
     return;
   }
-  if (multipliers_.size() == 1) {
-    multipliers_[0]->restore(state);
-    return;
-  }
   // Each multiplier its own entries, told apart by their suffixes (constraint 0: none).
   std::vector<AlgorithmState> parts(multipliers_.size());
   for (const auto& [name, values] : state) {
