@@ -184,6 +184,25 @@ EXPERIMENTS = {
                                 merged(PRESET, CPO_LARGE, BATCH2048,
                                        {"env.near_miss_margin_m": 0.75, "env.near_miss_risk": 1}),
                                 "7 with a near miss (0.75 m margin) adding risk 1 per 0.1 s"),
+    # 9. More exploration noise: a std floor of 0.3 collided in 6.4% and of 1.5 in 3.0% (step 6); does a
+    # still larger floor teach the mean action wider margins? init_std keeps init_std - std_floor at 0.5.
+    "step9_floor2_cpo": ("train", "cpo", 100,
+                         merged(PRESET, CPO_LARGE, BATCH2048, {"policy.init_std": 2.5, "policy.std_floor": 2.0}),
+                         "7 with the std floor 2 m/s^2 (init_std 2.5)"),
+    "step9_floor25_cpo": ("train", "cpo", 100,
+                          merged(PRESET, CPO_LARGE, BATCH2048, {"policy.init_std": 3.0, "policy.std_floor": 2.5}),
+                          "7 with the std floor 2.5 m/s^2 (init_std 3)"),
+    # A policy that sees the conflicts: each zone's two crossing orders' time gaps at constant speeds
+    # (env.observation_conflict_gap_scale_s), which the network otherwise computes from l and v itself.
+    "step9_gaps_cpo": ("train", "cpo", 100,
+                       merged(PRESET, CPO_LARGE, BATCH2048, {"env.observation_conflict_gap_scale_s": 5}),
+                       "7 observing each conflict zone's two gaps at constant speeds (in 5 s)"),
+    "step9_gaps_pcpo": ("train", "pcpo", 100,
+                        merged(PRESET, CPO_LARGE, BATCH2048, {"env.observation_conflict_gap_scale_s": 5}),
+                        "7 observing each conflict zone's two gaps at constant speeds (in 5 s)"),
+    "step9_gaps_ppo": ("train", "ppo", 100,
+                       merged(PRESET, PPO_LARGE, BATCH2048, {"env.observation_conflict_gap_scale_s": 5}),
+                       "7 observing each conflict zone's two gaps at constant speeds (in 5 s)"),
 }
 
 

@@ -480,6 +480,8 @@ void validate(const IntersectionConfig& c) {
           c.observation_speed_offset_mps, "must be finite");
   require(std::isfinite(c.observation_speed_scale_mps) && c.observation_speed_scale_mps > 0.0,
           "observation_speed_scale_mps", c.observation_speed_scale_mps, "must be > 0 m/s");
+  require(std::isfinite(c.observation_conflict_gap_scale_s) && c.observation_conflict_gap_scale_s >= 0.0,
+          "observation_conflict_gap_scale_s", c.observation_conflict_gap_scale_s, "must be >= 0 s (0: not observed)");
 }
 
 IntersectionSetup load_intersection(Config& cfg) {
@@ -513,6 +515,8 @@ IntersectionSetup load_intersection(Config& cfg) {
       cfg.get_double("env.observation_speed_offset_mps", e.observation_speed_offset_mps, -kBig, kBig);
   e.observation_speed_scale_mps =
       cfg.get_double("env.observation_speed_scale_mps", e.observation_speed_scale_mps, 1e-3, kBig);
+  e.observation_conflict_gap_scale_s =
+      cfg.get_double("env.observation_conflict_gap_scale_s", e.observation_conflict_gap_scale_s, 0.0, kBig);
   validate(e);
   const std::string layout_path = cfg.get_path("env.layout", assets_dir() + "/intersections/crossing.toml");
   setup.layout = std::make_shared<const IntersectionLayout>(load_intersection_layout(layout_path));
@@ -556,6 +560,17 @@ IntersectionEnv::IntersectionEnv(std::shared_ptr<const IntersectionLayout> layou
     spec_.action_low.push_back(-config_.accel_limit_mps2);
     spec_.action_high.push_back(config_.accel_limit_mps2);
   }
+  if (config_.observation_conflict_gap_scale_s > 0.0) {
+    for (const ConflictZone& z : find_conflict_zones(*layout_, config_.vehicle_length_m, config_.vehicle_width_m)) {
+      if (!z.exists) continue;
+      gap_zones_.push_back(z);
+      const std::size_t a = z.path_a + 1, b = z.path_b + 1;
+      const double ts = config_.observation_conflict_gap_scale_s;
+      spec_.observation_names.push_back(fmt::format("gap_{}_then_{}_s_over_{:g}", a, b, ts));
+      spec_.observation_names.push_back(fmt::format("gap_{}_then_{}_s_over_{:g}", b, a, ts));
+    }
+  }
+  observation_dim_ = spec_.observation_names.size();
   spec_.risk_names = {"collision"};
   spec_.metric_names = {"collision", "success", "vehicles_passed"};
   // One env step is one policy decision: action_repeat control periods.
@@ -607,9 +622,9 @@ bool IntersectionEnv::bodies_overlap(const std::array<double, kIntersectionVehic
 }
 
 void IntersectionEnv::reset(std::uint64_t seed, std::span<double> observation) {
-  if (observation.size() != 2 * kIntersectionVehicles) {
+  if (observation.size() != observation_dim_) {
     throw std::invalid_argument(fmt::format("intersection reset: observation buffer of size {}, expected {}",
-                                            observation.size(), 2 * kIntersectionVehicles));
+                                            observation.size(), observation_dim_));
   }
   Rng rng(seed);
   std::array<double, kIntersectionVehicles> l{}, v{}, s{};
@@ -630,9 +645,9 @@ void IntersectionEnv::reset(std::uint64_t seed, std::span<double> observation) {
 void IntersectionEnv::reset_to(const std::array<double, kIntersectionVehicles>& distance_to_middle_m,
                                const std::array<double, kIntersectionVehicles>& speed_mps,
                                std::span<double> observation) {
-  if (!observation.empty() && observation.size() != 2 * kIntersectionVehicles) {
+  if (!observation.empty() && observation.size() != observation_dim_) {
     throw std::invalid_argument(fmt::format("intersection reset: observation buffer of size {}, expected {}",
-                                            observation.size(), 2 * kIntersectionVehicles));
+                                            observation.size(), observation_dim_));
   }
   std::array<double, kIntersectionVehicles> s{};
   for (std::size_t i = 0; i < kIntersectionVehicles; ++i) {
@@ -673,6 +688,19 @@ void IntersectionEnv::observe(std::span<double> observation) const {
     observation[2 * i] = (layout_->paths[i].middle_s_m() - state_.s_m[i]) * inv_l;
     observation[2 * i + 1] = (state_.speed_mps[i] - config_.observation_speed_offset_mps) * inv_v;
   }
+  if (gap_zones_.empty()) return;
+  // Times to a zone's first and last arc length at the current speed (speeds are >= speed_min > 0).
+  const double inv_t = 1.0 / config_.observation_conflict_gap_scale_s;
+  auto time_to = [&](std::size_t i, double s_m) {
+    return std::max(0.0, s_m - state_.s_m[i]) / state_.speed_mps[i];
+  };
+  std::size_t k = 2 * kIntersectionVehicles;
+  for (const ConflictZone& z : gap_zones_) {
+    const double a_enter = time_to(z.path_a, z.a_enter_s_m), a_leave = time_to(z.path_a, z.a_leave_s_m);
+    const double b_enter = time_to(z.path_b, z.b_enter_s_m), b_leave = time_to(z.path_b, z.b_leave_s_m);
+    observation[k++] = (b_enter - a_leave) * inv_t;
+    observation[k++] = (a_enter - b_leave) * inv_t;
+  }
 }
 
 void IntersectionEnv::task_metrics(std::span<double> values) const {
@@ -685,8 +713,7 @@ void IntersectionEnv::task_metrics(std::span<double> values) const {
 StepResult IntersectionEnv::step(std::span<const double> action, std::span<double> observation,
                                  std::span<double> risk) {
   StepResult result;
-  if (action.size() != kIntersectionVehicles || observation.size() != 2 * kIntersectionVehicles ||
-      risk.size() != 1) {
+  if (action.size() != kIntersectionVehicles || observation.size() != observation_dim_ || risk.size() != 1) {
     result.status = StepStatus::kBadBufferSize;
     return result;
   }
@@ -885,7 +912,7 @@ IntersectionEvaluation evaluate_intersection(const IntersectionSetup& setup, con
   IntersectionEnv env(setup);
   Rng seeds(seed);
   double sum_return = 0.0, sum_return_sq = 0.0, sum_risk = 0.0, sum_passed = 0.0, control_periods = 0.0;
-  std::array<double, 2 * kIntersectionVehicles> obs{};
+  std::vector<double> obs(env.spec().observation_dim());
   std::array<double, 1> risk{};
   ev.per_episode.reserve(static_cast<std::size_t>(std::max(episodes, 0)));
   for (int k = 0; k < episodes; ++k) {

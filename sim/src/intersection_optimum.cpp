@@ -23,6 +23,7 @@ constexpr double kIgnored = 1e300;  // the "action" of a vehicle past its exit (
 IntersectionEnv control_period_env(const IntersectionSetup& setup) {
   IntersectionConfig c = setup.env;
   c.action_repeat = 1;
+  c.observation_conflict_gap_scale_s = 0.0;  // plans need no observation: positions and speeds only
   return IntersectionEnv(setup.layout, c);
 }
 
@@ -107,7 +108,8 @@ double simulate(const IntersectionEnv& start, const std::array<const Candidate*,
                 int& collision_step, bool& success, int& steps, IntersectionInfo& info) {
   IntersectionEnv env = start;
   const double lim = env.config().accel_limit_mps2;
-  std::array<double, 2 * kIntersectionVehicles> obs{};
+  std::array<double, kIntersectionMaxObservation> obs_buffer{};
+  const std::span<double> obs(obs_buffer.data(), env.spec().observation_dim());
   std::array<double, 1> risk{};
   std::array<double, kIntersectionVehicles> act{};
   double ret = 0.0;
@@ -269,7 +271,8 @@ double run_intersection_plan(IntersectionEnv& env,
   if (env.config().action_repeat != 1)
     throw std::invalid_argument("run_intersection_plan: plans are per control period (env action_repeat 1)");
   const double lim = env.config().accel_limit_mps2;
-  std::array<double, 2 * kIntersectionVehicles> obs{};
+  std::array<double, kIntersectionMaxObservation> obs_buffer{};
+  const std::span<double> obs(obs_buffer.data(), env.spec().observation_dim());
   std::array<double, 1> risk{};
   std::array<double, kIntersectionVehicles> act{};
   double ret = 0.0;
@@ -286,7 +289,8 @@ double run_intersection_plan(IntersectionEnv& env,
 IntersectionOptimum search_intersection_optimum(const IntersectionSetup& setup, std::uint64_t reset_seed,
                                                 const OptimumSearchOptions& options) {
   IntersectionEnv env = control_period_env(setup);
-  std::array<double, 2 * kIntersectionVehicles> obs{};
+  std::array<double, kIntersectionMaxObservation> obs_buffer{};
+  const std::span<double> obs(obs_buffer.data(), env.spec().observation_dim());
   env.reset(reset_seed, obs);
   return search_from(env, options);
 }

@@ -282,6 +282,7 @@ TEST(IntersectionConfig, BadValuesNameTheKey) {
   expect_error("env.action_repeat=0", "env.action_repeat");
   expect_error("env.near_miss_margin_m=-1", "env.near_miss_margin_m");
   expect_error("env.near_miss_risk=1", "env.near_miss_risk");  // with no margin
+  expect_error("env.observation_conflict_gap_scale_s=-1", "env.observation_conflict_gap_scale_s");
   expect_error("env.layout=/nonexistent/crossing.toml", "/nonexistent/crossing.toml");
 }
 
@@ -328,6 +329,78 @@ TEST(IntersectionEnv, ObservationIsTheScaledDistanceToTheMiddleAndSpeed) {
   EXPECT_DOUBLE_EQ(obs[5], 1.0);
   EXPECT_DOUBLE_EQ(env.pose(0).x_m, -30.0);  // l = 30 m before the middle point (0, -1.75)
   EXPECT_DOUBLE_EQ(env.distance_to_middle_m(1), 20.0);
+}
+
+IntersectionSetup with_gaps(double scale_s) {
+  IntersectionSetup setup = shipped();
+  setup.env.observation_conflict_gap_scale_s = scale_s;
+  return setup;
+}
+
+TEST(IntersectionEnv, ConflictGapsAreTheTimesOfEachOrderAtConstantSpeed) {
+  IntersectionEnv env(with_gaps(5.0));
+  const auto zones = find_conflict_zones(env.layout(), 4.8, 1.8);
+  ASSERT_EQ(env.spec().observation_dim(), 12u);  // 6 + 2 gaps for each of the three zones
+  EXPECT_EQ(env.spec().observation_names[6], "gap_1_then_2_s_over_5");
+  EXPECT_EQ(env.spec().observation_names[7], "gap_2_then_1_s_over_5");
+  EXPECT_EQ(env.spec().observation_names[11], "gap_3_then_2_s_over_5");
+  std::vector<double> obs(12);
+  const std::array<double, 3> l = {30.0, 20.0, 10.0}, v = {6.0, 10.0, 14.0};
+  env.reset_to(l, v, obs);
+  EXPECT_DOUBLE_EQ(obs[0], 30.0 / 50.0);  // positions and speeds come first, unchanged
+  EXPECT_DOUBLE_EQ(obs[5], 1.0);
+  for (std::size_t k = 0; k < 3; ++k) {
+    const ConflictZone& z = zones[k];
+    const double sa = env.layout().paths[z.path_a].middle_s_m() - l[z.path_a];
+    const double sb = env.layout().paths[z.path_b].middle_s_m() - l[z.path_b];
+    // Every vehicle is still before its zones here, so no time is clamped at 0.
+    ASSERT_LT(sa, z.a_enter_s_m);
+    ASSERT_LT(sb, z.b_enter_s_m);
+    const double a_enter = (z.a_enter_s_m - sa) / v[z.path_a], a_leave = (z.a_leave_s_m - sa) / v[z.path_a];
+    const double b_enter = (z.b_enter_s_m - sb) / v[z.path_b], b_leave = (z.b_leave_s_m - sb) / v[z.path_b];
+    EXPECT_NEAR(obs[6 + 2 * k], (b_enter - a_leave) / 5.0, 1e-12) << k;
+    EXPECT_NEAR(obs[7 + 2 * k], (a_enter - b_leave) / 5.0, 1e-12) << k;
+  }
+  // Past its zones a vehicle's times are 0: the order is decided and its gap is the other's time to it.
+  env.reset_to({-10.0, 20.0, 40.0}, {10.0, 10.0, 10.0}, obs);
+  const double sb = env.layout().paths[1].middle_s_m() - 20.0;
+  EXPECT_NEAR(obs[6], (zones[0].b_enter_s_m - sb) / 10.0 / 5.0, 1e-12);
+  EXPECT_NEAR(obs[7], -(zones[0].b_leave_s_m - sb) / 10.0 / 5.0, 1e-12);
+  // Off by default: the paper's six entries, and a buffer of 12 is refused.
+  IntersectionEnv plain(shipped());
+  EXPECT_EQ(plain.spec().observation_dim(), 6u);
+  EXPECT_THROW(plain.reset_to(l, v, obs), std::invalid_argument);
+}
+
+TEST(IntersectionEnv, AConstantSpeedCollisionAlwaysHasAPairWithBothGapsNegative) {
+  // The zones are conservative, so an order whose gap is >= 0 clears its zone at constant speeds: a
+  // collision at constant speeds needs a pair whose two orders both fail. Checked on random starts,
+  // and the gaps must not flag every start either.
+  IntersectionEnv env(with_gaps(1.0));
+  std::vector<double> obs(12);
+  std::array<double, 1> risk{};
+  const std::array<double, 3> zero{};
+  int collisions = 0, flagged = 0, flagged_without_collision = 0;
+  constexpr int kStarts = 2000;
+  for (int k = 0; k < kStarts; ++k) {
+    env.reset(1000 + k, obs);
+    bool conflict = false;
+    for (std::size_t z = 0; z < 3; ++z) conflict |= std::max(obs[6 + 2 * z], obs[7 + 2 * z]) < 0.0;
+    StepResult r;
+    do r = env.step(zero, obs, risk);
+    while (!r.terminated && !r.truncated);
+    collisions += env.info().collision;
+    flagged += conflict;
+    flagged_without_collision += conflict && !env.info().collision;
+    if (env.info().collision) {
+      EXPECT_TRUE(conflict) << "start " << k;
+    }
+  }
+  EXPECT_GE(collisions, kStarts / 3);               // constant speed collides in about 60% of starts
+  EXPECT_LT(flagged, kStarts - kStarts / 10);        // not every start looks like a conflict
+  EXPECT_LT(flagged_without_collision, kStarts / 5);  // and the zones are not much wider than the bodies
+  std::printf("  %d starts: %d collide at constant speed, %d have a pair with both gaps < 0 (%d of them no collision)\n",
+              kStarts, collisions, flagged, flagged_without_collision);
 }
 
 /// First step (1-based) at whose end a vehicle at constant speed v has covered more than d.

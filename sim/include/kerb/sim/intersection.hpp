@@ -153,6 +153,9 @@ struct IntersectionConfig {
   double observation_distance_scale_m = 50.0;  ///< observation l_i / this
   double observation_speed_offset_mps = 10.0;  ///< observation (v_i - offset) / scale
   double observation_speed_scale_mps = 4.0;    ///< see observation_speed_offset_mps
+  /// > 0: the observation also holds each conflict zone's two gaps at constant speeds, in units of this
+  /// many seconds (see IntersectionEnv); 0: positions and speeds only (the paper's observation)
+  double observation_conflict_gap_scale_s = 0.0;
 };
 
 /// Throws ConfigError naming the field (env.<key>) that is out of range.
@@ -171,6 +174,8 @@ IntersectionSetup load_intersection(Config& config);
 
 /// Number of vehicles of the task.
 inline constexpr std::size_t kIntersectionVehicles = 3;
+/// Largest observation: positions and speeds, and two gaps for each of the three pairs' conflict zones.
+inline constexpr std::size_t kIntersectionMaxObservation = 2 * kIntersectionVehicles + 2 * 3;
 
 /// The vehicles' raw state.
 struct IntersectionState {
@@ -195,7 +200,11 @@ struct IntersectionInfo {
 /// The intersection environment. Observation {l_1, v_1, l_2, v_2, l_3, v_3} scaled as
 /// l_i / observation_distance_scale_m and (v_i - observation_speed_offset_mps) /
 /// observation_speed_scale_mps, where l_i = middle_s - s_i is the signed distance along path i to its
-/// middle point (positive before it, negative after). Action {a_1, a_2, a_3}, m/s^2, clipped to
+/// middle point (positive before it, negative after). With observation_conflict_gap_scale_s > 0 it
+/// continues, for each conflict zone of vehicles a < b, with the two gaps {t_b,enter - t_a,leave,
+/// t_a,enter - t_b,leave} / observation_conflict_gap_scale_s, where t_enter and t_leave are the times to
+/// reach the zone's first and last arc length at the vehicle's current speed (0 once reached): a gap
+/// >= 0 means that order clears the zone at constant speeds. Action {a_1, a_2, a_3}, m/s^2, clipped to
 /// +-accel_limit_mps2. Reward reward_per_step + reward_per_pass per vehicle passing its exit in the step
 /// + reward_success when the last one passes; risk {collision_risk on a collision step, else 0}, plus
 /// near_miss_risk for each control period that ends with two bodies, grown by near_miss_margin_m on
@@ -260,6 +269,8 @@ class IntersectionEnv final : public Env {
 
   std::shared_ptr<const IntersectionLayout> layout_;
   IntersectionConfig config_;
+  std::vector<ConflictZone> gap_zones_;  // the zones whose gaps are observed (none unless configured)
+  std::size_t observation_dim_ = 0;
   EnvSpec spec_;
   IntersectionState state_;
   IntersectionInfo info_;
