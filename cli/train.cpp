@@ -31,8 +31,11 @@ namespace fs = std::filesystem;
 /// The preset schema this build reads.
 constexpr std::int64_t kSchemaVersion = 1;
 
-agents::Checkpoint make_checkpoint(const algorithms::Trainer& trainer) {
-  agents::Checkpoint c{trainer.policy(), trainer.normalizer(), {}, trainer.algorithm().state()};
+/// The trainer's networks and state; the policy is the learners' (delivered = false, the state training
+/// continues from) or the one the run delivers (train.policy_average_epochs).
+agents::Checkpoint make_checkpoint(const algorithms::Trainer& trainer, bool delivered = false) {
+  agents::Checkpoint c{delivered ? trainer.delivered_policy() : trainer.policy(), trainer.normalizer(), {},
+                       trainer.algorithm().state()};
   c.critics.push_back({"value", trainer.value_critic()});
   c.critics.push_back({"risk", trainer.risk_critic()});
   for (std::size_t k = 0; k < trainer.extra_risk_critics().size(); ++k)  // the further constraints'
@@ -319,7 +322,7 @@ int run_train(const TrainOptions& o) {
     std::fflush(stdout);
     return 128 + signal;
   }
-  agents::save_checkpoint(dir / "checkpoints" / "final.kerbckpt", make_checkpoint(trainer));
+  agents::save_checkpoint(dir / "checkpoints" / "final.kerbckpt", make_checkpoint(trainer, true));
   fmt::print("kerb train: done; progress {}, checkpoint {}\n", (dir / "progress.csv").string(),
              (dir / "checkpoints" / "final.kerbckpt").string());
   return 0;

@@ -203,6 +203,11 @@ EXPERIMENTS = {
     "step9_gaps_ppo": ("train", "ppo", 100,
                        merged(PRESET, PPO_LARGE, BATCH2048, {"env.observation_conflict_gap_scale_s": 5}),
                        "7 observing each conflict zone's two gaps at constant speeds (in 5 s)"),
+    # The final policy is one draw from the last updates' jitter (the same run's epoch 60 to 100 policies
+    # collide in 18 to 31 of the 1000 starts): deliver the mean of the last 20 epochs' policies instead.
+    "step9_average20_cpo": ("train", "cpo", 100,
+                            merged(PRESET, CPO_LARGE, BATCH2048, {"train.policy_average_fraction": 0.2}),
+                            "7 delivering the mean of the last 20 epochs' policies"),
 }
 
 

@@ -59,6 +59,8 @@ void check(const TrainerConfig& c) {
   require(c.critic_epochs >= 1, "critic_epochs must be >= 1");
   require(c.critic_minibatch >= 1, "critic_minibatch must be >= 1");
   require(c.eval_episodes >= 0, "eval_episodes must be >= 0");
+  require(c.policy_average_fraction >= 0.0 && c.policy_average_fraction <= 1.0,
+          "policy_average_fraction must be in [0, 1]");
 }
 
 }  // namespace
@@ -83,6 +85,7 @@ TrainerConfig load_trainer_config(sim::Config& cfg) {
   c.critic_minibatch = cfg.get_int("train.critic_minibatch", c.critic_minibatch, 1, 100000000);
   c.normalize_observations = cfg.get_bool("train.normalize_observations", c.normalize_observations);
   c.eval_episodes = static_cast<int>(cfg.get_int("train.eval_episodes", c.eval_episodes, 0, 100000));
+  c.policy_average_fraction = cfg.get_double("train.policy_average_fraction", c.policy_average_fraction, 0.0, 1.0);
   c.seed = static_cast<std::uint64_t>(cfg.get_int("train.seed", static_cast<std::int64_t>(c.seed), 0,
                                                   std::numeric_limits<std::int64_t>::max()));
   c.policy.init_std = cfg.get_double("policy.init_std", c.policy.init_std, 1e-6, 1e6);
@@ -133,6 +136,7 @@ Trainer::Trainer(const TrainerConfig& config, const EnvFactory& make_env,
       algorithm_(std::move(algorithm)),
       pool_(threads),
       policy_(policy_for(*make_env(0, 1), config.policy)),
+      averaged_(policy_),
       value_(policy_.observation_dim(), config.critic),
       risk_(policy_.observation_dim(), config.critic),
       value_adam_(value_.param_count(), critic_adam(config)),
@@ -279,7 +283,7 @@ void Trainer::evaluate(EpochStats& stats) {
       } else {
         state.col(0) = obs;
       }
-      action = policy_.mean_action(state, ws).col(0);
+      action = delivered_policy().mean_action(state, ws).col(0);
       const sim::StepResult r = eval_env_->step({action.data(), static_cast<std::size_t>(action.size())},
                                                 {obs.data(), static_cast<std::size_t>(obs.size())},
                                                 {risk.data(), static_cast<std::size_t>(risk.size())});
@@ -371,10 +375,24 @@ EpochStats Trainer::run_epoch() {
   stats.entropy = entropy / iterations;
   stats.value_loss = value_loss / iterations;
   stats.risk_loss = risk_loss / iterations;
+  // Polyak-Ruppert averaging of the iterates (Polyak and Juditsky 1992; over epochs' ends as in
+  // stochastic weight averaging, Izmailov et al. 2018): a running mean, so the mean of n epochs is exact
+  // up to rounding whatever n.
+  if (epoch_ > config_.epochs - averaged_epochs_wanted()) {
+    if (++averaged_epochs_ == 1) {
+      averaged_.params() = policy_.params();
+    } else {
+      averaged_.params() += (policy_.params() - averaged_.params()) / static_cast<double>(averaged_epochs_);
+    }
+  }
   evaluate(stats);
   stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   stats.steps_per_second = stats.seconds > 0 ? static_cast<double>(samples) / stats.seconds : 0.0;
   return stats;
+}
+
+int Trainer::averaged_epochs_wanted() const {
+  return static_cast<int>(std::ceil(config_.policy_average_fraction * config_.epochs - 1e-9));
 }
 
 void Trainer::run(const EpochCallback& on_epoch) {

@@ -76,6 +76,41 @@ TEST(Trainer, TheStopFlagEndsTheRunAtAnIterationBoundary) {
   }
 }
 
+// train.policy_average_fraction: the delivered policy is the mean of the policies at the ends of the
+// last epochs (computed here as a plain sum), the learners' policy is untouched by it, and the
+// evaluation measures the delivered one.
+TEST(Trainer, PolicyAveragingDeliversTheMeanOfTheLastEpochsPolicies) {
+  TrainingSetup s = shipped();
+  s.train.iterations_per_epoch = 3;
+  s.train.epochs = 5;
+  auto plain = make_trainer(s, 1, "pcpo");
+  s.train.policy_average_fraction = 0.5;  // ceil(2.5): the last 3 of 5 epochs
+  auto averaging = make_trainer(s, 1, "pcpo");
+  Eigen::VectorXd sum = Eigen::VectorXd::Zero(plain->policy().params().size());
+  for (int e = 1; e <= 5; ++e) {
+    const EpochStats p = plain->run_epoch();
+    const EpochStats a = averaging->run_epoch();
+    EXPECT_EQ(plain->policy().params(), averaging->policy().params()) << e;  // learning is unchanged
+    EXPECT_EQ(p.risk_estimate, a.risk_estimate) << e;
+    if (e < 3) {  // before the window: the last policy, evaluated as without averaging
+      EXPECT_EQ(&averaging->delivered_policy(), &averaging->policy());
+      EXPECT_EQ(p.eval_return, a.eval_return) << e;
+      continue;
+    }
+    sum += plain->policy().params();
+    const Eigen::VectorXd mean = sum / static_cast<double>(e - 2);
+    const Eigen::VectorXd& delivered = averaging->delivered_policy().params();
+    EXPECT_LT((delivered - mean).cwiseAbs().maxCoeff(), 1e-12 * (1.0 + mean.cwiseAbs().maxCoeff())) << e;
+    if (e > 3) {
+      EXPECT_GT((delivered - averaging->policy().params()).norm(), 0.0) << e;  // a mean, not the last
+      EXPECT_NE(p.eval_return, a.eval_return) << e;  // the evaluation measures the mean
+    }
+  }
+  EXPECT_EQ(averaging->averaged_epochs_wanted(), 3);
+  s.train.policy_average_fraction = 1.5;
+  EXPECT_THROW(make_trainer(s, 1), std::invalid_argument);
+}
+
 TEST(Trainer, RejectsSettingsOutOfRange) {
   TrainingSetup s = shipped();
   s.train.gamma = 1.5;

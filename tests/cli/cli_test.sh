@@ -54,6 +54,20 @@ if [ "$(cd "$run/rf/checkpoints" && ls | tr '\n' ' ')" != "epoch_0001.kerbckpt f
   failures=$((failures + 1))
 fi
 expect 0 "mean \|d\|" -- eval --checkpoint "$run/r/checkpoints/final.kerbckpt" --episodes 2
+# Without averaging the final checkpoint is the last epoch's; with train.policy_average_fraction it holds the
+# mean of the last epochs' policies (the trainer's tests check the mean), the epoch checkpoints the learners'.
+if ! cmp -s "$run/r/checkpoints/final.kerbckpt" "$run/r/checkpoints/epoch_0002.kerbckpt"; then
+  echo "FAIL: without averaging final.kerbckpt should equal epoch_0002.kerbckpt"; failures=$((failures + 1))
+fi
+expect 0 "kerb train: done" -- train --task lane_keeping --algo ppo --seed 3 --epochs 2 --out "$run/avg" --threads 2 \
+  --set train.iterations_per_epoch=2 --set train.checkpoint_every=1 --set train.policy_average_fraction=1
+if ! cmp -s "$run/r/checkpoints/epoch_0002.kerbckpt" "$run/avg/checkpoints/epoch_0002.kerbckpt" ||
+   cmp -s "$run/avg/checkpoints/final.kerbckpt" "$run/avg/checkpoints/epoch_0002.kerbckpt"; then
+  echo "FAIL: with averaging the epoch checkpoints should be the plain run's and final.kerbckpt differ"
+  failures=$((failures + 1))
+fi
+expect 2 "train.policy_average_fraction: 1.5 is out of range" -- train --task lane_keeping --epochs 2 \
+  --out "$run/avg_bad" --set train.policy_average_fraction=1.5
 expect 2 "unknown configuration key: --set train.epoch" -- train --epochs 1 --out "$run/s" --set train.epoch=3
 expect 2 "cannot open" -- eval --checkpoint "$run/none.kerbckpt"
 

@@ -45,6 +45,9 @@ struct TrainerConfig {
   bool normalize_observations = false;    ///< running observation normalizer (saved with the policy)
   int eval_episodes = 2;                  ///< mean-action evaluation episodes per epoch
   std::uint64_t seed = 1;                 ///< fixes everything: networks, learners, evaluation
+  double policy_average_fraction = 0.0;  ///< > 0: the run delivers the mean of the policy parameters at the
+                                         ///< ends of its last ceil(this x epochs) epochs (Polyak-Ruppert
+                                         ///< averaging of the iterates); 0: the last policy
   agents::PolicyConfig policy;            ///< the policy network and its initial distribution
   agents::CriticConfig critic;            ///< the value and risk critics' networks
 };
@@ -107,6 +110,9 @@ class Trainer {
   /// Sets the per-iteration callback.
   void on_iteration(IterationCallback callback) { on_iteration_ = std::move(callback); }
 
+  /// Epochs whose policies the delivered policy averages: ceil(policy_average_fraction x epochs).
+  int averaged_epochs_wanted() const;
+
   /// Runs config().epochs epochs. Throws std::runtime_error when the policy produces a non-finite
   /// action or a critic a non-finite value (the run stops; what was written stays).
   void run(const EpochCallback& on_epoch);
@@ -131,8 +137,12 @@ class Trainer {
   /// layers and action bounds.
   void set_initial_policy(const agents::GaussianPolicy& start);
 
-  /// The policy.
+  /// The policy the learners act with and the algorithm updates.
   const agents::GaussianPolicy& policy() const { return policy_; }
+  /// The policy the run delivers, which the epoch's evaluation measures and the final checkpoint holds:
+  /// within the averaged epochs (config().policy_average_fraction) the mean of the policies at the ends of
+  /// those epochs so far, else policy().
+  const agents::GaussianPolicy& delivered_policy() const { return averaged_epochs_ > 0 ? averaged_ : policy_; }
   /// The value critic.
   const agents::Critic& value_critic() const { return value_; }
   /// The risk critic (of the first constraint).
@@ -167,6 +177,8 @@ class Trainer {
   std::unique_ptr<Algorithm> algorithm_;
   agents::ThreadPool pool_;
   agents::GaussianPolicy policy_;
+  agents::GaussianPolicy averaged_;  // the running mean of policy_ at the ends of the averaged epochs
+  int averaged_epochs_ = 0;          // epochs in that mean
   agents::Critic value_, risk_;
   agents::Adam value_adam_, risk_adam_;
   std::vector<agents::Critic> extra_risks_;  // the further constraints' risk critics
