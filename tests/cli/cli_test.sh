@@ -66,6 +66,13 @@ if ! cmp -s "$run/r/checkpoints/epoch_0002.kerbckpt" "$run/avg/checkpoints/epoch
   echo "FAIL: with averaging the epoch checkpoints should be the plain run's and final.kerbckpt differ"
   failures=$((failures + 1))
 fi
+# scripts/average_checkpoints.py averages epoch checkpoints as the trainer does: the mean of the run's two
+# epoch policies evaluates as its final checkpoint.
+script_avg=$(/usr/bin/python3 "$(dirname "$0")/../../scripts/average_checkpoints.py" --last 2 --run "$run/avg" 2>&1)
+if [ "$("$kerb" eval --checkpoint "$run/avg/checkpoints/average_last_2.kerbckpt" --episodes 2 | grep -v checkpoint)" != \
+     "$("$kerb" eval --checkpoint "$run/avg/checkpoints/final.kerbckpt" --episodes 2 | grep -v checkpoint)" ]; then
+  echo "FAIL: average_checkpoints.py's mean does not evaluate as the trainer's ($script_avg)"; failures=$((failures + 1))
+fi
 expect 2 "train.policy_average_fraction: 1.5 is out of range" -- train --task lane_keeping --epochs 2 \
   --out "$run/avg_bad" --set train.policy_average_fraction=1.5
 expect 2 "unknown configuration key: --set train.epoch" -- train --epochs 1 --out "$run/s" --set train.epoch=3
