@@ -63,7 +63,10 @@ TEST(IntersectionLearning, CpoImprovesReturnAndCollisionsWithinEightEpochs) {
   auto trainer = make_intersection_trainer(t, "cpo");
   const sim::IntersectionEvaluation before = evaluate(t, trainer->policy(), 300);
   trainer->run(nullptr);
-  const sim::IntersectionEvaluation after = evaluate(t, trainer->policy(), 300);
+  // The policy the run delivers: with the preset's train.policy_average_fraction, the mean of its last
+  // ceil(0.2 x 8) = 2 epochs' policies.
+  ASSERT_NE(&trainer->delivered_policy(), &trainer->policy());
+  const sim::IntersectionEvaluation after = evaluate(t, trainer->delivered_policy(), 300);
   std::printf("CPO, 8 epochs on the intersection preset: return %.2f -> %.2f, collisions %ld -> %ld of 300\n",
               before.mean_return, after.mean_return, before.collisions, after.collisions);
   EXPECT_GT(after.mean_return, before.mean_return + 10.0)
