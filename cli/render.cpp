@@ -1,8 +1,12 @@
 // kerb render: episode videos and stills of a checkpoint or of the task's baseline controller.
 #include <fmt/format.h>
 
+#include <cctype>
 #include <filesystem>
+#include <fstream>
 #include <memory>
+#include <regex>
+#include <string>
 
 #include "commands.hpp"
 #include "kerb/agents/checkpoint.hpp"
@@ -13,11 +17,35 @@ namespace kerb::cli {
 
 namespace fs = std::filesystem;
 
+namespace {
+
+/// The HUD's name of a checkpoint: inside a run folder the run's algorithm and seed (its run.toml);
+/// elsewhere the file's name. Sets `epoch` from the file's name (epoch_NNNN) or, for the final
+/// checkpoint, to the run's epochs.
+std::string checkpoint_label(const std::string& checkpoint, int run_epochs, int& epoch) {
+  const fs::path file = fs::absolute(checkpoint);
+  const std::string name = file.filename().string();
+  std::smatch m;
+  if (std::regex_match(name, m, std::regex(R"(epoch_(\d{1,9})\.kerbckpt)"))) epoch = std::stoi(m[1].str());
+  std::ifstream run_toml(file.parent_path().parent_path() / "run.toml");
+  std::string line, algorithm, seed;
+  while (run_toml && std::getline(run_toml, line)) {
+    if (std::regex_match(line, m, std::regex(R"re(algorithm = "([^"]*)")re"))) algorithm = m[1].str();
+    if (std::regex_match(line, m, std::regex(R"(seed = (\d+))"))) seed = m[1].str();
+  }
+  if (algorithm.empty() || seed.empty()) return name;
+  if (name == "final.kerbckpt") epoch = run_epochs;
+  for (char& c : algorithm) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+  return fmt::format("{} seed {}{}", algorithm, seed, name == "interrupted.kerbckpt" ? "  interrupted" : "");
+}
+
+}  // namespace
+
 int run_render(const RenderOptions& o) {
   // A checkpoint inside a run folder renders on that run's configuration, as kerb eval does.
   sim::Config config = load_config_for(o.preset, o.checkpoint);
   const std::unique_ptr<Task> task = load_task(config);
-  read_training_keys(config);
+  const algorithms::TrainerConfig train = read_training_keys(config);
   config.check_all_used();
 
   render::VideoSettings settings;
@@ -37,7 +65,7 @@ int run_render(const RenderOptions& o) {
           fmt::format("checkpoint '{}': its policy does not fit the task {}", o.checkpoint, task->name()));
     }
     policy = mean_action_policy(*checkpoint);
-    settings.label = fs::path(o.checkpoint).filename().string();
+    settings.label = checkpoint_label(o.checkpoint, train.epochs, settings.epoch);
   } else {
     settings.label = "baseline";
   }

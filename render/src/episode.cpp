@@ -258,6 +258,18 @@ struct IntersectionRun {
             fmt::format("reward {:+.2f}  return {:+.2f}  risk {:.0f}{}", reward, episode_return,
                         risk.empty() ? 0.0 : risk[0], info.collision ? "  COLLISION" : "")};
   }
+  // A ring around the collision, once the episode has ended in one: centred between the two bodies.
+  std::vector<GroundRing> rings() const {
+    const sim::IntersectionInfo& info = env.info();
+    if (!done || !info.collision || info.collided_a < 0 || info.collided_b < 0) return {};
+    const sim::PathPose a = env.pose(static_cast<std::size_t>(info.collided_a));
+    const sim::PathPose b = env.pose(static_cast<std::size_t>(info.collided_b));
+    GroundRing ring;
+    ring.x_m = 0.5 * (a.x_m + b.x_m);
+    ring.y_m = 0.5 * (a.y_m + b.y_m);
+    ring.radius_m = 0.5 * std::hypot(a.x_m - b.x_m, a.y_m - b.y_m) + setup.env.vehicle_length_m;
+    return {ring};
+  }
   // The poses at a share t in [0, 1] of the last step: each car on its path at the arc length
   // interpolated between the step's ends (exact at both ends, on the path in between).
   std::vector<CarPose> at(double t) const {
@@ -320,6 +332,17 @@ RenderSummary render_intersection(const sim::IntersectionSetup& setup, const sim
                    still ? &still_png : nullptr);
       }
     }
+    // A collision stays on screen for kCollisionHoldSeconds, ringed, before the next episode.
+    const std::vector<GroundRing> rings = run.rings();
+    if (!rings.empty()) {
+      const std::vector<CarPose> poses = run.at(1.0);
+      const std::vector<std::string> hud = run.hud(settings, fmt::format("  episode {}", k + 1));
+      const int hold = static_cast<int>(std::lround(kCollisionHoldSeconds * settings.frames_per_step /
+                                                    setup.env.control_period_s));
+      for (int f = 0; f < hold; ++f) {
+        emit_frame(video, scene.draw(context, poses, settings.camera, 0, rings), settings, hud, nullptr);
+      }
+    }
   }
   return finish(video, summary, started);
 }
@@ -356,7 +379,7 @@ RenderSummary render_intersection_learners(const sim::IntersectionSetup& setup,
       for (int i = 0; i < learners; ++i) {
         const IntersectionRun& run = *runs[static_cast<std::size_t>(i)];
         const std::vector<CarPose> poses = run.at(static_cast<double>(f) / frames);
-        const std::uint8_t* pixels = scene.draw(context, poses, settings.camera);
+        const std::uint8_t* pixels = scene.draw(context, poses, settings.camera, 0, run.rings());
         cv::Mat cell = frame(grid.cell(i));
         rgba_to_bgr(pixels, grid.cell_w, grid.cell_h, cell);
         draw_hud(cell, run.hud(settings, fmt::format("  learner {}", i + 1)));

@@ -108,7 +108,8 @@ Scene::Scene(Scene&& other) noexcept
       min_x_(other.min_x_),
       min_y_(other.min_y_),
       max_x_(other.max_x_),
-      max_y_(other.max_y_) {
+      max_y_(other.max_y_),
+      margin_m_(other.margin_m_) {
   other.uploaded_to_ = 0;
   other.static_buffer_ = 0;
 }
@@ -175,25 +176,34 @@ void Scene::set_road(const sim::Road& road) {
   }
 }
 
-void Scene::set_intersection(const sim::IntersectionLayout& layout) {
+void Scene::set_intersection(const sim::IntersectionLayout& layout, double approach_m) {
   static_.clear();
+  margin_m_ = 5.0;
   min_x_ = min_y_ = 1e300;
   max_x_ = max_y_ = -1e300;
   for (const auto& r : layout.roads) {
     min_x_ = std::min({min_x_, r.start_x_m, r.end_x_m}), max_x_ = std::max({max_x_, r.start_x_m, r.end_x_m});
     min_y_ = std::min({min_y_, r.start_y_m, r.end_y_m}), max_y_ = std::max({max_y_, r.start_y_m, r.end_y_m});
   }
-  // The overview frames where the vehicles drive: their paths up to the exits (the roads run on).
+  // The overview frames where the vehicles meet: their paths from approach_m before the middle points
+  // to the exits (the roads and the paths' starts run on beyond the frame).
+  // Centred on the crossing (the mean of the middle points), so the HUD in a corner covers an approach.
   if (!layout.paths.empty()) {
-    min_x_ = min_y_ = 1e300;
-    max_x_ = max_y_ = -1e300;
+    double cx = 0.0, cy = 0.0, half_x = 0.0, half_y = 0.0;
     for (const auto& path : layout.paths) {
-      for (double s = 0.0; s <= path.exit_s_m(); s += 1.0) {
+      const sim::PathPose middle = path.at(path.middle_s_m());
+      cx += middle.x_m / static_cast<double>(layout.paths.size());
+      cy += middle.y_m / static_cast<double>(layout.paths.size());
+    }
+    for (const auto& path : layout.paths) {
+      for (double s = std::max(0.0, path.middle_s_m() - approach_m); s <= path.exit_s_m(); s += 1.0) {
         const sim::PathPose p = path.at(s);
-        min_x_ = std::min(min_x_, p.x_m), max_x_ = std::max(max_x_, p.x_m);
-        min_y_ = std::min(min_y_, p.y_m), max_y_ = std::max(max_y_, p.y_m);
+        half_x = std::max(half_x, std::abs(p.x_m - cx));
+        half_y = std::max(half_y, std::abs(p.y_m - cy));
       }
     }
+    min_x_ = cx - half_x, max_x_ = cx + half_x;
+    min_y_ = cy - half_y, max_y_ = cy + half_y;
   }
   for (std::size_t pass = 0; pass < 2; ++pass) {  // all asphalt first, then all markings above it
     for (const auto& r : layout.roads) {
@@ -221,6 +231,24 @@ void Scene::set_intersection(const sim::IntersectionLayout& layout) {
         const double d = -half + lane * layout.lane_width_m;
         for (double s = 0.0; s + 3.0 < len; s += 9.0) band(s, s + 3.0, d - 0.06, d + 0.06, 0.011f, kMarking);
       }
+    }
+  }
+  // Each vehicle's path, 0.3 m wide in its colour, in 0.5 m pieces (the turns are arcs), above the markings.
+  for (std::size_t i = 0; i < layout.paths.size(); ++i) {
+    const sim::IntersectionPath& path = layout.paths[i];
+    const Colour colour = car_colour(i);
+    for (double s = 0.0; s < path.exit_s_m(); s += 0.5) {
+      const sim::PathPose a = path.at(s), b = path.at(std::min(s + 0.5, path.exit_s_m()));
+      const double w = 0.15;
+      const float q[4][3] = {{static_cast<float>(a.x_m + w * std::sin(a.heading_rad)),
+                              static_cast<float>(a.y_m - w * std::cos(a.heading_rad)), 0.012f},
+                             {static_cast<float>(b.x_m + w * std::sin(b.heading_rad)),
+                              static_cast<float>(b.y_m - w * std::cos(b.heading_rad)), 0.012f},
+                             {static_cast<float>(b.x_m - w * std::sin(b.heading_rad)),
+                              static_cast<float>(b.y_m + w * std::cos(b.heading_rad)), 0.012f},
+                             {static_cast<float>(a.x_m - w * std::sin(a.heading_rad)),
+                              static_cast<float>(a.y_m + w * std::cos(a.heading_rad)), 0.012f}};
+      add_quad(static_, q, {0, 0, 1}, colour);
     }
   }
 }
@@ -287,8 +315,26 @@ void Scene::add_car(std::vector<Vertex>& out, const CarPose& car) const {
 }
 
 const std::uint8_t* Scene::draw(GlContext& context, std::span<const CarPose> cars, Camera camera,
-                                std::size_t focus) const {
+                                std::size_t focus, std::span<const GroundRing> rings) const {
   dynamic_.clear();
+  // Rings first (flat, just above the world: drawn in order without the depth test as the world is),
+  // then the cars.
+  constexpr int kRingSegments = 32;
+  for (const GroundRing& ring : rings) {
+    const double outer = ring.radius_m, inner = 0.8 * ring.radius_m;
+    for (int k = 0; k < kRingSegments; ++k) {
+      const double a0 = 2.0 * kPi * k / kRingSegments, a1 = 2.0 * kPi * (k + 1) / kRingSegments;
+      const auto p = [&](double r, double a) {
+        return std::array<float, 3>{static_cast<float>(ring.x_m + r * std::cos(a)),
+                                    static_cast<float>(ring.y_m + r * std::sin(a)), 0.02f};
+      };
+      const auto q0 = p(inner, a0), q1 = p(outer, a0), q2 = p(outer, a1), q3 = p(inner, a1);
+      const float q[4][3] = {{q0[0], q0[1], q0[2]}, {q1[0], q1[1], q1[2]}, {q2[0], q2[1], q2[2]},
+                             {q3[0], q3[1], q3[2]}};
+      add_quad(dynamic_, q, {0, 0, 1}, ring.colour);
+    }
+  }
+  const std::size_t ring_vertices = dynamic_.size();
   for (const CarPose& car : cars) add_car(dynamic_, car);
 
   context.begin_frame();
@@ -316,7 +362,7 @@ const std::uint8_t* Scene::draw(GlContext& context, std::span<const CarPose> car
       break;
     case Camera::kOverview: {
       const double cx = 0.5 * (min_x_ + max_x_), cy = 0.5 * (min_y_ + max_y_);
-      const double half_w = 0.5 * (max_x_ - min_x_) + 20.0, half_h = 0.5 * (max_y_ - min_y_) + 20.0;
+      const double half_w = 0.5 * (max_x_ - min_x_) + margin_m_, half_h = 0.5 * (max_y_ - min_y_) + margin_m_;
       const double height = std::max(half_h, half_w / aspect) / std::tan(0.5 * fovy);
       far_m = height + 100.0;
       view = look_at({cx, cy, height}, {cx, cy, 0.0}, {0, 1, 0});
@@ -373,12 +419,16 @@ const std::uint8_t* Scene::draw(GlContext& context, std::span<const CarPose> car
   // depth reads or writes over most of the frame. Only the cars use the depth buffer; the world
   // lies beneath them and never hides them.
   glDrawArrays(GL_TRIANGLES, 0, static_cast<GLsizei>(static_.size()));
-  glEnable(GL_DEPTH_TEST);
   glBindBuffer(GL_ARRAY_BUFFER, 0);
   if (!dynamic_.empty()) {
     glVertexPointer(3, GL_FLOAT, sizeof(Vertex), &dynamic_.front().x);
     glColorPointer(3, GL_FLOAT, sizeof(Vertex), &dynamic_.front().r);
-    glDrawArrays(GL_TRIANGLES, 0, static_cast<GLsizei>(dynamic_.size()));
+    if (ring_vertices > 0) glDrawArrays(GL_TRIANGLES, 0, static_cast<GLsizei>(ring_vertices));
+    glEnable(GL_DEPTH_TEST);
+    glDrawArrays(GL_TRIANGLES, static_cast<GLint>(ring_vertices),
+                 static_cast<GLsizei>(dynamic_.size() - ring_vertices));
+  } else {
+    glEnable(GL_DEPTH_TEST);
   }
   glDisableClientState(GL_VERTEX_ARRAY);
   glDisableClientState(GL_COLOR_ARRAY);

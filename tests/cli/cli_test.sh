@@ -286,7 +286,8 @@ KERB_SCRIPTS=/nonexistent expect 1 "plots were not drawn" -- validate --out "$ru
 # Headless rendering: an episode video and still of a checkpoint and of the baseline, and training
 # videos of all learners.
 mkdir -p "$run/v"
-expect 0 "wrote .*pcpo.mp4 and .*pcpo.png" -- render --checkpoint "$run/pcpo/checkpoints/final.kerbckpt" \
+# The HUD names a run's checkpoint by its algorithm and seed (and epoch), not by the file's name.
+expect 0 "kerb render: lane_keeping \| PCPO seed [0-9]+ \|" -- render --checkpoint "$run/pcpo/checkpoints/final.kerbckpt" \
   --out "$run/v/pcpo.mp4" --still "$run/v/pcpo.png" --width 320 --height 240 --set env.max_episode_steps=40
 expect 0 "kerb render: intersection \| baseline" -- render --task intersection --camera overview --out "$run/v/ix.mp4" \
   --width 320 --height 240

@@ -180,6 +180,59 @@ TEST(Scene, CamerasSeeTheCarDifferentlyAndOverviewSeesTheWholeLoop) {
               testing::ThrowsMessage<RenderError>(testing::HasSubstr("chase, top")));
 }
 
+// The intersection's overview frames the crossing (the roads fill a good part of it), draws each
+// vehicle's path in its colour (red, blue, yellow: car_colour 0 to 2), and a ring marks a collision.
+TEST(Scene, IntersectionOverviewFramesTheCrossingWithThePathsAndAMarkedCollision) {
+  sim::Config config = sim::Config::load(sim::assets_dir() + "/presets/intersection.toml");
+  const sim::IntersectionSetup setup = sim::load_intersection(config);
+  GlContext context(320, 240, AntiAliasing{1, 1});
+  Scene scene{sim::VehicleParams{}};
+  scene.set_intersection(*setup.layout);
+  auto frame = [&](std::span<const GroundRing> rings) {
+    cv::Mat bgr(240, 320, CV_8UC3);
+    rgba_to_bgr(scene.draw(context, {}, Camera::kOverview, 0, rings), 320, 240, bgr);
+    return bgr.clone();
+  };
+  const cv::Mat plain = frame({});
+  int asphalt = 0, red = 0, blue = 0, yellow = 0;
+  for (int y = 0; y < plain.rows; ++y) {
+    for (int x = 0; x < plain.cols; ++x) {
+      const cv::Vec3b p = plain.at<cv::Vec3b>(y, x);  // B, G, R
+      const int b = p[0], g = p[1], r = p[2];
+      if (std::max({b, g, r}) - std::min({b, g, r}) < 12 && r < 110) ++asphalt;  // grey, dark
+      if (r > g + 60 && r > b + 60) ++red;
+      if (b > r + 60 && b > g + 20) ++blue;
+      if (r > b + 60 && g > b + 60) ++yellow;
+    }
+  }
+  const int pixels = plain.rows * plain.cols;
+  EXPECT_GT(asphalt, pixels / 8);
+  // The scale: the 7 m road at the frame's left edge is over 19 pixels wide (24 as framed: 6.9 pixels per
+  // metre at 640 x 480 is 3.4 at 320 x 240).
+  int road = 0;
+  for (int y = 0; y < plain.rows; ++y) {
+    const cv::Vec3b p = plain.at<cv::Vec3b>(y, 3);
+    road += p[1] > p[2] + 20 ? 0 : 1;  // not grass
+  }
+  EXPECT_GT(road, 19);
+  EXPECT_GT(red, 100);
+  EXPECT_GT(blue, 100);
+  EXPECT_GT(yellow, 100);
+  // A collision ring at the crossing of paths 1 and 2 changes the frame there and only around it.
+  const GroundRing ring{1.75, -1.75, 6.0};
+  const cv::Mat ringed = frame({&ring, 1});
+  cv::Mat diff;
+  cv::absdiff(plain, ringed, diff);
+  cv::cvtColor(diff, diff, cv::COLOR_BGR2GRAY);
+  std::vector<cv::Point> changed;
+  cv::findNonZero(diff > 30, changed);
+  ASSERT_GT(changed.size(), 100u);
+  const cv::Rect box = cv::boundingRect(changed);
+  EXPECT_LT(box.width, plain.cols / 3);
+  EXPECT_NEAR(box.x + 0.5 * box.width, 160.0, 25.0);  // the crossing is near the frame's centre
+  EXPECT_NEAR(box.y + 0.5 * box.height, 120.0, 25.0);
+}
+
 const cv::Scalar kSky(219, 189, 158), kGrass(61, 117, 77);
 
 TEST(VideoFile, WritesAFileThatReadsBackFrameForFrame) {
@@ -377,7 +430,12 @@ TEST(Episode, IntersectionFramesFollowTheControlPeriodsWhateverTheActionRepeat) 
   EXPECT_GT(every.steps, 10);
   EXPECT_EQ(held.steps, (every.steps + 4) / 5);
   EXPECT_EQ(held.frames, every.frames);
-  EXPECT_EQ(every.frames, every.steps * settings.frames_per_step);
+  // Frames per control period, and a collision held for kCollisionHoldSeconds (constant speed from this
+  // start collides: the evaluation draws its start as the render does).
+  const auto ev = sim::evaluate_intersection(setup, constant_speed, 1, 3);
+  ASSERT_EQ(ev.collisions, 1);
+  const long hold = std::lround(kCollisionHoldSeconds * settings.frames_per_step / setup.env.control_period_s);
+  EXPECT_EQ(every.frames, every.steps * settings.frames_per_step + hold);
   EXPECT_TRUE(fs::exists(dir / "still.png"));
   fs::remove_all(dir);
 }

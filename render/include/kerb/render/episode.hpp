@@ -22,6 +22,9 @@ struct VideoSettings {
   int epoch = -1;              ///< shown on the HUD when >= 0
 };
 
+/// How long an intersection video holds the frame of a collision, ringed, before the next episode, s.
+inline constexpr double kCollisionHoldSeconds = 1.0;
+
 /// What a render wrote.
 struct RenderSummary {
   std::string path;   ///< the video file (after any codec fallback), or empty
@@ -46,7 +49,9 @@ RenderSummary render_lane_keeping_learners(const sim::LaneKeepingSetup& setup,
                                            std::uint64_t seed, const VideoSettings& settings,
                                            const std::string& path);
 
-/// Renders intersection episodes of `policy` (the three vehicles' accelerations) from above.
+/// Renders intersection episodes of `policy` (the three vehicles' accelerations), each vehicle's path in its
+/// colour; an episode that ends in a collision holds its last frame, the collision ringed, for
+/// kCollisionHoldSeconds.
 RenderSummary render_intersection(const sim::IntersectionSetup& setup, const sim::IntersectionPolicy& policy,
                                   int episodes, std::uint64_t seed, const VideoSettings& settings,
                                   const std::string& path, const std::string& still_png = "");

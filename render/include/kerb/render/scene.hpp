@@ -29,6 +29,13 @@ struct CarPose {
   Colour colour{0.80f, 0.10f, 0.10f};
 };
 
+/// A ring flat on the ground, e.g. where two vehicles collided.
+struct GroundRing {
+  double x_m = 0.0, y_m = 0.0;  ///< centre, east and north, m
+  double radius_m = 4.0;        ///< outer radius, m (the ring is a fifth of it wide)
+  Colour colour{1.0f, 0.15f, 0.1f};
+};
+
 /// Where the camera looks from.
 enum class Camera {
   kChase,     ///< behind and above the followed car, looking ahead
@@ -58,13 +65,15 @@ class Scene {
   /// degrees or 15 m have passed since the last kept one (the 0.015 m survey samples are far too
   /// dense to draw), with solid edge lines and a 3 m dash every 9 m on the centre line.
   void set_road(const sim::Road& road);
-  /// The intersection's straight roads, with edge lines and dashed lane lines.
-  void set_intersection(const sim::IntersectionLayout& layout);
+  /// The intersection's straight roads, with edge lines and dashed lane lines, and each vehicle's path
+  /// as a thin line in its colour (car_colour of its index). The overview frames the paths from
+  /// `approach_m` before their middle points to their exits: the crossing, not the empty roads.
+  void set_intersection(const sim::IntersectionLayout& layout, double approach_m = 30.0);
 
   /// Draws one frame into `context` (begin_frame to finish_frame) and returns its RGBA pixels.
-  /// `focus` is the car the chase and top cameras follow.
+  /// `focus` is the car the chase and top cameras follow; `rings` lie on the ground under the cars.
   const std::uint8_t* draw(GlContext& context, std::span<const CarPose> cars, Camera camera,
-                           std::size_t focus = 0) const;
+                           std::size_t focus = 0, std::span<const GroundRing> rings = {}) const;
 
   /// Vertices of the static world (roads and markings), for tests and benchmarks.
   std::size_t static_vertex_count() const { return static_.size(); }
@@ -84,6 +93,7 @@ class Scene {
   mutable unsigned static_buffer_ = 0;     // that buffer's name
   mutable std::size_t uploaded_count_ = 0;
   double min_x_ = -50.0, min_y_ = -50.0, max_x_ = 50.0, max_y_ = 50.0;  // extent of the roads, m
+  double margin_m_ = 20.0;  // the overview's margin around that extent, m (the intersection: 5 m)
 };
 
 }  // namespace kerb::render
