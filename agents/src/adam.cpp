@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <stdexcept>
+#include <string>
 
 namespace kerb::agents {
 namespace {
@@ -35,6 +36,20 @@ void Adam::set_learning_rate(double learning_rate) {
   c.learning_rate = learning_rate;
   check(c);
   config_ = c;
+}
+
+void Adam::restore(std::int64_t step_count, const Eigen::VectorXd& first_moment,
+                   const Eigen::VectorXd& second_moment) {
+  if (step_count < 0) throw std::invalid_argument("Adam::restore: negative step count");
+  if (first_moment.size() != size() || second_moment.size() != size())
+    throw std::invalid_argument("Adam::restore: moments of " + std::to_string(first_moment.size()) + " and " +
+                                std::to_string(second_moment.size()) + " entries, the optimizer has " +
+                                std::to_string(size()));
+  if (!first_moment.allFinite() || !second_moment.allFinite() || (second_moment.array() < 0.0).any())
+    throw std::invalid_argument("Adam::restore: non-finite moments or a negative second moment");
+  m_ = first_moment;
+  v_ = second_moment;
+  t_ = step_count;
 }
 
 void Adam::reset() {

@@ -43,6 +43,10 @@ class Adam {
   const Eigen::VectorXd& second_moment() const { return v_; }
   /// Norm of the last accepted gradient before any clip (for logs).
   double last_grad_norm() const { return last_grad_norm_; }
+  /// Continues from another optimizer's step count and moments (step_count(), first_moment(),
+  /// second_moment()), e.g. from a checkpoint. Throws std::invalid_argument on a negative step count,
+  /// moments of another size than size(), non-finite moments or a negative second moment.
+  void restore(std::int64_t step_count, const Eigen::VectorXd& first_moment, const Eigen::VectorXd& second_moment);
 
  private:
   AdamConfig config_;

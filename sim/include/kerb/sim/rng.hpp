@@ -3,9 +3,12 @@
 // libraries; these are defined here bit for bit.
 #pragma once
 
+#include <array>
+#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <numbers>
+#include <stdexcept>
 
 namespace kerb::sim {
 
@@ -58,6 +61,25 @@ class Rng {
     spare_ = radius * std::sin(angle);
     has_spare_ = true;
     return radius * std::cos(angle);
+  }
+
+  /// The generator's whole state, for resuming a run exactly: the four xoshiro256** words, whether a
+  /// spare normal is kept (0 or 1) and that spare's IEEE-754 bits.
+  using Words = std::array<std::uint64_t, 6>;
+  /// The state as words (see Words).
+  Words words() const {
+    return {s_[0], s_[1], s_[2], s_[3], has_spare_ ? 1u : 0u, std::bit_cast<std::uint64_t>(spare_)};
+  }
+  /// Continues from words() of another generator. Throws std::invalid_argument on an all-zero xoshiro
+  /// state (which never leaves zero), a spare flag other than 0 or 1, or a non-finite spare.
+  void set_words(const Words& w) {
+    if ((w[0] | w[1] | w[2] | w[3]) == 0) throw std::invalid_argument("random stream: all-zero state");
+    if (w[4] > 1) throw std::invalid_argument("random stream: spare flag must be 0 or 1");
+    const double spare = std::bit_cast<double>(w[5]);
+    if (!std::isfinite(spare)) throw std::invalid_argument("random stream: non-finite spare normal");
+    for (int k = 0; k < 4; ++k) s_[k] = w[static_cast<std::size_t>(k)];
+    has_spare_ = w[4] == 1;
+    spare_ = spare;
   }
 
  private:
