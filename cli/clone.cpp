@@ -138,8 +138,8 @@ int run_clone(const CloneOptions& o) {
         round, driver, driven.mean_return, driven.violations, data.size, loss);
   }
   agents::save_checkpoint(dir / "checkpoints" / "final.kerbckpt",
-                          agents::Checkpoint{policy, std::nullopt, {}, {}});
-  const agents::Checkpoint saved{policy, std::nullopt, {}, {}};
+                          agents::Checkpoint{policy, std::nullopt, {}, {}, {}, agents::kCheckpointFormatVersion});
+  const agents::Checkpoint saved{policy, std::nullopt, {}, {}, {}, agents::kCheckpointFormatVersion};
   task->print_policy(fmt::format("kerb clone: the fitted policy's mean action, task {}", task->name()),
                      mean_action_policy(saved), o.eval_episodes, o.eval_seed, "");
   fmt::print("kerb clone: done; checkpoint {}\n", (dir / "checkpoints" / "final.kerbckpt").string());

@@ -32,7 +32,8 @@ namespace fs = std::filesystem;
 constexpr std::int64_t kSchemaVersion = 1;
 
 agents::Checkpoint make_checkpoint(const algorithms::Trainer& trainer) {
-  agents::Checkpoint c{trainer.policy(), trainer.normalizer(), {}, trainer.algorithm().state()};
+  agents::Checkpoint c{trainer.policy(), trainer.normalizer(), {}, trainer.algorithm().state(), {},
+                       agents::kCheckpointFormatVersion};
   c.critics.push_back({"value", trainer.value_critic()});
   c.critics.push_back({"risk", trainer.risk_critic()});
   for (std::size_t k = 0; k < trainer.extra_risk_critics().size(); ++k)  // the further constraints'

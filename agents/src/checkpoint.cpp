@@ -27,6 +27,8 @@ constexpr std::uint64_t kMaxLayers = 64;        // most hidden layers a network 
 constexpr std::uint64_t kMaxCritics = 64;       // most critics a checkpoint may hold
 constexpr std::uint64_t kMaxNameLength = 4096;  // longest critic or state name
 constexpr std::uint64_t kMaxStateEntries = 64;  // most algorithm state entries
+constexpr std::uint64_t kMaxTrainingEntries = 1u << 16;  // most training state entries (a few per learner)
+constexpr std::uint64_t kMaxTrainingWords = std::uint64_t{1} << 32;  // most words of one entry
 
 // FNV-1a, 64-bit (Fowler, Noll, Vo).
 std::uint64_t fnv1a(const unsigned char* data, std::size_t size) {
@@ -106,6 +108,11 @@ Bytes serialize(const std::filesystem::path& path, const Checkpoint& c) {
     require_finite(path, Eigen::Map<const Eigen::VectorXd>(values.data(), static_cast<Eigen::Index>(values.size())),
                    "algorithm state '" + name + "'");
   }
+  if (c.training_state.size() > kMaxTrainingEntries)
+    throw std::runtime_error(where(path) + "more than 65536 training state entries");
+  for (const auto& [name, words] : c.training_state)
+    if (name.size() > kMaxNameLength)
+      throw std::runtime_error(where(path) + "training state name longer than 4096 bytes");
 
   Writer w;
   w.bytes().insert(w.bytes().end(), kMagic.begin(), kMagic.end());
@@ -145,6 +152,12 @@ Bytes serialize(const std::filesystem::path& path, const Checkpoint& c) {
     w.text(name);
     w.u64(values.size());
     for (const double v : values) w.f64(v);
+  }
+  w.u64(c.training_state.size());
+  for (const auto& [name, words] : c.training_state) {
+    w.text(name);
+    w.u64(words.size());
+    for (const std::uint64_t x : words) w.u64(x);
   }
   w.u64(fnv1a(w.bytes().data(), w.bytes().size()));
   return std::move(w.bytes());
@@ -345,7 +358,7 @@ Checkpoint load_checkpoint(const std::filesystem::path& path) {
   }
   (void)r.u64("magic");
   const std::uint32_t version = r.u32("format version");
-  if (version != kCheckpointFormatVersion && version != 1) {
+  if (version < 1 || version > kCheckpointFormatVersion) {
     r.fail("format version " + std::to_string(version) + " is not supported (this build reads versions 1 to " +
            std::to_string(kCheckpointFormatVersion) + ")");
   }
@@ -425,11 +438,28 @@ Checkpoint load_checkpoint(const std::filesystem::path& path) {
     }
   }
 
+  // The training state (version 3).
+  NamedWords training_state;
+  if (version >= 3) {
+    const Eigen::Index entries = r.size("training_entry_count", 0, kMaxTrainingEntries);
+    for (Eigen::Index i = 0; i < entries; ++i) {
+      const std::string field = "training state " + std::to_string(i);
+      std::string name = r.text(field + ".name");
+      const Eigen::Index count = r.size(field + " ('" + name + "').word_count", 0, kMaxTrainingWords);
+      const std::string words_field = field + " ('" + name + "').words";
+      r.need(8 * static_cast<std::size_t>(count), words_field);
+      std::vector<std::uint64_t> words(static_cast<std::size_t>(count));
+      for (std::uint64_t& x : words) x = r.u64(words_field);
+      training_state.emplace_back(std::move(name), std::move(words));
+    }
+  }
+
   const std::size_t hashed = r.offset();
   const std::uint64_t stored = r.u64("checksum");
   if (stored != fnv1a(bytes.data(), hashed)) r.fail("checksum mismatch (the file is corrupted)");
   if (r.remaining() != 0) r.fail(std::to_string(r.remaining()) + " unexpected bytes after the checksum");
-  return Checkpoint{std::move(policy), std::move(normalizer), std::move(critics), std::move(algorithm_state)};
+  return Checkpoint{std::move(policy), std::move(normalizer), std::move(critics), std::move(algorithm_state),
+                    std::move(training_state), version};
 }
 
 }  // namespace kerb::agents

@@ -49,7 +49,9 @@ Checkpoint make_checkpoint() {
   return Checkpoint{std::move(policy),
                     std::move(normalizer),
                     {{"value", std::move(value)}, {"risk", std::move(risk)}},
-                    {{"pid.lambda", {1.0 / 3.0}}, {"pid.history", {0.0, -3.3e-300, 12345.678901234567}}, {"e", {}}}};
+                    {{"pid.lambda", {1.0 / 3.0}}, {"pid.history", {0.0, -3.3e-300, 12345.678901234567}}, {"e", {}}},
+                    {{"counters", {3, 0, 75, 4800}}, {"stream", {~std::uint64_t{0}, 0, 1, 2, 0, 0x7ff8000000000000}}, {"", {}}},
+                    kCheckpointFormatVersion};
 }
 
 // FNV-1a, 64-bit: the checksum checkpoint.hpp specifies, for files edited by the tests.
@@ -152,6 +154,8 @@ TEST_F(CheckpointTest, RoundTripIsBitExact) {
 
   ASSERT_EQ(loaded.algorithm_state.size(), 3u);
   EXPECT_EQ(loaded.algorithm_state, saved.algorithm_state);  // names and values, exactly
+  EXPECT_EQ(loaded.training_state, saved.training_state);    // every word, exactly
+  EXPECT_EQ(loaded.format_version, kCheckpointFormatVersion);
 
   // Same bits in, same bits out: the loaded policy acts exactly like the saved one.
   const MatrixXd states = MatrixXd::Random(2, 9);
@@ -328,24 +332,45 @@ TEST_F(CheckpointTest, CorruptedBitIsACheckSumMismatch) {
   EXPECT_THAT(load_error(bytes), HasSubstr("checksum mismatch"));
 }
 
-TEST_F(CheckpointTest, Version1WithoutAlgorithmStateIsStillRead) {
+TEST_F(CheckpointTest, Versions1And2WithoutTrainingStateAreStillRead) {
   Checkpoint saved = make_checkpoint();
   saved.algorithm_state.clear();
-  save_checkpoint(dir_ / "v2.ckpt", saved);
-  Bytes bytes = read(dir_ / "v2.ckpt");
-  // Version 1 is version 2 without the state count (an empty state: the 8 bytes before the checksum).
-  bytes[8] = 1;
-  bytes.erase(bytes.end() - 16, bytes.end() - 8);
+  saved.training_state.clear();
+  save_checkpoint(dir_ / "v3.ckpt", saved);
+  const Bytes v3 = read(dir_ / "v3.ckpt");
+  // Version 2 is version 3 without the training entry count (an empty state: the 8 bytes before the
+  // checksum), version 1 also without the state count before it.
+  for (const unsigned version : {2u, 1u}) {
+    SCOPED_TRACE(version);
+    Bytes bytes = v3;
+    bytes[8] = static_cast<unsigned char>(version);
+    bytes.erase(bytes.end() - 8 - 8 * (3 - version), bytes.end() - 8);
+    put_u64(bytes, bytes.size() - 8, fnv1a(bytes, bytes.size() - 8));
+    write(dir_ / "old.ckpt", bytes);
+    const Checkpoint loaded = load_checkpoint(dir_ / "old.ckpt");
+    EXPECT_TRUE(same_bits(loaded.policy.params(), saved.policy.params()));
+    EXPECT_EQ(loaded.critics.size(), 2u);
+    EXPECT_TRUE(loaded.algorithm_state.empty());
+    EXPECT_TRUE(loaded.training_state.empty());
+    EXPECT_EQ(loaded.format_version, version);
+    // The same bytes labelled one version later lack that version's last count: truncated.
+    bytes[8] = static_cast<unsigned char>(version + 1);
+    put_u64(bytes, bytes.size() - 8, fnv1a(bytes, bytes.size() - 8));
+    EXPECT_THAT(load_error(bytes), HasSubstr(version == 2 ? "training_entry_count" : "state_count"));
+  }
+}
+
+TEST_F(CheckpointTest, TrainingStateWordCountBeyondTheFileIsASizeErrorNotAnAllocation) {
+  Checkpoint c = make_checkpoint();
+  c.training_state = {{"w", {7}}};
+  save_checkpoint(dir_ / "w.ckpt", c);
+  Bytes bytes = read(dir_ / "w.ckpt");
+  put_u64(bytes, bytes.size() - 24, std::uint64_t{1} << 60);  // the word count of 'w'
   put_u64(bytes, bytes.size() - 8, fnv1a(bytes, bytes.size() - 8));
-  write(dir_ / "v1.ckpt", bytes);
-  const Checkpoint loaded = load_checkpoint(dir_ / "v1.ckpt");
-  EXPECT_TRUE(same_bits(loaded.policy.params(), saved.policy.params()));
-  EXPECT_EQ(loaded.critics.size(), 2u);
-  EXPECT_TRUE(loaded.algorithm_state.empty());
-  // The same bytes labelled version 2 lack the state count: truncated.
-  bytes[8] = 2;
+  EXPECT_THAT(load_error(bytes), HasSubstr("training state 0 ('w').word_count = 1152921504606846976"));
+  put_u64(bytes, bytes.size() - 24, 1000);  // in range, but beyond the file
   put_u64(bytes, bytes.size() - 8, fnv1a(bytes, bytes.size() - 8));
-  EXPECT_THAT(load_error(bytes), HasSubstr("state_count"));
+  EXPECT_THAT(load_error(bytes), HasSubstr("truncated file: training state 0 ('w').words needs 8000 bytes"));
 }
 
 TEST_F(CheckpointTest, NonFiniteAlgorithmStateIsNeverWritten) {

@@ -85,7 +85,7 @@ class ComparisonTest : public ::testing::Test {
     sim::Rng rng(static_cast<std::uint64_t>(seed));
     policy.init(rng);
     fs::create_directories(dir / "checkpoints");
-    agents::save_checkpoint(dir / "checkpoints" / "final.kerbckpt", {policy, std::nullopt, {}, {}});
+    agents::save_checkpoint(dir / "checkpoints" / "final.kerbckpt", {policy, std::nullopt, {}, {}, {}, agents::kCheckpointFormatVersion});
     return {algorithm, seed, dir};
   }
 

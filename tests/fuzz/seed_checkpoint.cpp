@@ -1,5 +1,5 @@
 // Writes the checkpoint fuzzer's seed: a small policy (one hidden layer of 3), a normalizer, one
-// critic and an algorithm state, every section of the format, in a few hundred bytes.
+// critic, an algorithm state and a training state entry, every section of the format, in a few hundred bytes.
 #include <cstdio>
 #include <exception>
 
@@ -23,7 +23,8 @@ int main(int argc, char** argv) {
     critic.init(rng);
     kerb::agents::RunningNormalizer normalizer(2);
     normalizer.update(Eigen::MatrixXd::Ones(2, 3));
-    kerb::agents::Checkpoint c{policy, normalizer, {{"value", critic}}, {{"lagrangian.lambda", {0.5}}}};
+    kerb::agents::Checkpoint c{policy, normalizer, {{"value", critic}}, {{"lagrangian.lambda", {0.5}}},
+                                 {{"counters", {1, 0, 2, 64}}}, kerb::agents::kCheckpointFormatVersion};
     kerb::agents::save_checkpoint(argv[1], c);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "seed_checkpoint: %s\n", e.what());
