@@ -1,6 +1,9 @@
 #include "kerb/agents/learners.hpp"
 
+#include <algorithm>
+#include <bit>
 #include <stdexcept>
+#include <string>
 
 namespace kerb::agents {
 
@@ -22,10 +25,14 @@ ParallelLearners::ParallelLearners(std::vector<std::unique_ptr<sim::Env>> envs, 
         s.risk_dim() != first.risk_dim()) {
       throw std::invalid_argument("ParallelLearners: all environments must share one spec");
     }
+    // Room for a whole episode's actions (more is made between iterations if an episode outlasts it).
+    const Eigen::Index capacity = std::max<Eigen::Index>(s.max_episode_steps, 0) + steps_per_iteration;
     Learner l{std::move(envs[i]),          sim::Rng(seed, 2 * i),    sim::Rng(seed, 2 * i + 1),
               Eigen::VectorXd(obs_dim),    EpisodeStats{},           PolicyWorkspace{},
-              Eigen::MatrixXd(obs_dim, 1), Eigen::VectorXd(act_dim), Eigen::VectorXd(risk_dim)};
-    l.env->reset(l.episodes.next_u64(), {l.observation.data(), static_cast<std::size_t>(obs_dim)});
+              Eigen::MatrixXd(obs_dim, 1), Eigen::VectorXd(act_dim), Eigen::VectorXd(risk_dim),
+              0,                           Eigen::MatrixXd(act_dim, capacity)};
+    l.episode_seed = l.episodes.next_u64();
+    l.env->reset(l.episode_seed, {l.observation.data(), static_cast<std::size_t>(obs_dim)});
     learners_.push_back(std::move(l));
   }
   sets_.resize(learners_.size());
@@ -71,6 +78,8 @@ void ParallelLearners::collect_one(std::size_t i, const GaussianPolicy& policy,
       out = raw;
     }
   };
+  if (l.episode_actions.cols() < l.running.length + steps_)  // an episode longer than its time limit
+    l.episode_actions.conservativeResize(Eigen::NoChange, 2 * (l.running.length + steps_));
   for (Eigen::Index t = 0; t < steps_; ++t) {
     set.raw_observations.col(t) = l.observation;
     normalized(l.observation, l.state.col(0));
@@ -81,6 +90,7 @@ void ParallelLearners::collect_one(std::size_t i, const GaussianPolicy& policy,
     set.old_std.col(t) = l.workspace.stddev.col(0);
     l.step_action = action.col(0);
     set.log_probs(t) = policy.log_prob(l.state, action, l.workspace)(0);
+    l.episode_actions.col(l.running.length) = l.step_action;
 
     const sim::StepResult r = l.env->step({l.step_action.data(), act_dim}, {l.observation.data(), obs_dim},
                                           {l.risk.data(), risk_dim});
@@ -103,10 +113,79 @@ void ParallelLearners::collect_one(std::size_t i, const GaussianPolicy& policy,
       l.running.truncated = end == StepEnd::kTruncated;
       set.finished.push_back(l.running);
       l.running = EpisodeStats{};
-      l.env->reset(l.episodes.next_u64(), {l.observation.data(), obs_dim});
+      l.episode_seed = l.episodes.next_u64();
+      l.env->reset(l.episode_seed, {l.observation.data(), obs_dim});
     }
   }
   normalized(l.observation, set.cut_observation);
+}
+
+void ParallelLearners::save_state(StateWriter& out) const {
+  out.integers("learners", {static_cast<std::int64_t>(learners_.size())});
+  for (std::size_t i = 0; i < learners_.size(); ++i) {
+    const Learner& l = learners_[i];
+    const std::string key = "learner." + std::to_string(i) + ".";
+    out.stream(key + "action_stream", l.actions);
+    out.stream(key + "episode_stream", l.episodes);
+    out.words(key + "episode_seed", {l.episode_seed});
+    out.reals(key + "episode_sums", Eigen::Vector2d(l.running.episode_return, l.running.risk));
+    out.integers(key + "episode_counts", {l.running.violations, l.running.length});
+    const auto length = static_cast<Eigen::Index>(l.running.length);
+    out.reals(key + "episode_actions", l.episode_actions.leftCols(length).reshaped());
+    out.reals(key + "observation", l.observation);
+  }
+}
+
+void ParallelLearners::restore_state(StateReader& in) {
+  const std::int64_t count = in.integers("learners", 1)[0];
+  if (count != static_cast<std::int64_t>(learners_.size()))
+    throw std::invalid_argument("training state entry 'learners': " + std::to_string(count) + " learners, this run has " +
+                                std::to_string(learners_.size()) + " (train.learners)");
+  for (std::size_t i = 0; i < learners_.size(); ++i) {
+    Learner& l = learners_[i];
+    const std::string key = "learner." + std::to_string(i) + ".";
+    const auto obs_dim = static_cast<std::size_t>(l.observation.size());
+    const auto act_dim = l.step_action.size();
+    in.stream(key + "action_stream", l.actions);
+    in.stream(key + "episode_stream", l.episodes);
+    l.episode_seed = in.words(key + "episode_seed", 1)[0];
+    const Eigen::VectorXd sums = in.reals(key + "episode_sums", 2);
+    const std::vector<std::int64_t> counts = in.integers(key + "episode_counts", 2);
+    if (counts[0] < 0 || counts[1] < 0 || counts[0] > counts[1] || counts[1] > (std::int64_t{1} << 30))
+      throw std::invalid_argument("training state entry '" + key + "episode_counts': " + std::to_string(counts[0]) +
+                                  " violations in " + std::to_string(counts[1]) + " steps");
+    const auto length = static_cast<Eigen::Index>(counts[1]);
+    const Eigen::VectorXd actions = in.reals(key + "episode_actions", length * act_dim);
+    const Eigen::VectorXd observation = in.reals(key + "observation", static_cast<std::int64_t>(obs_dim));
+    // The episode again, from its seed and actions.
+    l.env->reset(l.episode_seed, {l.observation.data(), obs_dim});
+    if (l.episode_actions.cols() < length + steps_)
+      l.episode_actions.resize(Eigen::NoChange, std::max(l.episode_actions.cols(), length + steps_));
+    l.episode_actions.leftCols(length) = actions.reshaped(act_dim, length);
+    for (Eigen::Index k = 0; k < length; ++k) {
+      l.step_action = l.episode_actions.col(k);
+      const sim::StepResult r = l.env->step({l.step_action.data(), static_cast<std::size_t>(act_dim)},
+                                            {l.observation.data(), obs_dim},
+                                            {l.risk.data(), static_cast<std::size_t>(l.risk.size())});
+      if (r.status != sim::StepStatus::kOk || r.terminated || r.truncated)
+        throw std::invalid_argument("training state of learner " + std::to_string(i) + ": replaying its episode (seed " +
+                                    std::to_string(l.episode_seed) + ") ended or failed at step " + std::to_string(k + 1) +
+                                    " of " + std::to_string(length));
+    }
+    for (std::size_t k = 0; k < obs_dim; ++k) {
+      const auto e = static_cast<Eigen::Index>(k);
+      if (std::bit_cast<std::uint64_t>(l.observation(e)) != std::bit_cast<std::uint64_t>(observation(e)))
+        throw std::invalid_argument("training state entry '" + key + "observation': replaying the episode's " +
+                                    std::to_string(length) + " actions does not reach it (entry " + std::to_string(k) +
+                                    ": " + std::to_string(l.observation(e)) + ", saved " + std::to_string(observation(e)) +
+                                    "); the environment differs from the run's");
+    }
+    l.running = EpisodeStats{};
+    l.running.episode_return = sums(0);
+    l.running.risk = sums(1);
+    l.running.violations = static_cast<int>(counts[0]);
+    l.running.length = static_cast<int>(counts[1]);
+  }
 }
 
 }  // namespace kerb::agents

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <memory>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "kerb/sim/config.hpp"
@@ -42,11 +44,14 @@ GaussianPolicy make_policy() {
 }
 
 // Everything a learner recorded, flattened, for bit-for-bit comparisons.
-std::vector<double> flatten(const ParallelLearners& learners) {
+// Without `final_observations`, the stale entries of final_observations (those of steps that were not
+// truncated) are left out.
+std::vector<double> flatten(const ParallelLearners& learners, bool final_observations = true) {
   std::vector<double> out;
   for (const SampleSet& s : learners.sets()) {
     for (const Eigen::MatrixXd* m :
          {&s.observations, &s.actions, &s.old_mean, &s.old_std, &s.risks, &s.final_observations}) {
+      if (m == &s.final_observations && !final_observations) continue;
       out.insert(out.end(), m->data(), m->data() + m->size());
     }
     out.insert(out.end(), s.log_probs.data(), s.log_probs.data() + s.log_probs.size());
@@ -70,6 +75,52 @@ std::vector<double> run(std::uint64_t seed, int threads, int iterations = 3) {
     all.insert(all.end(), f.begin(), f.end());
   }
   return all;
+}
+
+// A saved state restored into learners of fresh environments (each replays its episode in progress)
+// collects what the original learners collect next, to the bit; a state of other learners is refused.
+TEST(ParallelLearners, RestoredStateContinuesTheEpisodesInProgressExactly) {
+  const GaussianPolicy policy = make_policy();
+  ThreadPool pool(2);
+  ParallelLearners original = make_learners(5);
+  for (int k = 0; k < 3; ++k) original.collect(policy, nullptr, pool);  // 48 steps: mid-episode
+  NamedWords state;
+  StateWriter writer(state);
+  original.save_state(writer);
+  ParallelLearners restored = make_learners(5);
+  StateReader reader(state);
+  restored.restore_state(reader);
+  reader.expect_all_read();
+  // What a collect records; final observations where they are meaningful (truncations) only.
+  auto recorded = [](const ParallelLearners& learners) {
+    std::vector<double> out = flatten(learners, false);
+    for (const SampleSet& s : learners.sets())
+      for (std::size_t t = 0; t < s.ends.size(); ++t)
+        if (s.ends[t] == StepEnd::kTruncated) {
+          const auto c = static_cast<Eigen::Index>(t);
+          out.insert(out.end(), s.final_observations.col(c).begin(), s.final_observations.col(c).end());
+        }
+    return out;
+  };
+  for (int k = 0; k < 3; ++k) {
+    original.collect(policy, nullptr, pool);
+    restored.collect(policy, nullptr, pool);
+    EXPECT_EQ(recorded(original), recorded(restored));
+  }
+  ParallelLearners fewer = make_learners(5, 3);
+  StateReader again(state);
+  EXPECT_THROW(fewer.restore_state(again), std::invalid_argument);
+  // Another seed's episode does not replay to the saved observation.
+  for (auto& [name, words] : state)
+    if (name == "learner.1.episode_seed") words[0] ^= 1;
+  ParallelLearners other = make_learners(5);
+  StateReader changed(state);
+  try {
+    other.restore_state(changed);
+    ADD_FAILURE() << "restored an episode that does not replay";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("learner.1.observation"), std::string::npos) << e.what();
+  }
 }
 
 TEST(ParallelLearners, ResultsDoNotDependOnTheNumberOfThreads) {

@@ -11,6 +11,7 @@
 #include "kerb/agents/gae.hpp"
 #include "kerb/agents/normalizer.hpp"
 #include "kerb/agents/policy.hpp"
+#include "kerb/agents/state_words.hpp"
 #include "kerb/agents/thread_pool.hpp"
 #include "kerb/sim/env.hpp"
 
@@ -49,7 +50,8 @@ struct SampleSet {
 ///
 /// Learner i draws its actions from Rng(seed, 2 i) and its episode seeds from Rng(seed, 2 i + 1):
 /// keyed by the learner, never by the thread, so a seed gives the same sample sets whatever the
-/// number of threads. Episodes continue across iterations.
+/// number of threads. Episodes continue across iterations; each learner keeps its episode's seed and
+/// actions so far, which is all a resumed run needs to continue the episode (save_state()).
 class ParallelLearners {
  public:
   /// Takes one environment per learner (same spec) and resets each with its own stream.
@@ -72,6 +74,17 @@ class ParallelLearners {
   /// The sample sets of the last collect(), one per learner, in learner order.
   const std::vector<SampleSet>& sets() const { return sets_; }
 
+  /// Writes every learner's state into `out`, entries named learner.<i>.*: its action and episode
+  /// streams and the episode in progress (its seed, the actions taken so far, its return, risk,
+  /// violations and length, and the current observation). Between collect() calls.
+  void save_state(StateWriter& out) const;
+  /// Restores save_state() of learners of the same environments: each environment is reset with the
+  /// episode's seed and its actions are replayed (environments are deterministic in their seed and
+  /// actions), so that every learner continues mid-episode exactly where it was. Throws
+  /// std::invalid_argument naming the entry on a missing or ill-sized one, or when the replay does not
+  /// end on the saved observation (an environment that is not replayable).
+  void restore_state(StateReader& in);
+
  private:
   struct Learner {
     std::unique_ptr<sim::Env> env;
@@ -81,6 +94,8 @@ class ParallelLearners {
     PolicyWorkspace workspace;
     Eigen::MatrixXd state;  // obs_dim x 1, normalized input
     Eigen::VectorXd step_action, risk;
+    std::uint64_t episode_seed;       // the reset seed of the episode in progress
+    Eigen::MatrixXd episode_actions;  // act_dim x capacity: the episode's actions so far (running.length)
   };
   void collect_one(std::size_t i, const GaussianPolicy& policy, const RunningNormalizer* normalizer);
 
