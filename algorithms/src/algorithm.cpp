@@ -14,6 +14,12 @@ void require_no_state(std::string_view algorithm, const AlgorithmState& state) {
 
 void Algorithm::restore(const AlgorithmState& state) { require_no_state(name(), state); }
 
+void Algorithm::restore_resume_state(const agents::NamedWords& state) {
+  if (!state.empty())
+    throw std::invalid_argument("training state: " + std::string(name()) + " keeps no resume state, the checkpoint has '" +
+                                state.front().first + "'");
+}
+
 void Constraints::check() const {
   if (limits.empty() || limits.size() > 8)
     throw std::invalid_argument("the algorithms take 1 to 8 constraints, not " + std::to_string(limits.size()));

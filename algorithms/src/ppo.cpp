@@ -140,4 +140,16 @@ UpdateDiagnostics Ppo::update(std::span<const LearnerBatch> batches, agents::Gau
   return out;
 }
 
+agents::NamedWords Ppo::resume_state() const {
+  agents::NamedWords out;
+  agents::StateWriter(out).adam("policy_adam", adam_);
+  return out;
+}
+
+void Ppo::restore_resume_state(const agents::NamedWords& state) {
+  agents::StateReader in(state);
+  in.adam("policy_adam", adam_);
+  in.expect_all_read();
+}
+
 }  // namespace kerb::algorithms

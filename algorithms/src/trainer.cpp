@@ -331,58 +331,199 @@ void Trainer::evaluate(EpochStats& stats) {
 
 EpochStats Trainer::run_epoch() {
   const auto start = std::chrono::steady_clock::now();
+  if (stopped_) {  // after a stop: the stopped epoch goes on
+    stopped_ = false;
+    --epoch_;
+  }
   ++epoch_;
   EpochStats stats;
   stats.epoch = epoch_;
-  double kl = 0.0, entropy = 0.0, value_loss = 0.0, risk_loss = 0.0, return_sum = 0.0, risk_sum = 0.0;
-  std::int64_t samples = 0;
-  std::vector<double> risk_targets(1 + extra_risks_.size(), 0.0);  // per constraint
-  for (int it = 0; it < config_.iterations_per_epoch; ++it) {
+  EpochSums& e = epoch_sums_;  // a resumed run may start part-way into the epoch
+  if (e.iterations == 0) {
+    e = EpochSums{};
+    e.risk_targets.assign(1 + extra_risks_.size(), 0.0);  // per constraint
+  }
+  for (int it = e.iterations; it < config_.iterations_per_epoch; ++it) {
     if (stop_flag_ && stop_flag_->load(std::memory_order_relaxed)) {
       stopped_ = true;
       return stats;
     }
     const IterationStats s = iteration();
-    for (std::size_t k = 0; k < risk_targets.size(); ++k) risk_targets[k] += s.risk_target_sums[k];
-    samples += s.samples;
-    kl += s.kl;
-    entropy += s.entropy;
-    value_loss += s.value_loss;
-    risk_loss += s.risk_loss;
+    for (std::size_t k = 0; k < e.risk_targets.size(); ++k) e.risk_targets[k] += s.risk_target_sums[k];
+    e.samples += s.samples;
+    e.kl += s.kl;
+    e.entropy += s.entropy;
+    e.value_loss += s.value_loss;
+    e.risk_loss += s.risk_loss;
     for (const agents::SampleSet& set : learners_.sets()) {
-      for (Eigen::Index t = 0; t < set.size(); ++t) stats.violations += set.risks(0, t) > 0.0 ? 1 : 0;
-      for (const agents::EpisodeStats& e : set.finished) {
-        ++stats.episodes;
-        if (!e.truncated && e.violations == 0) ++stats.successes;
-        return_sum += e.episode_return;
-        risk_sum += e.risk;
+      for (Eigen::Index t = 0; t < set.size(); ++t) e.violations += set.risks(0, t) > 0.0 ? 1 : 0;
+      for (const agents::EpisodeStats& episode : set.finished) {
+        ++e.episodes;
+        if (!episode.truncated && episode.violations == 0) ++e.successes;
+        e.return_sum += episode.episode_return;
+        e.risk_sum += episode.risk;
       }
     }
+    e.iterations = it + 1;
   }
+  e.iterations = 0;  // the epoch is complete: a checkpoint from here on starts the next one
   const double iterations = config_.iterations_per_epoch;
   const double nan = std::numeric_limits<double>::quiet_NaN();
   stats.env_steps = env_steps_;
-  stats.mean_return = stats.episodes > 0 ? return_sum / stats.episodes : nan;
-  stats.risk_per_episode = stats.episodes > 0 ? risk_sum / stats.episodes : nan;
-  for (double& t : risk_targets) t = samples > 0 ? t / static_cast<double>(samples) : 0.0;
+  stats.violations = e.violations;
+  stats.episodes = e.episodes;
+  stats.successes = e.successes;
+  stats.mean_return = stats.episodes > 0 ? e.return_sum / stats.episodes : nan;
+  stats.risk_per_episode = stats.episodes > 0 ? e.risk_sum / stats.episodes : nan;
+  std::vector<double> risk_targets = e.risk_targets;
+  for (double& t : risk_targets) t = e.samples > 0 ? t / static_cast<double>(e.samples) : 0.0;
   stats.risk_estimate = risk_targets[0];
   stats.extra_risk_estimates.assign(risk_targets.begin() + 1, risk_targets.end());
-  stats.kl = kl / iterations;
-  stats.entropy = entropy / iterations;
-  stats.value_loss = value_loss / iterations;
-  stats.risk_loss = risk_loss / iterations;
+  stats.kl = e.kl / iterations;
+  stats.entropy = e.entropy / iterations;
+  stats.value_loss = e.value_loss / iterations;
+  stats.risk_loss = e.risk_loss / iterations;
   evaluate(stats);
   stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  stats.steps_per_second = stats.seconds > 0 ? static_cast<double>(samples) / stats.seconds : 0.0;
+  stats.steps_per_second = stats.seconds > 0 ? static_cast<double>(e.samples) / stats.seconds : 0.0;
   return stats;
 }
 
 void Trainer::run(const EpochCallback& on_epoch) {
-  for (int e = 0; e < config_.epochs; ++e) {
+  while (epoch_ < config_.epochs) {  // a resumed run trains the epochs left
     const EpochStats stats = run_epoch();
     if (stopped_) return;
     if (on_epoch) on_epoch(stats, *this);
   }
+}
+
+namespace {
+
+// Critic names in checkpoints: "value", then "risk" and "risk_<name>" per further constraint.
+std::vector<std::string> critic_names(const std::vector<std::string>& risk_names) {
+  std::vector<std::string> names{"value", "risk"};
+  for (std::size_t k = 1; k < risk_names.size(); ++k) names.push_back("risk_" + risk_names[k]);
+  return names;
+}
+
+}  // namespace
+
+agents::Checkpoint Trainer::checkpoint() const {
+  agents::Checkpoint c{policy_, normalizer_, {}, algorithm_->state(), {}, agents::kCheckpointFormatVersion};
+  const std::vector<std::string> names = critic_names(risk_names());
+  c.critics.push_back({names[0], value_});
+  for (std::size_t k = 0; k + 1 < names.size(); ++k)
+    c.critics.push_back({names[k + 1], k == 0 ? risk_ : extra_risks_[k - 1]});
+  agents::StateWriter w(c.training_state);
+  const EpochSums& e = epoch_sums_;
+  w.integers("counters", {epochs_done(), e.iterations, iterations_, env_steps_});
+  const bool in_epoch = e.iterations > 0;  // only an epoch in progress has sums
+  w.integers("epoch_counts", in_epoch ? std::vector<std::int64_t>{e.samples, e.violations, e.episodes, e.successes}
+                                      : std::vector<std::int64_t>{0, 0, 0, 0});
+  Eigen::VectorXd sums(6 + static_cast<Eigen::Index>(e.risk_targets.size()));
+  sums << e.kl, e.entropy, e.value_loss, e.risk_loss, e.return_sum, e.risk_sum,
+      Eigen::Map<const Eigen::VectorXd>(e.risk_targets.data(), static_cast<Eigen::Index>(e.risk_targets.size()));
+  w.reals("epoch_sums", in_epoch ? sums : Eigen::VectorXd());
+  w.stream("critic_stream", critic_rng_);
+  w.stream("algorithm_stream", algorithm_rng_);
+  w.stream("eval_stream", eval_rng_);
+  w.adam("adam." + names[0], value_adam_);
+  for (std::size_t k = 0; k + 1 < names.size(); ++k)
+    w.adam("adam." + names[k + 1], k == 0 ? risk_adam_ : extra_risk_adams_[k - 1]);
+  for (auto& [name, words] : algorithm_->resume_state()) w.words("algorithm." + name, std::move(words));
+  learners_.save_state(w);
+  return c;
+}
+
+void Trainer::resume(const agents::Checkpoint& c) {
+  if (c.training_state.empty())
+    throw std::invalid_argument(
+        c.format_version < 3 ? "it has format version " + std::to_string(c.format_version) +
+                                   ", which holds no training state (random streams, optimizer moments, the "
+                                   "learners' episodes): it cannot be resumed, only evaluated"
+                             : std::string("it holds a policy without a training state: it cannot be resumed"));
+  // The networks.
+  try {
+    set_initial_policy(c.policy);
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(std::string("policy: ") + e.what());
+  }
+  const std::vector<std::string> names = critic_names(risk_names());
+  if (c.critics.size() != names.size())
+    throw std::invalid_argument("critics: " + std::to_string(c.critics.size()) + ", this run has " +
+                                std::to_string(names.size()) + " (value and one risk critic per constraint)");
+  for (std::size_t k = 0; k < names.size(); ++k) {
+    agents::Critic& critic = k == 0 ? value_ : risk_critic(k - 1);
+    const agents::NamedCritic& saved = c.critics[k];
+    if (saved.name != names[k] || saved.critic.param_count() != critic.param_count() ||
+        saved.critic.state_dim() != critic.state_dim() || saved.critic.config().hidden != critic.config().hidden)
+      throw std::invalid_argument("critic " + std::to_string(k) + " ('" + saved.name + "'): this run's critic " +
+                                  std::to_string(k) + " is '" + names[k] + "' with " +
+                                  std::to_string(critic.param_count()) + " parameters");
+    critic.params() = saved.critic.params();
+  }
+  if (c.normalizer.has_value() != normalizer_.has_value())
+    throw std::invalid_argument(std::string("normalizer: the checkpoint has ") + (c.normalizer ? "one" : "none") +
+                                ", this run " + (normalizer_ ? "one" : "none") + " (train.normalize_observations)");
+  if (c.normalizer) {
+    if (c.normalizer->dim() != normalizer_->dim())
+      throw std::invalid_argument("normalizer: " + std::to_string(c.normalizer->dim()) + " entries, this run's " +
+                                  std::to_string(normalizer_->dim()));
+    normalizer_ = *c.normalizer;
+  }
+  try {
+    algorithm_->restore(c.algorithm_state);
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument("the run's algorithm " + std::string(algorithm_->name()) + ": " + e.what());
+  }
+
+  // The training state.
+  agents::StateReader r(c.training_state);
+  const std::vector<std::int64_t> counters = r.integers("counters", 4);
+  if (counters[0] < 0 || counters[0] > config_.epochs || counters[1] < 0 ||
+      counters[1] >= config_.iterations_per_epoch || counters[2] < 0 || counters[3] < 0 ||
+      counters[2] != counters[0] * config_.iterations_per_epoch + counters[1])
+    throw std::invalid_argument("training state entry 'counters': epoch " + std::to_string(counters[0]) +
+                                ", iteration " + std::to_string(counters[1]) + " of the next, " +
+                                std::to_string(counters[2]) + " iterations in all do not fit " +
+                                std::to_string(config_.epochs) + " epochs of " +
+                                std::to_string(config_.iterations_per_epoch) + " iterations");
+  const std::size_t m = 1 + extra_risks_.size();
+  EpochSums sums_so_far;
+  sums_so_far.iterations = static_cast<int>(counters[1]);
+  const std::vector<std::int64_t> counts = r.integers("epoch_counts", 4);
+  sums_so_far.samples = counts[0];
+  sums_so_far.violations = counts[1];
+  sums_so_far.episodes = static_cast<int>(counts[2]);
+  sums_so_far.successes = static_cast<int>(counts[3]);
+  const Eigen::VectorXd sums = r.reals("epoch_sums", sums_so_far.iterations > 0 ? static_cast<std::int64_t>(6 + m) : 0);
+  if (sums_so_far.iterations > 0) {
+    sums_so_far.kl = sums(0);
+    sums_so_far.entropy = sums(1);
+    sums_so_far.value_loss = sums(2);
+    sums_so_far.risk_loss = sums(3);
+    sums_so_far.return_sum = sums(4);
+    sums_so_far.risk_sum = sums(5);
+    sums_so_far.risk_targets.assign(sums.begin() + 6, sums.end());
+  }
+  r.stream("critic_stream", critic_rng_);
+  r.stream("algorithm_stream", algorithm_rng_);
+  r.stream("eval_stream", eval_rng_);
+  r.adam("adam." + names[0], value_adam_);
+  for (std::size_t k = 0; k + 1 < names.size(); ++k)
+    r.adam("adam." + names[k + 1], k == 0 ? risk_adam_ : extra_risk_adams_[k - 1]);
+  try {
+    algorithm_->restore_resume_state(r.take_prefix("algorithm."));
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument("the run's algorithm " + std::string(algorithm_->name()) + ": " + e.what());
+  }
+  learners_.restore_state(r);
+  r.expect_all_read();
+  epoch_ = static_cast<int>(counters[0]);
+  iterations_ = counters[2];
+  env_steps_ = counters[3];
+  epoch_sums_ = std::move(sums_so_far);
+  stopped_ = false;
 }
 
 }  // namespace kerb::algorithms

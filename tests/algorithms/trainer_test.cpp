@@ -5,6 +5,8 @@
 #include <atomic>
 #include <cmath>
 #include <memory>
+#include <string>
+#include <vector>
 
 #include "training_setup.hpp"
 
@@ -73,6 +75,89 @@ TEST(Trainer, TheStopFlagEndsTheRunAtAnIterationBoundary) {
     EXPECT_EQ(stopped->policy().params(), reference->policy().params());
     EXPECT_EQ(stopped->value_critic().params(), reference->value_critic().params());
 
+  }
+}
+
+// A checkpoint holds everything the run depends on: a trainer resumed from one taken mid-epoch (after
+// a stop) or at an epoch boundary ends as the run without a break, to the bit, whatever the threads.
+TEST(Trainer, ResumedFromACheckpointItEndsAsTheRunWithoutABreak) {
+  for (const std::string algo : {"ppo", "pid-lag", "pcpo"}) {
+    SCOPED_TRACE(algo);
+    TrainingSetup s = shipped();
+    s.train.iterations_per_epoch = 3;
+    s.train.epochs = 3;
+    s.train.normalize_observations = algo == "ppo";
+    s.lane.env.max_episode_steps = 40;  // episodes that end and start again between checkpoints
+    std::vector<EpochStats> reference_epochs;
+    auto reference = make_trainer(s, 1, algo);
+    reference->run([&](const EpochStats& st, const Trainer&) { reference_epochs.push_back(st); });
+    const agents::Checkpoint want = reference->checkpoint();
+    for (const std::int64_t stop_at : {4, 6}) {  // mid-epoch, at an epoch boundary
+      SCOPED_TRACE(stop_at);
+      std::atomic<bool> stop{false};
+      auto first = make_trainer(s, 2, algo);
+      first->set_stop_flag(&stop);
+      first->on_iteration([&](std::int64_t iteration, const UpdateDiagnostics&) { stop = iteration == stop_at; });
+      first->run(nullptr);
+      ASSERT_TRUE(first->stopped());
+      const agents::Checkpoint saved = first->checkpoint();
+      auto resumed = make_trainer(s, 3, algo);
+      resumed->resume(saved);
+      EXPECT_EQ(resumed->iterations_done(), stop_at);
+      std::vector<EpochStats> epochs;
+      resumed->run([&](const EpochStats& st, const Trainer&) { epochs.push_back(st); });
+      const agents::Checkpoint got = resumed->checkpoint();
+      EXPECT_EQ(got.policy.params(), want.policy.params());
+      ASSERT_EQ(got.critics.size(), want.critics.size());
+      for (std::size_t k = 0; k < got.critics.size(); ++k)
+        EXPECT_EQ(got.critics[k].critic.params(), want.critics[k].critic.params());
+      EXPECT_EQ(got.algorithm_state, want.algorithm_state);
+      EXPECT_EQ(got.training_state, want.training_state);
+      EXPECT_EQ(got.normalizer.has_value(), want.normalizer.has_value());
+      if (got.normalizer) {
+        EXPECT_EQ(got.normalizer->m2(), want.normalizer->m2());
+      }
+      ASSERT_EQ(epochs.size(), static_cast<std::size_t>(3 - stop_at / 3));
+      const EpochStats& a = epochs.back();
+      const EpochStats& b = reference_epochs.back();
+      EXPECT_EQ(a.epoch, b.epoch);
+      EXPECT_EQ(a.episodes, b.episodes);
+      EXPECT_EQ(a.violations, b.violations);
+      EXPECT_EQ(a.kl, b.kl);
+      EXPECT_EQ(a.value_loss, b.value_loss);
+      EXPECT_EQ(a.risk_estimate, b.risk_estimate);
+      EXPECT_EQ(a.eval_return, b.eval_return);
+    }
+  }
+}
+
+// What does not fit is refused, naming it: a policy without a training state, another algorithm.
+TEST(Trainer, ResumeRefusesACheckpointOfAnotherRun) {
+  TrainingSetup s = shipped();
+  s.train.iterations_per_epoch = 2;
+  auto ppo = make_trainer(s, 1, "ppo");
+  ppo->run_epoch();
+  agents::Checkpoint c = ppo->checkpoint();
+  auto other = make_trainer(s, 1, "pid-lag");
+  EXPECT_THROW(
+      {
+        try {
+          other->resume(c);
+        } catch (const std::invalid_argument& e) {
+          EXPECT_NE(std::string(e.what()).find("pid-lag"), std::string::npos) << e.what();
+          throw;
+        }
+      },
+      std::invalid_argument);
+  c.training_state.clear();
+  c.format_version = 2;
+  auto fresh = make_trainer(s, 1, "ppo");
+  try {
+    fresh->resume(c);
+    ADD_FAILURE() << "resumed without a training state";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("format version 2, which holds no training state"), std::string::npos)
+        << e.what();
   }
 }
 

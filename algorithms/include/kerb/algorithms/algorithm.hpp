@@ -99,6 +99,12 @@ class Algorithm {
   virtual AlgorithmState state() const { return {}; }
   /// Restores state(). Throws std::invalid_argument naming a missing, unknown or ill-sized entry.
   virtual void restore(const AlgorithmState& state);
+  /// What later updates depend on beyond state() and that only a resumed run needs: an optimizer's
+  /// moments and step count (PPO's Adam). Empty by default. Kept in checkpoints' training state.
+  virtual agents::NamedWords resume_state() const { return {}; }
+  /// Restores resume_state(). Throws std::invalid_argument naming a missing, unknown or ill-sized
+  /// entry (by default: any entry).
+  virtual void restore_resume_state(const agents::NamedWords& state);
 
   /// Lends the algorithm a thread pool for its own parallel work (the trainer's; nullptr: serial).
   /// Results never depend on the number of threads.

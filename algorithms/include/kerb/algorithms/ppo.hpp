@@ -58,6 +58,9 @@ class Ppo final : public Algorithm {
   std::string_view name() const override { return name_; }
   AlgorithmState state() const override { return penalty_.state(); }
   void restore(const AlgorithmState& state) override { penalty_.restore(state, name_); }
+  /// The policy's Adam: policy_adam.step_count, policy_adam.first_moment, policy_adam.second_moment.
+  agents::NamedWords resume_state() const override;
+  void restore_resume_state(const agents::NamedWords& state) override;
   /// The first constraint's multiplier, or nullptr for plain PPO.
   const RiskMultiplier* multiplier() const { return penalty_.active() ? &penalty_.multiplier(0) : nullptr; }
   UpdateDiagnostics update(std::span<const LearnerBatch> batches, agents::GaussianPolicy& policy,

@@ -112,7 +112,8 @@ class Trainer {
   void run(const EpochCallback& on_epoch);
 
   /// Runs one epoch and returns its statistics. With the stop flag raised it returns after the
-  /// iteration in progress, with `stopped()` true and statistics of no use.
+  /// iteration in progress, with `stopped()` true and statistics of no use; called again, it goes on
+  /// with the stopped epoch's next iteration.
   EpochStats run_epoch();
 
   /// Makes run() and run_epoch() stop at the next iteration boundary once `*flag` is true (a signal
@@ -125,6 +126,21 @@ class Trainer {
   std::int64_t iterations_done() const { return iterations_; }
   /// Epochs completed so far (the last row of progress.csv).
   int epochs_done() const { return stopped_ ? epoch_ - 1 : epoch_; }
+
+  /// Everything the run's continuation depends on, for kerb train's checkpoints: the policy, the
+  /// normalizer, the critics ("value", "risk", and "risk_<name>" for each further constraint), the
+  /// algorithm's state, and the training state: the counters (epochs, iterations, environment steps,
+  /// the epoch in progress and its sums so far), the critics' optimizers, the trainer's random streams,
+  /// the algorithm's resume_state() (entries algorithm.*) and every learner's (ParallelLearners::
+  /// save_state()). Between iterations (in the callbacks, or after a stop).
+  agents::Checkpoint checkpoint() const;
+
+  /// Continues the run whose checkpoint() this is: a trainer built with the same configuration,
+  /// environments and algorithm then runs on as the one that wrote it would have, to the bit (run()
+  /// trains the epochs left; an epoch stopped part-way goes on from its next iteration). Throws
+  /// std::invalid_argument naming what does not fit: no training state (a checkpoint of format
+  /// version 1 or 2, or a policy alone), another policy or critic size, a missing or unknown entry.
+  void resume(const agents::Checkpoint& checkpoint);
 
   /// Starts from another policy's parameters (e.g. a behaviour-cloned one) instead of the seeded
   /// initialization. Throws std::invalid_argument unless `start` has this policy's sizes, hidden
@@ -158,6 +174,15 @@ class Trainer {
     double kl = 0.0, entropy = 0.0, value_loss = 0.0, risk_loss = 0.0;
     std::int64_t samples = 0;
   };
+  // What an epoch has summed so far (kept between iterations, so that a resumed run continues a
+  // stopped epoch).
+  struct EpochSums {
+    int iterations = 0;  // done in the epoch in progress (0: at an epoch boundary)
+    double kl = 0.0, entropy = 0.0, value_loss = 0.0, risk_loss = 0.0, return_sum = 0.0, risk_sum = 0.0;
+    std::int64_t samples = 0, violations = 0;
+    int episodes = 0, successes = 0;
+    std::vector<double> risk_targets;  // per constraint
+  };
   IterationStats iteration();
   // Constraint k's risk critic: risk_ for the first, extra_risks_[k - 1] after it.
   agents::Critic& risk_critic(std::size_t k) { return k == 0 ? risk_ : extra_risks_[k - 1]; }
@@ -178,6 +203,7 @@ class Trainer {
   std::vector<LearnerBatch> batches_;
   std::int64_t env_steps_ = 0, iterations_ = 0;
   int epoch_ = 0;
+  EpochSums epoch_sums_;
   const std::atomic<bool>* stop_flag_ = nullptr;
   bool stopped_ = false;
   IterationCallback on_iteration_;
