@@ -66,7 +66,15 @@ struct TrainOptions {
   int video_every = 0;           ///< every K epochs (and the last) a video of all learners; 0: none
   std::string camera = "chase";  ///< the training videos' camera
   std::string init_policy;       ///< a checkpoint whose policy parameters replace the initialization
+  std::string resume;            ///< --resume DIR: continue the run in DIR (instead of --out)
 };
+
+/// The checkpoint `kerb train --resume DIR` continues from: the later (in policy updates) of DIR's
+/// highest-numbered epoch checkpoint and its interruption checkpoint. Throws std::runtime_error saying
+/// why there is none: no run in DIR, the run finished (checkpoints/final.kerbckpt), no checkpoint, or
+/// only checkpoints without a training state (format versions 1 and 2); a checkpoint that does not
+/// load (e.g. a checksum mismatch) names its file.
+std::filesystem::path resume_checkpoint(const std::filesystem::path& dir);
 
 /// `kerb train`: trains and writes the run folder. Returns the exit code.
 int run_train(const TrainOptions& options);

@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <exception>
 #include <limits>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -106,7 +107,12 @@ int main(int argc, char** argv) {
       ->check(seed_text(kMaxTrainSeed));
   train_cmd->add_option("--epochs", train.epochs, "Epochs (default: the preset's train.epochs)")
       ->check(CLI::Range(1, 1000000));
-  train_cmd->add_option("--out", train.out, "Run folder to write")->required()->check(kNonEmptyPath);
+  train_cmd->add_option("--out", train.out, "Run folder to write (or --resume one)")->check(kNonEmptyPath);
+  train_cmd
+      ->add_option("--resume", train.resume,
+                   "Continue the interrupted run in this folder from its last checkpoint, with its own "
+                   "config.toml and algorithm (only --threads and the video options may be given)")
+      ->check(kNonEmptyPath);
   train_cmd
       ->add_option("--threads", train.threads, "Threads (default: all cores); results do not depend on it")
       ->check(CLI::Range(1, 1024));
@@ -271,7 +277,22 @@ int main(int argc, char** argv) {
       return kerb::cli::run_checkpoint_eval({eval_preset, checkpoint, episodes, seed, episodes_csv});
     }
     if (eval->parsed()) return run_eval(eval_preset, controller, episodes, seed, episodes_csv);
-    if (train_cmd->parsed()) return kerb::cli::run_train(train);
+    if (train_cmd->parsed()) {
+      // A resumed run is the run that was started: what would change it is refused, not ignored.
+      if (!train.resume.empty()) {
+        for (const char* flag : {"--config", "--task", "--set", "--algo", "--seed", "--epochs", "--out", "--force",
+                                 "--init-policy"}) {
+          if (train_cmd->count(flag) > 0)
+            throw std::runtime_error(fmt::format(
+                "--resume continues the run with its own settings: leave out {} (the run's config.toml and "
+                "run.toml fix them; --threads, --video-every and --video-camera may be given)",
+                flag));
+        }
+      } else if (train.out.empty()) {
+        throw std::runtime_error("kerb train needs --out DIR (a new run) or --resume DIR (an interrupted one)");
+      }
+      return kerb::cli::run_train(train);
+    }
     if (compare_cmd->parsed()) {
       compare.plots = !compare_no_plots;
       compare.video = !compare_no_video;

@@ -31,16 +31,6 @@ namespace fs = std::filesystem;
 /// The preset schema this build reads.
 constexpr std::int64_t kSchemaVersion = 1;
 
-agents::Checkpoint make_checkpoint(const algorithms::Trainer& trainer) {
-  agents::Checkpoint c{trainer.policy(), trainer.normalizer(), {}, trainer.algorithm().state(), {},
-                       agents::kCheckpointFormatVersion};
-  c.critics.push_back({"value", trainer.value_critic()});
-  c.critics.push_back({"risk", trainer.risk_critic()});
-  for (std::size_t k = 0; k < trainer.extra_risk_critics().size(); ++k)  // the further constraints'
-    c.critics.push_back({"risk_" + trainer.risk_names()[k + 1], trainer.extra_risk_critics()[k]});
-  return c;
-}
-
 // Removes what kerb train writes into a run folder's checkpoints/ and videos/ (epoch and final
 // checkpoints, their partial writes NAME.kerbckpt.tmp.PID, epoch videos); other files stay.
 void remove_run_outputs(const fs::path& dir) {
@@ -56,7 +46,98 @@ void remove_run_outputs(const fs::path& dir) {
   }
 }
 
+// Removes partial checkpoint writes (NAME.kerbckpt.tmp.PID) a killed process left in DIR/checkpoints.
+void remove_partial_checkpoints(const fs::path& dir) {
+  std::error_code error;
+  if (!fs::is_directory(dir / "checkpoints", error)) return;
+  for (const fs::directory_entry& entry : fs::directory_iterator(dir / "checkpoints")) {
+    if (entry.path().filename().string().find(".kerbckpt.tmp.") != std::string::npos && entry.is_regular_file())
+      fs::remove(entry.path());
+  }
+}
+
+// The policy updates a checkpoint's training state has done (-1: it has none, so it cannot be resumed).
+std::int64_t iterations_of(const agents::Checkpoint& c) {
+  if (c.training_state.empty()) return -1;
+  try {
+    return agents::StateReader(c.training_state).integers("counters", 4)[2];
+  } catch (const std::invalid_argument&) {
+    return -1;  // Trainer::resume() names what is wrong
+  }
+}
+
+// Cuts `file` after its first `lines` lines (the rows a resumed run keeps, then appends to). Throws
+// naming the file when it holds fewer.
+void keep_lines(const fs::path& file, std::int64_t lines, const std::string& what) {
+  std::ifstream in(file, std::ios::binary);
+  if (!in) throw std::runtime_error(fmt::format("cannot read '{}'", file.string()));
+  std::uintmax_t offset = 0;
+  std::int64_t seen = 0;
+  for (char c; seen < lines && in.get(c);) {
+    ++offset;
+    if (c == '\n') ++seen;
+  }
+  if (seen < lines)
+    throw std::runtime_error(fmt::format("'{}' holds {} complete lines, the checkpoint needs {} ({}): the run folder "
+                                         "does not fit its checkpoints",
+                                         file.string(), seen, lines, what));
+  in.close();
+  fs::resize_file(file, offset);
+}
+
 }  // namespace
+
+std::filesystem::path resume_checkpoint(const std::filesystem::path& dir) {
+  if (!fs::exists(dir / "config.toml") || !fs::exists(dir / "run.toml"))
+    throw std::runtime_error(fmt::format("'{}' holds no run (no config.toml and run.toml): nothing to resume",
+                                         dir.string()));
+  if (fs::exists(dir / "checkpoints" / "final.kerbckpt"))
+    throw std::runtime_error(fmt::format(
+        "the run in '{}' already finished (checkpoints/final.kerbckpt): nothing to resume; train again with "
+        "--out {} --force to start it over",
+        dir.string(), dir.string()));
+  // The latest of the highest-numbered epoch checkpoint and the interruption's.
+  std::vector<fs::path> candidates;
+  std::error_code error;
+  if (fs::is_directory(dir / "checkpoints", error)) {
+    fs::path highest;
+    int highest_epoch = -1;
+    for (const fs::directory_entry& entry : fs::directory_iterator(dir / "checkpoints")) {
+      const std::string name = entry.path().filename().string();
+      if (name == "interrupted.kerbckpt") candidates.push_back(entry.path());
+      if (!name.starts_with("epoch_") || !name.ends_with(".kerbckpt")) continue;
+      const std::string digits = name.substr(6, name.size() - 6 - 9);
+      if (digits.empty() || digits.size() > 9 || digits.find_first_not_of("0123456789") != std::string::npos) continue;
+      const int epoch = std::stoi(digits);
+      if (epoch > highest_epoch) {
+        highest_epoch = epoch;
+        highest = entry.path();
+      }
+    }
+    if (highest_epoch >= 0) candidates.push_back(highest);
+  }
+  if (candidates.empty())
+    throw std::runtime_error(fmt::format(
+        "the run in '{}' has no checkpoint to resume from (checkpoints/epoch_NNNN.kerbckpt, written every "
+        "train.checkpoint_every epochs, or checkpoints/interrupted.kerbckpt); train again with --out {} --force",
+        dir.string(), dir.string()));
+  fs::path best;
+  std::int64_t best_iterations = -1;
+  std::string refused;
+  for (const fs::path& candidate : candidates) {
+    const agents::Checkpoint c = agents::load_checkpoint(candidate);  // its errors name the file
+    const std::int64_t iterations = iterations_of(c);
+    if (iterations < 0 && refused.empty())
+      refused = fmt::format("checkpoint '{}' has format version {} and no training state: it cannot be resumed",
+                            candidate.string(), c.format_version);
+    if (iterations > best_iterations) {
+      best_iterations = iterations;
+      best = candidate;
+    }
+  }
+  if (best_iterations < 0) throw std::runtime_error(refused + fmt::format("; train again with --out {} --force", dir.string()));
+  return best;
+}
 
 void check_schema(sim::Config& config) {
   const std::int64_t version = config.get_int("schema_version", kSchemaVersion, 0, 1000000);
@@ -144,9 +225,30 @@ int run_train(const TrainOptions& o) {
   // first update (the flag is read at every iteration boundary, below).
   catch_interruptions();
   die_with_compare_parent();
-  sim::Config config = load_preset(o.preset);
-  if (o.seed >= 0) config.set_override(fmt::format("train.seed={}", o.seed));
-  if (o.epochs >= 0) config.set_override(fmt::format("train.epochs={}", o.epochs));
+  const bool resuming = !o.resume.empty();
+  if (resuming == !o.out.empty())
+    throw std::runtime_error("give --out DIR to start a run or --resume DIR to continue one (not both)");
+  const fs::path dir(resuming ? o.resume : o.out);
+  // A resumed run is the run's own: its config.toml, and the algorithm of its run.toml.
+  std::optional<FolderLock> resume_lock;
+  fs::path start_checkpoint;
+  std::string algo = o.algo;
+  sim::Config config;
+  if (resuming) {
+    if (!fs::exists(dir / "config.toml") || !fs::exists(dir / "run.toml"))  // before the lock creates DIR
+      throw std::runtime_error(fmt::format("'{}' holds no run (no config.toml and run.toml): nothing to resume",
+                                           dir.string()));
+    // Held from here on, so that a process still writing the run is refused before anything is read.
+    resume_lock.emplace(dir, fmt::format("kerb train --resume {}", dir.string()));
+    start_checkpoint = resume_checkpoint(dir);
+    config = sim::Config::load((dir / "config.toml").string());
+    sim::Config run_info = sim::Config::load((dir / "run.toml").string());
+    algo = run_info.get_string("algorithm", "");
+  } else {
+    config = load_preset(o.preset);
+    if (o.seed >= 0) config.set_override(fmt::format("train.seed={}", o.seed));
+    if (o.epochs >= 0) config.set_override(fmt::format("train.epochs={}", o.epochs));
+  }
   check_schema(config);
   const std::unique_ptr<Task> task_runtime = load_task(config);  // its env and controller keys
   const std::string& task = task_runtime->name();
@@ -156,13 +258,12 @@ int run_train(const TrainOptions& o) {
   const agents::GaussianPolicy sizes(static_cast<Eigen::Index>(probe->spec().observation_dim()),
                                      probe->spec().action_low, probe->spec().action_high, train.policy);
   std::unique_ptr<algorithms::Algorithm> algorithm = algorithms::make_algorithm(
-      o.algo, config, sizes.param_count(), algorithms::constraints_of(train, probe->spec().risk_names));
+      algo, config, sizes.param_count(), algorithms::constraints_of(train, probe->spec().risk_names));
   const int checkpoint_every = static_cast<int>(config.get_int("train.checkpoint_every", 10, 0, 1000000));
   config.check_all_used();
 
   // The run folder: never overwrite a finished or running run unless asked to.
-  const fs::path dir(o.out);
-  if (fs::exists(dir / "progress.csv") && !o.force) {
+  if (!resuming && fs::exists(dir / "progress.csv") && !o.force) {
     throw std::runtime_error(
         fmt::format("run folder '{}' already holds a run (progress.csv); choose another --out "
                     "or pass --force to overwrite it",
@@ -198,47 +299,71 @@ int run_train(const TrainOptions& o) {
   }
   // One process per run folder: a second kerb train (or a comparison resumed while this one runs)
   // is refused instead of writing the same files.
-  const FolderLock lock(dir, fmt::format("kerb train --out {}", dir.string()));
-  // After --init-policy is read (it may be one of them): an overwritten run's checkpoints, partial
-  // checkpoint writes and videos go, so that none of them is mistaken for the new run's.
-  if (o.force) remove_run_outputs(dir);
-  fs::remove(dir / "INCOMPLETE");  // an overwritten run's marker
-  fs::create_directories(dir / "checkpoints");
-  if (o.video_every > 0) fs::create_directories(dir / "videos");
+  std::optional<FolderLock> lock;
+  if (!resuming) lock.emplace(dir, fmt::format("kerb train --out {}", dir.string()));
+  if (resuming) {
+    // The run goes on from its latest checkpoint; the logs keep what came before it.
+    const agents::Checkpoint start = agents::load_checkpoint(start_checkpoint);
+    try {
+      trainer.resume(start);
+    } catch (const std::invalid_argument& e) {
+      throw std::runtime_error(fmt::format("checkpoint '{}': cannot resume the run in '{}' from it: {}",
+                                           start_checkpoint.string(), dir.string(), e.what()));
+    }
+    remove_partial_checkpoints(dir);
+    keep_lines(dir / "progress.csv", 1 + trainer.epochs_done(),
+               fmt::format("a header and {} epochs", trainer.epochs_done()));
+    keep_lines(dir / "iterations.csv", trainer.iterations_done() > 0 ? 1 + trainer.iterations_done() : 0,
+               fmt::format("a header and {} iterations", trainer.iterations_done()));
+    if (o.video_every > 0) fs::create_directories(dir / "videos");
+  } else {
+    // After --init-policy is read (it may be one of them): an overwritten run's checkpoints, partial
+    // checkpoint writes and videos go, so that none of them is mistaken for the new run's.
+    if (o.force) remove_run_outputs(dir);
+    fs::remove(dir / "INCOMPLETE");  // an overwritten run's marker
+    fs::create_directories(dir / "checkpoints");
+    if (o.video_every > 0) fs::create_directories(dir / "videos");
 
-  write_file(dir / "config.toml",
-             fmt::format("# The fully resolved configuration of this run (defaults included).\n{}",
-                         config.to_toml()));
-  const std::time_t now = std::time(nullptr);
-  char started[32];
-  std::strftime(started, sizeof started, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&now));
-  write_file(
-      dir / "run.toml",
-      fmt::format("kerb_version = \"{}\"\ngit_commit = \"{}\"\ncompiler = \"{}\"\nbuild_type = \"{}\"\n"
-                  "cxx_flags = \"{}\"\nthreads = {}\nalgorithm = \"{}\"\ntask = \"{}\"\nseed = {}\n"
-                  "started = \"{}\"\ninit_policy = \"{}\"\n",
-                  KERB_VERSION, KERB_GIT_COMMIT, KERB_COMPILER, KERB_BUILD_TYPE, KERB_CXX_FLAGS, threads,
-                  o.algo, task, train.seed, started, o.init_policy));
+    write_file(dir / "config.toml",
+               fmt::format("# The fully resolved configuration of this run (defaults included).\n{}",
+                           config.to_toml()));
+    const std::time_t now = std::time(nullptr);
+    char started[32];
+    std::strftime(started, sizeof started, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&now));
+    write_file(
+        dir / "run.toml",
+        fmt::format("kerb_version = \"{}\"\ngit_commit = \"{}\"\ncompiler = \"{}\"\nbuild_type = \"{}\"\n"
+                    "cxx_flags = \"{}\"\nthreads = {}\nalgorithm = \"{}\"\ntask = \"{}\"\nseed = {}\n"
+                    "started = \"{}\"\ninit_policy = \"{}\"\n",
+                    KERB_VERSION, KERB_GIT_COMMIT, KERB_COMPILER, KERB_BUILD_TYPE, KERB_CXX_FLAGS, threads,
+                    algo, task, train.seed, started, o.init_policy));
+  }
 
-  std::ofstream progress(dir / "progress.csv", std::ios::trunc);
+  std::ofstream progress(dir / "progress.csv", resuming ? std::ios::app : std::ios::trunc);
   if (!progress) throw std::runtime_error(fmt::format("cannot write '{}'", (dir / "progress.csv").string()));
-  progress << "epoch,env_steps,episodes,mean_return,risk_estimate,violations,risk_per_episode,successes,eval_"
-              "return,"
-              "eval_risk_estimate,eval_violations,eval_return_se,eval_success_rate,kl,entropy,value_loss,"
-              "risk_loss,"
-              "seconds,steps_per_s";
-  for (const auto& name : trainer.metric_names()) progress << ",eval_" << name;  // task-specific columns
-  for (std::size_t k = 1; k < trainer.risk_names().size(); ++k)  // the further constraints' J_risk
-    progress << ",risk_estimate_" << trainer.risk_names()[k] << ",eval_risk_estimate_" << trainer.risk_names()[k];
-  progress << "\n";
+  if (!resuming) {  // a resumed run appends to the header and rows it keeps
+    progress << "epoch,env_steps,episodes,mean_return,risk_estimate,violations,risk_per_episode,successes,eval_"
+                "return,"
+                "eval_risk_estimate,eval_violations,eval_return_se,eval_success_rate,kl,entropy,value_loss,"
+                "risk_loss,"
+                "seconds,steps_per_s";
+    for (const auto& name : trainer.metric_names()) progress << ",eval_" << name;  // task-specific columns
+    for (std::size_t k = 1; k < trainer.risk_names().size(); ++k)  // the further constraints' J_risk
+      progress << ",risk_estimate_" << trainer.risk_names()[k] << ",eval_risk_estimate_" << trainer.risk_names()[k];
+    progress << "\n";
+  }
   fmt::print(
       "kerb train: {} on {} | {} learners x {} steps, {} iterations per epoch, {} epochs | seed {} | {} "
       "threads "
       "| {}\n",
-      o.algo, task, train.learners, train.steps_per_iteration, train.iterations_per_epoch, train.epochs,
+      algo, task, train.learners, train.steps_per_iteration, train.iterations_per_epoch, train.epochs,
       train.seed, threads, dir.string());
+  if (resuming)
+    fmt::print("kerb train: resuming from {} after {} epochs and {} policy updates\n", start_checkpoint.string(),
+               trainer.epochs_done(), trainer.iterations_done());
+  std::fflush(stdout);  // the run has set up: say so now
   // One row per iteration with the algorithm's diagnostics (CPO's case, multipliers, line search...).
-  std::ofstream iterations(dir / "iterations.csv", std::ios::trunc);
+  std::ofstream iterations(dir / "iterations.csv", resuming ? std::ios::app : std::ios::trunc);
   if (!iterations)
     throw std::runtime_error(fmt::format("cannot write '{}'", (dir / "iterations.csv").string()));
   trainer.on_iteration([&](std::int64_t iteration, const algorithms::UpdateDiagnostics& d) {
@@ -280,14 +405,14 @@ int run_train(const TrainOptions& o) {
     std::fflush(stdout);
     if (o.video_every > 0 && (s.epoch % o.video_every == 0 || s.epoch == train.epochs)) {
       // The same starts every time (the run's seed), so that videos of different epochs compare.
-      const agents::Checkpoint current = make_checkpoint(t);
+      const agents::Checkpoint current = t.checkpoint();
       const ObservationPolicy policy = mean_action_policy(current);
       render::VideoSettings settings;
       settings.camera = render::parse_camera(o.camera);
       settings.width = 800;
       settings.height = 600;
       settings.frames_per_step = 2;
-      settings.label = o.algo;
+      settings.label = algo;
       settings.epoch = s.epoch;
       const fs::path video = dir / "videos" / fmt::format("epoch_{:04d}.mp4", s.epoch);
       const render::RenderSummary r =
@@ -296,7 +421,7 @@ int run_train(const TrainOptions& o) {
     }
     if (checkpoint_every > 0 && s.epoch % checkpoint_every == 0) {
       agents::save_checkpoint(dir / "checkpoints" / fmt::format("epoch_{:04d}.kerbckpt", s.epoch),
-                              make_checkpoint(t));
+                              t.checkpoint());
     }
   });
   if (trainer.stopped()) {
@@ -305,22 +430,26 @@ int run_train(const TrainOptions& o) {
     iterations.flush();
     const int signal = interruption_signal();
     const fs::path kept = dir / "checkpoints" / "interrupted.kerbckpt";
-    agents::save_checkpoint(kept, make_checkpoint(trainer));
+    agents::save_checkpoint(kept, trainer.checkpoint());
     write_file(dir / "INCOMPLETE",
                fmt::format("interrupted by {} after {} of {} epochs ({} policy updates); progress.csv holds "
-                           "the finished epochs, checkpoints/interrupted.kerbckpt the policy after the last "
-                           "update.\n",
-                           signal_name(signal), trainer.epochs_done(), train.epochs, trainer.iterations_done()));
+                           "the finished epochs, checkpoints/interrupted.kerbckpt the run after the last "
+                           "update. Continue it with: kerb train --resume {}\n",
+                           signal_name(signal), trainer.epochs_done(), train.epochs, trainer.iterations_done(),
+                           dir.string()));
     fmt::print(
-        "kerb train: interrupted by {} after {} of {} epochs ({} policy updates); the policy so far is in "
-        "{}, progress.csv holds the finished epochs, and {} marks the run as incomplete. A run cannot be "
-        "resumed yet: train again with --force to start it over.\n",
+        "kerb train: interrupted by {} after {} of {} epochs ({} policy updates); the run so far is in "
+        "{}, progress.csv holds the finished epochs, and {} marks the run as incomplete. Continue it with "
+        "kerb train --resume {} (or train again with --force to start it over).\n",
         signal_name(signal), trainer.epochs_done(), train.epochs, trainer.iterations_done(), kept.string(),
-        (dir / "INCOMPLETE").string());
+        (dir / "INCOMPLETE").string(), dir.string());
     std::fflush(stdout);
     return 128 + signal;
   }
-  agents::save_checkpoint(dir / "checkpoints" / "final.kerbckpt", make_checkpoint(trainer));
+  agents::save_checkpoint(dir / "checkpoints" / "final.kerbckpt", trainer.checkpoint());
+  // The run is complete: an interruption's marker and checkpoint (of a resumed run) no longer apply.
+  fs::remove(dir / "checkpoints" / "interrupted.kerbckpt");
+  fs::remove(dir / "INCOMPLETE");
   fmt::print("kerb train: done; progress {}, checkpoint {}\n", (dir / "progress.csv").string(),
              (dir / "checkpoints" / "final.kerbckpt").string());
   return 0;
