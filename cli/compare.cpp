@@ -62,19 +62,32 @@ std::string tail(const fs::path& file, int lines) {
   return out;
 }
 
-// Starts `kerb train` for one run with its output in RUN/train.log; returns the child's pid.
-pid_t spawn_train(const fs::path& self, const CompareOptions& o, const RunFolder& run, std::int64_t epochs) {
+// Whether `kerb train --resume` can continue the unfinished run in `dir` (a checkpoint with a training
+// state; otherwise it is trained again from the start).
+bool resumable(const fs::path& dir) {
+  try {
+    resume_checkpoint(dir);
+    return true;
+  } catch (const std::exception&) {
+    return false;
+  }
+}
+
+// Starts `kerb train` for one run with its output in RUN/train.log (appended to when the run is
+// resumed from its last checkpoint); returns the child's pid.
+pid_t spawn_train(const fs::path& self, const CompareOptions& o, const RunFolder& run, std::int64_t epochs,
+                  bool resume) {
   fs::create_directories(run.dir);
-  std::vector<std::string> args = {self.string(), "train",
-                                   "--algo",      run.algorithm,
-                                   "--seed",      std::to_string(run.seed),
-                                   "--epochs",    std::to_string(epochs),
-                                   "--threads",   "1",
-                                   "--out",       run.dir.string(),
-                                   "--force"};
-  if (!o.preset.config_path.empty()) args.insert(args.end(), {"--config", o.preset.config_path});
-  if (!o.preset.task.empty()) args.insert(args.end(), {"--task", o.preset.task});
-  for (const auto& s : o.preset.overrides) args.insert(args.end(), {"--set", s});
+  std::vector<std::string> args = {self.string(), "train", "--threads", "1"};
+  if (resume) {
+    args.insert(args.end(), {"--resume", run.dir.string()});
+  } else {
+    args.insert(args.end(), {"--algo", run.algorithm, "--seed", std::to_string(run.seed), "--epochs",
+                             std::to_string(epochs), "--out", run.dir.string(), "--force"});
+    if (!o.preset.config_path.empty()) args.insert(args.end(), {"--config", o.preset.config_path});
+    if (!o.preset.task.empty()) args.insert(args.end(), {"--task", o.preset.task});
+    for (const auto& s : o.preset.overrides) args.insert(args.end(), {"--set", s});
+  }
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
@@ -82,7 +95,8 @@ pid_t spawn_train(const fs::path& self, const CompareOptions& o, const RunFolder
   const std::string log = (run.dir / "train.log").string();
   posix_spawn_file_actions_t actions;
   posix_spawn_file_actions_init(&actions);
-  posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log.c_str(),
+                                   O_WRONLY | O_CREAT | (resume ? O_APPEND : O_TRUNC), 0644);
   posix_spawn_file_actions_adddup2(&actions, STDOUT_FILENO, STDERR_FILENO);
   // The run learns its parent's pid, so that it ends when this process ends (die_with_compare_parent).
   std::vector<std::string> env_text;
@@ -166,6 +180,12 @@ int run_compare(const CompareOptions& o) {
   std::vector<RunFolder> todo;
   for (const auto& r : planned)
     if (o.force || !finished(r.dir, train.epochs)) todo.push_back(r);
+  // An unfinished run of a resumed comparison goes on from its last checkpoint (its settings are the
+  // comparison's, checked above); one without a resumable checkpoint starts over.
+  std::set<fs::path> resume;
+  if (o.resume)
+    for (const auto& r : todo)
+      if (resumable(r.dir)) resume.insert(r.dir);
   std::stable_sort(todo.begin(), todo.end(), [](const RunFolder& a, const RunFolder& b) {
     // The costliest runs first, so that the last ones to finish are short.
     return algorithms::algorithm_info(a.algorithm).relative_cost > algorithms::algorithm_info(b.algorithm).relative_cost;
@@ -178,6 +198,8 @@ int run_compare(const CompareOptions& o) {
       "kerb compare: {} | {} | {} seeds | {} epochs | {} runs to train ({} finished), {} at once | {}\n",
       task->name(), algos, o.seeds, train.epochs, todo.size(), planned.size() - todo.size(), jobs,
       dir.string());
+  if (!resume.empty())
+    fmt::print("kerb compare: {} of them resumed from their last checkpoints (kerb train --resume)\n", resume.size());
   std::fflush(stdout);
 
   const auto start = std::chrono::steady_clock::now();
@@ -193,7 +215,7 @@ int run_compare(const CompareOptions& o) {
     const bool interrupted = interruption_flag().load();
     while (!interrupted && failure.empty() && next < todo.size() && static_cast<int>(running.size()) < jobs) {
       const RunFolder& r = todo[next++];
-      running[spawn_train(self, o, r, train.epochs)] = {r, std::chrono::steady_clock::now()};
+      running[spawn_train(self, o, r, train.epochs, resume.contains(r.dir))] = {r, std::chrono::steady_clock::now()};
     }
     if (running.empty()) break;
     if (interrupted && !forwarded) {
@@ -243,8 +265,8 @@ int run_compare(const CompareOptions& o) {
     const int signal = interruption_signal();
     fmt::print(
         "kerb compare: interrupted by {}; the finished runs are kept, the interrupted ones hold what they "
-        "trained (their INCOMPLETE file says how far they got). The same command with --resume trains the "
-        "unfinished runs again.\n",
+        "trained (their INCOMPLETE file says how far they got). The same command with --resume continues the "
+        "unfinished runs from their last checkpoints.\n",
         signal_name(signal));
     std::fflush(stdout);
     return 128 + signal;
