@@ -39,3 +39,6 @@ gtest_discover_tests(kerb_cli_tests WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR
 # The CLI end to end: the main job's command runs and prints its metrics; bad input exits 2 with
 # a message naming the key or file (tests/cli/cli_test.sh checks exit codes and output).
 add_test(NAME cli.eval COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/cli_test.sh $<TARGET_FILE:kerb>)
+# kerb train --resume: runs killed (SIGKILL) or stopped (SIGINT) and resumed end byte-identical to the
+# same runs without a break (tests/cli/resume_test.sh).
+add_test(NAME cli.resume COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/resume_test.sh $<TARGET_FILE:kerb>)
