@@ -104,11 +104,17 @@ lkv=(--task lane_keeping_validity --seed 2 --epochs 3 --set train.iterations_per
 ix=(--task intersection --seed 3 --epochs 3 --set train.iterations_per_epoch=3 --set train.checkpoint_every=1
     --set train.steps_per_iteration=24 --set train.eval_episodes=2 --set train.critic_minibatch=32)
 
+# Under AddressSanitizer (several times slower) one case per task; the SIGINT and kerb compare cases
+# below cover ppo-lag and the other thread count. (Not grep -q: under pipefail, ldd's SIGPIPE would count.)
+sanitized=0
+if ldd "$kerb" | grep libasan > /dev/null; then sanitized=1; fi
 case_killed lk_pcpo 2 --algo pcpo --epochs 4 "${lk[@]}"
-case_killed lk_ppo_normalized 1 --algo ppo --epochs 4 "${lk[@]}" --set train.normalize_observations=true
-case_killed lkv_pid_lag 2 --algo pid-lag "${lkv[@]}"
 case_killed ix_ppo 1 --algo ppo "${ix[@]}"
-case_killed ix_pcpo 2 --algo pcpo "${ix[@]}"
+if [ "$sanitized" = 0 ]; then
+  case_killed lk_ppo_normalized 1 --algo ppo --epochs 4 "${lk[@]}" --set train.normalize_observations=true
+  case_killed lkv_pid_lag 2 --algo pid-lag "${lkv[@]}"
+  case_killed ix_pcpo 2 --algo pcpo "${ix[@]}"
+fi
 
 # SIGINT mid-epoch: the run says how to resume, and the resumed run is the reference. A partial
 # checkpoint write left by a killed process (a truncated temporary file) is ignored and removed.
