@@ -12,6 +12,9 @@ run=$(mktemp -d)
 trap 'rm -rf "$run"' EXIT
 
 fail() { echo "FAIL: $*"; failures=$((failures + 1)); }
+sanitized=0  # not grep -q: under pipefail, ldd's SIGPIPE would count
+if ldd "$kerb" | grep libasan > /dev/null; then sanitized=1; fi
+steps=$((sanitized ? 16 : 64))  # the SIGINT and kerb compare cases' steps per iteration
 now_ms() { echo $(($(date +%s%N) / 1000000)); }
 
 # progress.csv without its wall-time columns.
@@ -48,7 +51,7 @@ started() {
 case_killed() {
   local name="$1" threads="$2"
   shift 2
-  local ref="$run/$name.ref" dir="$run/$name" t0 train_ms kills=0 resumes=0 restarts=0 partial=0 rc pid before
+  local ref="$run/$name.ref" dir="$run/$name" t0 train_ms kills=0 resumes=0 restarts=0 partial=0 rc pid before fresh
   : > "$ref.log"
   "$kerb" train "$@" --threads "$threads" --out "$ref" > "$ref.log" 2>&1 &
   pid=$!
@@ -65,10 +68,13 @@ case_killed() {
     before=$(wc -l < "$dir.log")  # lines of the log before the current process's
     "${cmd[@]}" --force >> "$dir.log" 2>&1 &
     pid=$!
+    fresh=1
     for attempt in $(seq 12); do
       if [ "$kills" -lt 4 ]; then  # then it may finish
         started "$dir.log" "$before"
-        sleep "$(awk -v t="$train_ms" -v r="$RANDOM" 'BEGIN { printf "%.3f", 0.7 * t * (r % 1000) / 1000 / 1000 }')"
+        # A run started afresh has no checkpoint in its first epoch: killed later than a resumed one.
+        sleep "$(awk -v t="$train_ms" -v r="$RANDOM" -v fresh="$fresh" \
+          'BEGIN { printf "%.3f", t * (fresh ? 0.3 + 0.6 * (r % 1000) / 1000 : 0.7 * (r % 1000) / 1000) / 1000 }')"
         kill -9 "$pid" 2> /dev/null
       fi
       wait "$pid" 2> /dev/null
@@ -83,9 +89,11 @@ case_killed() {
         # Resumed on the other thread count: results do not depend on it.
         "$kerb" train --resume "$dir" --threads "$((3 - threads))" >> "$dir.log" 2>&1 &
         resumes=$((resumes + 1))
+        fresh=0
       else  # killed before its first checkpoint: nothing to resume, start over
         "${cmd[@]}" --force >> "$dir.log" 2>&1 &
         restarts=$((restarts + 1))
+        fresh=1
       fi
       pid=$!
     done
@@ -104,10 +112,8 @@ lkv=(--task lane_keeping_validity --seed 2 --epochs 3 --set train.iterations_per
 ix=(--task intersection --seed 3 --epochs 3 --set train.iterations_per_epoch=3 --set train.checkpoint_every=1
     --set train.steps_per_iteration=24 --set train.eval_episodes=2 --set train.critic_minibatch=32)
 
-# Under AddressSanitizer (several times slower) one case per task; the SIGINT and kerb compare cases
-# below cover ppo-lag and the other thread count. (Not grep -q: under pipefail, ldd's SIGPIPE would count.)
-sanitized=0
-if ldd "$kerb" | grep libasan > /dev/null; then sanitized=1; fi
+# Under AddressSanitizer (several times slower) one case per task, and shorter iterations below; the
+# SIGINT and kerb compare cases cover ppo-lag and the other thread count.
 case_killed lk_pcpo 2 --algo pcpo --epochs 4 "${lk[@]}"
 case_killed ix_ppo 1 --algo ppo "${ix[@]}"
 if [ "$sanitized" = 0 ]; then
@@ -119,7 +125,7 @@ fi
 # SIGINT mid-epoch: the run says how to resume, and the resumed run is the reference. A partial
 # checkpoint write left by a killed process (a truncated temporary file) is ignored and removed.
 int=(--algo ppo-lag --task lane_keeping --seed 6 --epochs 3 --set train.iterations_per_epoch=8
-     --set train.steps_per_iteration=64 --set env.max_episode_steps=100 --set train.eval_episodes=1)
+     --set train.steps_per_iteration=$steps --set env.max_episode_steps=100 --set train.eval_episodes=1)
 set -m
 "$kerb" train "${int[@]}" --threads 2 --out "$run/int" > "$run/int.log" 2>&1 &
 pid=$!
@@ -140,7 +146,7 @@ else
 fi
 
 # kerb compare --resume continues an interrupted comparison's runs from their checkpoints.
-cmpargs=(--algos ppo --seeds 1 --epochs 3 --set train.iterations_per_epoch=8 --set train.steps_per_iteration=64
+cmpargs=(--algos ppo --seeds 1 --epochs 3 --set train.iterations_per_epoch=8 --set train.steps_per_iteration=$steps
          --set env.max_episode_steps=100 --set train.eval_episodes=1 --no-plots --no-video --final-eval-episodes 0)
 set -m
 "$kerb" compare "${cmpargs[@]}" --out "$run/cmp" > "$run/cmp.log" 2>&1 &
