@@ -446,7 +446,7 @@ int run_train(const TrainOptions& o) {
     std::fflush(stdout);
     return 128 + signal;
   }
-  agents::save_checkpoint(dir / "checkpoints" / "final.kerbckpt", trainer.checkpoint());
+  agents::save_checkpoint(dir / "checkpoints" / "final.kerbckpt", trainer.checkpoint(true));
   // The run is complete: an interruption's marker and checkpoint (of a resumed run) no longer apply.
   fs::remove(dir / "checkpoints" / "interrupted.kerbckpt");
   fs::remove(dir / "INCOMPLETE");

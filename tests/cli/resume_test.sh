@@ -114,7 +114,7 @@ ix=(--task intersection --seed 3 --epochs 3 --set train.iterations_per_epoch=3 -
 
 # Under AddressSanitizer (several times slower) one case per task, and shorter iterations below; the
 # SIGINT and kerb compare cases cover ppo-lag and the other thread count.
-case_killed lk_pcpo 2 --algo pcpo --epochs 4 "${lk[@]}"
+case_killed lk_pcpo 2 --algo pcpo --epochs 4 "${lk[@]}" --set train.policy_average_fraction=0.5
 case_killed ix_ppo 1 --algo ppo "${ix[@]}"
 if [ "$sanitized" = 0 ]; then
   case_killed lk_ppo_normalized 1 --algo ppo --epochs 4 "${lk[@]}" --set train.normalize_observations=true
