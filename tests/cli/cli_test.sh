@@ -61,7 +61,10 @@ if ! cmp -s "$run/r/checkpoints/final.kerbckpt" "$run/r/checkpoints/epoch_0002.k
 fi
 expect 0 "kerb train: done" -- train --task lane_keeping --algo ppo --seed 3 --epochs 2 --out "$run/avg" --threads 2 \
   --set train.iterations_per_epoch=2 --set train.checkpoint_every=1 --set train.policy_average_fraction=1
-if ! cmp -s "$run/r/checkpoints/epoch_0002.kerbckpt" "$run/avg/checkpoints/epoch_0002.kerbckpt" ||
+# (The epoch checkpoints' policies are the plain run's; their training states, which hold the running mean,
+# are not: compared by what the policies do.)
+policy_of() { "$kerb" eval --checkpoint "$1" --episodes 3 2>&1 | tail -n +2; }
+if [ "$(policy_of "$run/r/checkpoints/epoch_0002.kerbckpt")" != "$(policy_of "$run/avg/checkpoints/epoch_0002.kerbckpt")" ] ||
    cmp -s "$run/avg/checkpoints/final.kerbckpt" "$run/avg/checkpoints/epoch_0002.kerbckpt"; then
   echo "FAIL: with averaging the epoch checkpoints should be the plain run's and final.kerbckpt differ"
   failures=$((failures + 1))
