@@ -1,11 +1,11 @@
 // kerb render: episode videos and stills of a checkpoint or of the task's baseline controller.
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cctype>
 #include <filesystem>
 #include <fstream>
 #include <memory>
-#include <regex>
 #include <string>
 
 #include "commands.hpp"
@@ -25,13 +25,23 @@ namespace {
 std::string checkpoint_label(const std::string& checkpoint, int run_epochs, int& epoch) {
   const fs::path file = fs::absolute(checkpoint);
   const std::string name = file.filename().string();
-  std::smatch m;
-  if (std::regex_match(name, m, std::regex(R"(epoch_(\d{1,9})\.kerbckpt)"))) epoch = std::stoi(m[1].str());
+  // (string checks, not std::regex: GCC 12 warns inside <regex> in the sanitizer build)
+  const auto digits = [](const std::string& t, std::size_t at_most) {
+    return !t.empty() && t.size() <= at_most &&
+           std::all_of(t.begin(), t.end(), [](unsigned char c) { return std::isdigit(c); });
+  };
+  const std::string epoch_prefix = "epoch_", suffix = ".kerbckpt";
+  if (name.size() > epoch_prefix.size() + suffix.size() && name.starts_with(epoch_prefix) && name.ends_with(suffix)) {
+    const std::string number = name.substr(epoch_prefix.size(), name.size() - epoch_prefix.size() - suffix.size());
+    if (digits(number, 9)) epoch = std::stoi(number);
+  }
   std::ifstream run_toml(file.parent_path().parent_path() / "run.toml");
   std::string line, algorithm, seed;
+  const std::string algorithm_key = "algorithm = \"", seed_key = "seed = ";
   while (run_toml && std::getline(run_toml, line)) {
-    if (std::regex_match(line, m, std::regex(R"re(algorithm = "([^"]*)")re"))) algorithm = m[1].str();
-    if (std::regex_match(line, m, std::regex(R"(seed = (\d+))"))) seed = m[1].str();
+    if (line.starts_with(algorithm_key) && line.size() > algorithm_key.size() && line.back() == '"')
+      algorithm = line.substr(algorithm_key.size(), line.size() - algorithm_key.size() - 1);
+    if (line.starts_with(seed_key) && digits(line.substr(seed_key.size()), 20)) seed = line.substr(seed_key.size());
   }
   if (algorithm.empty() || seed.empty()) return name;
   if (name == "final.kerbckpt") epoch = run_epochs;
