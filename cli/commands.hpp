@@ -69,6 +69,10 @@ struct TrainOptions {
   std::string resume;            ///< --resume DIR: continue the run in DIR (instead of --out)
 };
 
+/// The epoch of kerb train's epoch checkpoint name epoch_NNNN.kerbckpt (up to 9 digits), or -1 for any
+/// other file name.
+int checkpoint_epoch(const std::string& filename);
+
 /// The checkpoint `kerb train --resume DIR` continues from: the later (in policy updates) of DIR's
 /// highest-numbered epoch checkpoint and its interruption checkpoint. Throws std::runtime_error saying
 /// why there is none: no run in DIR, the run finished (checkpoints/final.kerbckpt), no checkpoint, or

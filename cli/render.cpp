@@ -1,10 +1,11 @@
 // kerb render: episode videos and stills of a checkpoint or of the task's baseline controller.
 #include <fmt/format.h>
 
-#include <algorithm>
 #include <cctype>
+#include <cstdint>
+#include <exception>
 #include <filesystem>
-#include <fstream>
+#include <limits>
 #include <memory>
 #include <string>
 
@@ -25,25 +26,19 @@ namespace {
 std::string checkpoint_label(const std::string& checkpoint, int run_epochs, int& epoch) {
   const fs::path file = fs::absolute(checkpoint);
   const std::string name = file.filename().string();
-  // (string checks, not std::regex: GCC 12 warns inside <regex> in the sanitizer build)
-  const auto digits = [](const std::string& t, std::size_t at_most) {
-    return !t.empty() && t.size() <= at_most &&
-           std::all_of(t.begin(), t.end(), [](unsigned char c) { return std::isdigit(c); });
-  };
-  const std::string epoch_prefix = "epoch_", suffix = ".kerbckpt";
-  if (name.size() > epoch_prefix.size() + suffix.size() && name.starts_with(epoch_prefix) && name.ends_with(suffix)) {
-    const std::string number = name.substr(epoch_prefix.size(), name.size() - epoch_prefix.size() - suffix.size());
-    if (digits(number, 9)) epoch = std::stoi(number);
+  if (const int e = checkpoint_epoch(name); e >= 0) epoch = e;
+  const fs::path run_toml = file.parent_path().parent_path() / "run.toml";
+  if (!fs::exists(run_toml)) return name;
+  std::string algorithm;
+  std::int64_t seed = -1;
+  try {  // read as kerb train --resume reads it; a damaged run.toml only costs the label
+    sim::Config run_info = sim::Config::load(run_toml.string());
+    algorithm = run_info.get_string("algorithm", "");
+    seed = run_info.get_int("seed", -1, -1, std::numeric_limits<std::int64_t>::max());
+  } catch (const std::exception&) {
+    return name;
   }
-  std::ifstream run_toml(file.parent_path().parent_path() / "run.toml");
-  std::string line, algorithm, seed;
-  const std::string algorithm_key = "algorithm = \"", seed_key = "seed = ";
-  while (run_toml && std::getline(run_toml, line)) {
-    if (line.starts_with(algorithm_key) && line.size() > algorithm_key.size() && line.back() == '"')
-      algorithm = line.substr(algorithm_key.size(), line.size() - algorithm_key.size() - 1);
-    if (line.starts_with(seed_key) && digits(line.substr(seed_key.size()), 20)) seed = line.substr(seed_key.size());
-  }
-  if (algorithm.empty() || seed.empty()) return name;
+  if (algorithm.empty() || seed < 0) return name;
   if (name == "final.kerbckpt") epoch = run_epochs;
   for (char& c : algorithm) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
   return fmt::format("{} seed {}{}", algorithm, seed, name == "interrupted.kerbckpt" ? "  interrupted" : "");

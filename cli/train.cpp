@@ -87,6 +87,14 @@ void keep_lines(const fs::path& file, std::int64_t lines, const std::string& wha
 
 }  // namespace
 
+int checkpoint_epoch(const std::string& name) {
+  const std::string prefix = "epoch_", suffix = ".kerbckpt";
+  if (name.size() <= prefix.size() + suffix.size() || !name.starts_with(prefix) || !name.ends_with(suffix)) return -1;
+  const std::string digits = name.substr(prefix.size(), name.size() - prefix.size() - suffix.size());
+  if (digits.size() > 9 || digits.find_first_not_of("0123456789") != std::string::npos) return -1;
+  return std::stoi(digits);
+}
+
 std::filesystem::path resume_checkpoint(const std::filesystem::path& dir) {
   if (!fs::exists(dir / "config.toml") || !fs::exists(dir / "run.toml"))
     throw std::runtime_error(fmt::format("'{}' holds no run (no config.toml and run.toml): nothing to resume",
@@ -105,10 +113,7 @@ std::filesystem::path resume_checkpoint(const std::filesystem::path& dir) {
     for (const fs::directory_entry& entry : fs::directory_iterator(dir / "checkpoints")) {
       const std::string name = entry.path().filename().string();
       if (name == "interrupted.kerbckpt") candidates.push_back(entry.path());
-      if (!name.starts_with("epoch_") || !name.ends_with(".kerbckpt")) continue;
-      const std::string digits = name.substr(6, name.size() - 6 - 9);
-      if (digits.empty() || digits.size() > 9 || digits.find_first_not_of("0123456789") != std::string::npos) continue;
-      const int epoch = std::stoi(digits);
+      const int epoch = checkpoint_epoch(name);
       if (epoch > highest_epoch) {
         highest_epoch = epoch;
         highest = entry.path();

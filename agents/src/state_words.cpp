@@ -49,10 +49,6 @@ StateReader::StateReader(const NamedWords& in) : in_(in) {
     if (!names.insert(name).second) fail(name, "given twice");
 }
 
-bool StateReader::has(const std::string& name) const {
-  return std::any_of(in_.begin(), in_.end(), [&](const auto& e) { return e.first == name; });
-}
-
 const std::vector<std::uint64_t>& StateReader::words(const std::string& name, std::int64_t count) {
   const auto it = std::find_if(in_.begin(), in_.end(), [&](const auto& e) { return e.first == name; });
   if (it == in_.end()) fail(name, "missing");

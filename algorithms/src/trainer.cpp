@@ -240,7 +240,7 @@ Trainer::IterationStats Trainer::iteration() {
   stats.value_loss = value_.fit(pooled_states_, pooled_value_targets_, value_adam_, config_.critic_epochs,
                                 config_.critic_minibatch, critic_rng_);
   for (std::size_t k = 0; k < m; ++k) {  // risk_loss is the first constraint's critic's
-    const double loss = risk_critic(k).fit(pooled_states_, pooled_risk_targets_[k], k == 0 ? risk_adam_ : extra_risk_adams_[k - 1],
+    const double loss = risk_critic(k).fit(pooled_states_, pooled_risk_targets_[k], risk_adam(k),
                                            config_.critic_epochs, config_.critic_minibatch, critic_rng_);
     if (k == 0) stats.risk_loss = loss;
   }
@@ -432,7 +432,7 @@ agents::Checkpoint Trainer::checkpoint(bool delivered) const {
   const std::vector<std::string> names = critic_names(risk_names());
   c.critics.push_back({names[0], value_});
   for (std::size_t k = 0; k + 1 < names.size(); ++k)
-    c.critics.push_back({names[k + 1], k == 0 ? risk_ : extra_risks_[k - 1]});
+    c.critics.push_back({names[k + 1], risk_critic(k)});
   agents::StateWriter w(c.training_state);
   const EpochSums& e = epoch_sums_;
   w.integers("counters", {epochs_done(), e.iterations, iterations_, env_steps_});
@@ -450,7 +450,7 @@ agents::Checkpoint Trainer::checkpoint(bool delivered) const {
   w.stream("eval_stream", eval_rng_);
   w.adam("adam." + names[0], value_adam_);
   for (std::size_t k = 0; k + 1 < names.size(); ++k)
-    w.adam("adam." + names[k + 1], k == 0 ? risk_adam_ : extra_risk_adams_[k - 1]);
+    w.adam("adam." + names[k + 1], risk_adam(k));
   for (auto& [name, words] : algorithm_->resume_state()) w.words("algorithm." + name, std::move(words));
   learners_.save_state(w);
   return c;
@@ -539,7 +539,7 @@ void Trainer::resume(const agents::Checkpoint& c) {
   r.stream("eval_stream", eval_rng_);
   r.adam("adam." + names[0], value_adam_);
   for (std::size_t k = 0; k + 1 < names.size(); ++k)
-    r.adam("adam." + names[k + 1], k == 0 ? risk_adam_ : extra_risk_adams_[k - 1]);
+    r.adam("adam." + names[k + 1], risk_adam(k));
   try {
     algorithm_->restore_resume_state(r.take_prefix("algorithm."));
   } catch (const std::invalid_argument& e) {

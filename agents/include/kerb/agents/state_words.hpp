@@ -45,8 +45,6 @@ class StateReader {
  public:
   /// Reads `in` (which must outlive the reader). Throws on an entry name given twice.
   explicit StateReader(const NamedWords& in);
-  /// Whether an entry of that name exists.
-  bool has(const std::string& name) const;
   /// The words of entry `name`; with count >= 0, it must hold exactly that many.
   const std::vector<std::uint64_t>& words(const std::string& name, std::int64_t count = -1);
   /// Entry `name` as `count` finite reals (count < 0: any number).

@@ -197,8 +197,12 @@ class Trainer {
     std::vector<double> risk_targets;  // per constraint
   };
   IterationStats iteration();
-  // Constraint k's risk critic: risk_ for the first, extra_risks_[k - 1] after it.
+  // Constraint k's risk critic and its optimizer: risk_ and risk_adam_ for the first, extra_risks_[k - 1]
+  // and extra_risk_adams_[k - 1] after it.
   agents::Critic& risk_critic(std::size_t k) { return k == 0 ? risk_ : extra_risks_[k - 1]; }
+  const agents::Critic& risk_critic(std::size_t k) const { return k == 0 ? risk_ : extra_risks_[k - 1]; }
+  agents::Adam& risk_adam(std::size_t k) { return k == 0 ? risk_adam_ : extra_risk_adams_[k - 1]; }
+  const agents::Adam& risk_adam(std::size_t k) const { return k == 0 ? risk_adam_ : extra_risk_adams_[k - 1]; }
   void evaluate(EpochStats& stats);
 
   TrainerConfig config_;
