@@ -64,6 +64,7 @@ STEP4 = merged(STEP3, DAMPING)
 STEP5 = merged(STEP4, FAST)
 STEP6 = merged(STEP5, FLOOR)
 PRESET = STEP6  # step 6: the preset before step 7 (the shipped one is step 7, 2048 decisions per update)
+STEP9 = merged(PRESET, CPO_LARGE, BATCH2048, {"train.policy_average_fraction": 0.2})  # the shipped preset's CPO
 
 # name: (kind, algorithm, epochs, overrides, question). kind "train", "clone" (for a clone the
 # "algorithm" is the number of DAgger rounds) or "continue" (a run from preset_cpo's final policy). One epoch is 25 iterations: 40 epochs of 1024-sample
@@ -208,6 +209,13 @@ EXPERIMENTS = {
     "step9_average20_cpo": ("train", "cpo", 100,
                             merged(PRESET, CPO_LARGE, BATCH2048, {"train.policy_average_fraction": 0.2}),
                             "7 delivering the mean of the last 20 epochs' policies"),
+    # 10. Capacity: each seed's few failing starts are its own (the coordination fails where the network
+    # draws a boundary between two crossing orders); does a wider policy, or a wider risk critic (the
+    # constraint's gradient comes through its advantages), draw them better?
+    "step10_policy256_cpo": ("train", "cpo", 100, merged(STEP9, {"policy.hidden_units": 256}),
+                             "9 with a 2 x 256 policy"),
+    "step10_risk256_cpo": ("train", "cpo", 100, merged(STEP9, {"critic.risk_hidden_units": 256}),
+                           "9 with a 2 x 256 risk critic"),
 }
 
 

@@ -44,6 +44,13 @@ agents::GaussianPolicy policy_for(const sim::Env& env, const agents::PolicyConfi
                                 spec.action_high, config);
 }
 
+// A risk critic's network: the value critic's, with its own hidden widths when given.
+agents::CriticConfig risk_critic_config(const TrainerConfig& c) {
+  agents::CriticConfig r = c.critic;
+  if (!c.risk_critic_hidden.empty()) r.hidden = c.risk_critic_hidden;
+  return r;
+}
+
 void check(const TrainerConfig& c) {
   auto require = [](bool ok, const char* what) {
     if (!ok) throw std::invalid_argument(std::string("train.") + what);
@@ -98,6 +105,17 @@ TrainerConfig load_trainer_config(sim::Config& cfg) {
   };
   c.policy.precision = precision("policy.precision");
   c.critic.precision = precision("critic.precision");
+  // Hidden layers of equal width (the paper's networks: 2 x 100 ELU); the risk critics default to the
+  // value critic's shape.
+  auto hidden = [&](const std::string& layers_key, const std::string& units_key,
+                    const std::vector<Eigen::Index>& fallback) {
+    const auto layers = cfg.get_int(layers_key, static_cast<std::int64_t>(fallback.size()), 1, 8);
+    const auto units = cfg.get_int(units_key, fallback.empty() ? 100 : fallback.front(), 1, 4096);
+    return std::vector<Eigen::Index>(static_cast<std::size_t>(layers), static_cast<Eigen::Index>(units));
+  };
+  c.policy.hidden = hidden("policy.hidden_layers", "policy.hidden_units", c.policy.hidden);
+  c.critic.hidden = hidden("critic.hidden_layers", "critic.hidden_units", c.critic.hidden);
+  c.risk_critic_hidden = hidden("critic.risk_hidden_layers", "critic.risk_hidden_units", c.critic.hidden);
   if (!(c.policy.std_floor < c.policy.init_std)) {
     throw sim::ConfigError("policy.std_floor: must be below policy.init_std");
   }
@@ -138,7 +156,7 @@ Trainer::Trainer(const TrainerConfig& config, const EnvFactory& make_env,
       policy_(policy_for(*make_env(0, 1), config.policy)),
       averaged_(policy_),
       value_(policy_.observation_dim(), config.critic),
-      risk_(policy_.observation_dim(), config.critic),
+      risk_(policy_.observation_dim(), risk_critic_config(config)),
       value_adam_(value_.param_count(), critic_adam(config)),
       risk_adam_(risk_.param_count(), critic_adam(config)),
       learners_(learner_envs(make_env, config.learners), config.seed, config.steps_per_iteration),
@@ -157,7 +175,7 @@ Trainer::Trainer(const TrainerConfig& config, const EnvFactory& make_env,
   const std::size_t m = learners_.spec().risk_dim();
   if (m < 1) throw std::invalid_argument("Trainer: the task has no risk");
   for (std::size_t k = 1; k < m; ++k) {
-    extra_risks_.emplace_back(policy_.observation_dim(), config.critic);
+    extra_risks_.emplace_back(policy_.observation_dim(), risk_critic_config(config));
     extra_risks_.back().init(init);
     extra_risk_adams_.emplace_back(extra_risks_.back().param_count(), critic_adam(config));
   }

@@ -197,6 +197,40 @@ TEST(Trainer, PolicyAveragingDeliversTheMeanOfTheLastEpochsPolicies) {
   EXPECT_THROW(make_trainer(s, 1), std::invalid_argument);
 }
 
+// The networks' shapes come from policy.hidden_layers/hidden_units, critic.hidden_layers/hidden_units
+// and critic.risk_hidden_layers/risk_hidden_units (the risk critics default to the value critic's);
+// the shipped presets keep the paper's 2 x 100.
+TEST(Trainer, NetworkShapesComeFromTheConfig) {
+  TrainingSetup s = shipped();
+  EXPECT_EQ(s.train.policy.hidden, (std::vector<Eigen::Index>{100, 100}));
+  EXPECT_EQ(s.train.critic.hidden, (std::vector<Eigen::Index>{100, 100}));
+  EXPECT_EQ(s.train.risk_critic_hidden, (std::vector<Eigen::Index>{100, 100}));
+  s.config.set_override("policy.hidden_units=7");
+  s.config.set_override("policy.hidden_layers=3");
+  s.config.set_override("critic.hidden_units=5");
+  s.train = load_trainer_config(s.config);
+  EXPECT_EQ(s.train.policy.hidden, (std::vector<Eigen::Index>{7, 7, 7}));
+  EXPECT_EQ(s.train.critic.hidden, (std::vector<Eigen::Index>{5, 5}));
+  EXPECT_EQ(s.train.risk_critic_hidden, (std::vector<Eigen::Index>{100, 100}));  // the preset's own keys
+  sim::Config bare;  // without the risk critic's keys it follows the value critic
+  bare.set_override("critic.hidden_units=5");
+  EXPECT_EQ(load_trainer_config(bare).risk_critic_hidden, (std::vector<Eigen::Index>{5, 5}));
+  s.config.set_override("critic.risk_hidden_layers=1");
+  s.config.set_override("critic.risk_hidden_units=9");
+  s.train = load_trainer_config(s.config);
+  EXPECT_EQ(s.train.risk_critic_hidden, (std::vector<Eigen::Index>{9}));
+  const auto trainer = make_trainer(s, 1);
+  const Eigen::Index obs = trainer->policy().observation_dim();
+  EXPECT_EQ(trainer->policy().config().hidden, (std::vector<Eigen::Index>{7, 7, 7}));
+  EXPECT_EQ(trainer->value_critic().param_count(), (obs * 5 + 5) + (5 * 5 + 5) + (5 + 1));
+  EXPECT_EQ(trainer->risk_critic().param_count(), (obs * 9 + 9) + (9 + 1));
+  for (const std::string bad : {"policy.hidden_units=0", "critic.hidden_layers=9", "critic.risk_hidden_units=1.5"}) {
+    sim::Config c = sim::Config::load(sim::assets_dir() + "/presets/lane_keeping.toml");
+    c.set_override(bad);
+    EXPECT_THROW(load_trainer_config(c), sim::ConfigError) << bad;
+  }
+}
+
 TEST(Trainer, RejectsSettingsOutOfRange) {
   TrainingSetup s = shipped();
   s.train.gamma = 1.5;

@@ -50,11 +50,14 @@ struct TrainerConfig {
                                          ///< averaging of the iterates); 0: the last policy
   agents::PolicyConfig policy;            ///< the policy network and its initial distribution
   agents::CriticConfig critic;            ///< the value and risk critics' networks
+  std::vector<Eigen::Index> risk_critic_hidden;  ///< the risk critics' hidden widths; empty: critic.hidden
 };
 
 /// Reads [train], [policy] and [critic] keys (train.learners, train.steps_per_iteration, ...,
-/// policy.init_std, policy.std_floor, policy.output_scale, policy.precision, critic.output_scale,
-/// critic.precision), and every train.risk_limit_<name>, the limit of a task's further constraint.
+/// policy.init_std, policy.std_floor, policy.output_scale, policy.precision, policy.hidden_layers,
+/// policy.hidden_units, critic.output_scale, critic.precision, critic.hidden_layers, critic.hidden_units,
+/// critic.risk_hidden_layers, critic.risk_hidden_units), and every train.risk_limit_<name>, the limit of
+/// a task's further constraint.
 /// Throws sim::ConfigError naming the key on a bad value.
 TrainerConfig load_trainer_config(sim::Config& config);
 
