@@ -69,8 +69,7 @@ int run_clone(const CloneOptions& o) {
 
   const std::unique_ptr<sim::Env> env = task->make_env(0, 1);
   const sim::EnvSpec& spec = env->spec();
-  agents::GaussianPolicy policy(static_cast<Eigen::Index>(spec.observation_dim()), spec.action_low,
-                                spec.action_high, train.policy);
+  agents::GaussianPolicy policy = algorithms::make_policy(spec, train);
   sim::Rng init(o.seed, kInitStream), episodes(o.seed, kEpisodeStream), fit_rng(o.seed, kFitStream);
   policy.init(init);
   agents::AdamConfig adam_config;

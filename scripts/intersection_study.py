@@ -214,6 +214,16 @@ EXPERIMENTS = {
     # constraint's gradient comes through its advantages), draw them better?
     "step10_policy256_cpo": ("train", "cpo", 100, merged(STEP9, {"policy.hidden_units": 256}),
                              "9 with a 2 x 256 policy"),
+    # The failing starts shared by every seed: the policy brakes a close, fast vehicle 3 at -3 m/s^2 and
+    # sends vehicle 1 at +3, means deep in tanh's saturation (|z| > 7, d mean / dz < 1e-5), where
+    # neither the gradient nor the damped natural gradient moves them. A tanh mean spanning 1.5 or 2 x
+    # the action range reaches the bounds at tanh z = 0.67 or 0.5, where it still learns.
+    "step10_meanrange15_cpo": ("train", "cpo", 100, merged(STEP9, {"policy.mean_range_scale": 1.5}),
+                               "9 with the tanh mean spanning 1.5 x the action range"),
+    "step10_meanrange2_cpo": ("train", "cpo", 100, merged(STEP9, {"policy.mean_range_scale": 2}),
+                              "9 with the tanh mean spanning 2 x the action range"),
+    "step10_damping0001_cpo": ("train", "cpo", 100, merged(STEP9, {"cpo.damping": 0.001}),
+                               "9 with the Fisher damping 0.001"),
     "step10_risk256_cpo": ("train", "cpo", 100, merged(STEP9, {"critic.risk_hidden_units": 256}),
                            "9 with a 2 x 256 risk critic"),
 }

@@ -37,13 +37,6 @@ std::vector<std::unique_ptr<sim::Env>> learner_envs(const EnvFactory& make, int 
   return envs;
 }
 
-/// An uninitialized policy sized for an environment's spec.
-agents::GaussianPolicy policy_for(const sim::Env& env, const agents::PolicyConfig& config) {
-  const sim::EnvSpec& spec = env.spec();
-  return agents::GaussianPolicy(static_cast<Eigen::Index>(spec.observation_dim()), spec.action_low,
-                                spec.action_high, config);
-}
-
 // A risk critic's network: the value critic's, with its own hidden widths when given.
 agents::CriticConfig risk_critic_config(const TrainerConfig& c) {
   agents::CriticConfig r = c.critic;
@@ -66,6 +59,8 @@ void check(const TrainerConfig& c) {
   require(c.critic_epochs >= 1, "critic_epochs must be >= 1");
   require(c.critic_minibatch >= 1, "critic_minibatch must be >= 1");
   require(c.eval_episodes >= 0, "eval_episodes must be >= 0");
+  require(c.policy_mean_range_scale >= 1.0 && c.policy_mean_range_scale <= 100.0,
+          "policy_mean_range_scale must be in [1, 100]");
   require(c.policy_average_fraction >= 0.0 && c.policy_average_fraction <= 1.0,
           "policy_average_fraction must be in [0, 1]");
 }
@@ -98,6 +93,7 @@ TrainerConfig load_trainer_config(sim::Config& cfg) {
   c.policy.init_std = cfg.get_double("policy.init_std", c.policy.init_std, 1e-6, 1e6);
   c.policy.std_floor = cfg.get_double("policy.std_floor", c.policy.std_floor, 1e-9, 1e6);
   c.policy.output_scale = cfg.get_double("policy.output_scale", c.policy.output_scale, 0.0, 1e3);
+  c.policy_mean_range_scale = cfg.get_double("policy.mean_range_scale", c.policy_mean_range_scale, 1.0, 100.0);
   c.critic.output_scale = cfg.get_double("critic.output_scale", c.critic.output_scale, 0.0, 1e3);
   auto precision = [&](const std::string& key) {
     return cfg.get_string(key, "double", {"double", "float"}) == "float" ? agents::Precision::kFloat
@@ -120,6 +116,16 @@ TrainerConfig load_trainer_config(sim::Config& cfg) {
     throw sim::ConfigError("policy.std_floor: must be below policy.init_std");
   }
   return c;
+}
+
+agents::GaussianPolicy make_policy(const sim::EnvSpec& spec, const TrainerConfig& config) {
+  std::vector<double> low = spec.action_low, high = spec.action_high;
+  for (std::size_t k = 0; k < low.size() && k < high.size(); ++k) {
+    const double centre = 0.5 * (low[k] + high[k]), half = 0.5 * (high[k] - low[k]);
+    low[k] = centre - config.policy_mean_range_scale * half;
+    high[k] = centre + config.policy_mean_range_scale * half;
+  }
+  return agents::GaussianPolicy(static_cast<Eigen::Index>(spec.observation_dim()), low, high, config.policy);
 }
 
 Constraints constraints_of(const TrainerConfig& config, const std::vector<std::string>& risk_names) {
@@ -153,7 +159,7 @@ Trainer::Trainer(const TrainerConfig& config, const EnvFactory& make_env,
     : config_((check(config), config)),
       algorithm_(std::move(algorithm)),
       pool_(threads),
-      policy_(policy_for(*make_env(0, 1), config.policy)),
+      policy_(make_policy(make_env(0, 1)->spec(), config)),
       averaged_(policy_),
       value_(policy_.observation_dim(), config.critic),
       risk_(policy_.observation_dim(), risk_critic_config(config)),

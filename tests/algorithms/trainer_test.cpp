@@ -231,6 +231,30 @@ TEST(Trainer, NetworkShapesComeFromTheConfig) {
   }
 }
 
+// policy.mean_range_scale widens the range of the policy's tanh mean about the action range's centre
+// (the environment still clips the actions): 1, the shipped presets', is the action range itself.
+TEST(Trainer, MeanRangeScaleWidensThePolicysMeanRange) {
+  TrainingSetup s = shipped();
+  EXPECT_EQ(s.train.policy_mean_range_scale, 1.0);
+  const auto plain = make_trainer(s, 1);
+  s.config.set_override("policy.mean_range_scale=1.5");
+  s.train = load_trainer_config(s.config);
+  const auto wide = make_trainer(s, 1);
+  const Eigen::VectorXd low = plain->policy().action_low(), high = plain->policy().action_high();
+  EXPECT_LT(low(0), high(0));
+  const Eigen::VectorXd centre = 0.5 * (low + high), half = 0.5 * (high - low);
+  EXPECT_TRUE(wide->policy().action_low().isApprox(centre - 1.5 * half));
+  EXPECT_TRUE(wide->policy().action_high().isApprox(centre + 1.5 * half));
+  const sim::LaneKeepingEnv env(s.lane.road, s.lane.vehicle, s.lane.env);
+  const agents::GaussianPolicy made = make_policy(env.spec(), s.train);
+  EXPECT_TRUE(made.action_high().isApprox(wide->policy().action_high()));
+  s.train.policy_mean_range_scale = 0.5;
+  EXPECT_THROW(make_trainer(s, 1), std::invalid_argument);
+  sim::Config c = sim::Config::load(sim::assets_dir() + "/presets/lane_keeping.toml");
+  c.set_override("policy.mean_range_scale=0.9");
+  EXPECT_THROW(load_trainer_config(c), sim::ConfigError);
+}
+
 TEST(Trainer, RejectsSettingsOutOfRange) {
   TrainingSetup s = shipped();
   s.train.gamma = 1.5;
