@@ -1,16 +1,18 @@
-// kerb: the command-line entry point. Verbs: eval, train, compare, clone, inspect, render, validate.
+// kerb: the command-line entry point. Verbs: eval, train, compare, clone, inspect, render, validate, help.
 #include <fmt/format.h>
 
 #include <CLI/CLI.hpp>
 #include <charconv>
 #include <cstdint>
 #include <exception>
+#include <iostream>
 #include <limits>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "commands.hpp"
+#include "guidance.hpp"
 #include "kerb/algorithms/registry.hpp"
 #include "kerb/algorithms/trainer.hpp"
 #include "kerb/sim/config.hpp"
@@ -48,9 +50,11 @@ constexpr auto kMaxTrainSeed = static_cast<std::uint64_t>(std::numeric_limits<st
 
 void add_preset_options(CLI::App& cmd, PresetOptions& o) {
   cmd.add_option("--config", o.config_path,
-                 "Preset TOML file (default: the task's preset under assets/presets)");
-  cmd.add_option("--task", o.task, "Shipped preset; shorthand for --config <assets>/presets/<task>.toml")
-      ->check(CLI::IsMember(kerb::cli::preset_names()));
+                 "Preset TOML file (default: the task's preset under assets/presets)")
+      ->type_name("FILE");
+  cmd.add_option("--task", o.task, "Shipped preset; shorthand for --config <assets>/presets/NAME.toml")
+      ->check(CLI::IsMember(kerb::cli::preset_names()))
+      ->type_name("NAME");
   cmd.add_option("--set", o.overrides, "Override a preset key, e.g. --set env.speed_kmh=60 (repeatable)")
       ->type_name("KEY=VALUE");
 }
@@ -68,9 +72,31 @@ int run_eval(const PresetOptions& preset, const std::string& controller, int epi
 }  // namespace
 
 int main(int argc, char** argv) {
+  // The command as typed (build/release/kerb, ./kerb, kerb on the PATH): the help's examples are
+  // commands to copy.
+  const std::string program = argc > 0 ? argv[0] : "kerb";
+  auto example = [&program](const std::string& args) { return "  " + program + " " + args + "\n"; };
+  const std::string trained = "runs/pcpo/checkpoints/final.kerbckpt";
+  // The examples that read a trained policy read the one kerb train's example writes.
+  const std::string trained_note =
+      fmt::format("the policy that kerb train's example writes (`{} help train`)", program);
+
   CLI::App app{"kerb: safe reinforcement learning for autonomous driving (PCPO, CPO, PPO)"};
-  app.require_subcommand(1);
+  app.formatter(std::make_shared<kerb::cli::HelpFormatter>());  // before the verbs: they inherit it
+  app.require_subcommand(0, 1);  // none: the list of verbs (kerb alone is a call for help)
   app.set_version_flag("--version", "kerb 0.1.0");
+  // The list of verbs ends with the main job and a first run (the footer is set after the verbs).
+  const std::string overview_footer =
+      "The main job, the paper's lane-keeping comparison of PCPO, CPO and PPO over 5 seeds (about 2 "
+      "minutes on 2 cores); it ends by saying where its figures, summary and video are:\n" +
+      example("compare --task lane_keeping --algos pcpo,cpo,ppo --seeds 5 --out runs/compare") +
+      "\nA first training run, then its policy's evaluation:\n" +
+      example("train --task lane_keeping --algo pcpo --out runs/pcpo") +
+      example("eval --checkpoint " + trained + " --episodes 1000") +
+      fmt::format(
+          "\n`{0} help VERB` (or `{0} VERB --help`) prints a verb's options and an example. --task NAME "
+          "picks a shipped preset: {1}.",
+          program, CLI::detail::join(kerb::cli::preset_names(), ", "));
 
   PresetOptions eval_preset;
   std::string controller = "baseline";
@@ -78,14 +104,19 @@ int main(int argc, char** argv) {
   int episodes = 10;
   std::uint64_t seed = 1;
   CLI::App* eval = app.add_subcommand("eval", "Evaluate a controller or a trained checkpoint on a task");
+  eval->footer("Examples:\n" + example("eval --controller baseline --episodes 100") +
+               example("eval --task intersection --controller optimum --episodes 100") + "With " +
+               trained_note + ":\n" + example("eval --checkpoint " + trained + " --episodes 1000"));
   add_preset_options(*eval, eval_preset);
   eval->add_option("--controller", controller,
                    "Controller to evaluate: baseline (every task); optimum (intersection: the best "
                    "collision-free plan of each start)")
       ->check(CLI::IsMember({"baseline", "optimum"}))
+      ->type_name("NAME")
       ->capture_default_str();
   eval->add_option("--checkpoint", checkpoint,
-                   "A trained policy (kerb train's checkpoints/*.kerbckpt), mean action");
+                   "A trained policy (kerb train's checkpoints/*.kerbckpt), mean action")
+      ->type_name("FILE");
   eval->add_option("--episodes", episodes, "Number of evaluation episodes")
       ->check(CLI::Range(1, 1000000))
       ->capture_default_str();
@@ -94,14 +125,20 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   std::string episodes_csv;
   eval->add_option("--episodes-csv", episodes_csv,
-                   "Also write one row per episode (its start and how it ended) to this CSV (intersection)");
+                   "Also write one row per episode (its start and how it ended) to this CSV (intersection)")
+      ->type_name("FILE");
 
   kerb::cli::TrainOptions train;
   CLI::App* train_cmd =
       app.add_subcommand("train", "Train a policy; writes a run folder (config, progress, checkpoints)");
+  train_cmd->footer(
+      "It prints one line per epoch. Ctrl-C stops it at the next policy update and keeps what it trained; "
+      "--resume DIR continues it.\n\nExample, the paper's Parallel CPO on lane keeping:\n" +
+      example("train --task lane_keeping --algo pcpo --out runs/pcpo"));
   add_preset_options(*train_cmd, train.preset);
   train_cmd->add_option("--algo", train.algo, "Algorithm: " + kerb::algorithms::algorithm_list())
       ->check(CLI::IsMember(kerb::algorithms::algorithm_names()))
+      ->type_name("NAME")
       ->capture_default_str();
   train_cmd->add_option("--seed", train.seed, "Seed (default: the preset's train.seed)")
       ->check(seed_text(kMaxTrainSeed));
@@ -122,25 +159,34 @@ int main(int argc, char** argv) {
           "--video-every", train.video_every,
           "Every K epochs (and at the end) write DIR/videos/epoch_NNNN.mp4: all learners side by side")
       ->check(CLI::Range(0, 1000000));
-  train_cmd->add_option("--init-policy", train.init_policy,
-                        "Start from this checkpoint's policy (e.g. kerb clone's) instead of a random one");
-  train_cmd->add_option("--video-camera", train.camera, "Camera of the training videos: chase, top, overview")
+  train_cmd
+      ->add_option("--init-policy", train.init_policy,
+                   "Start from this checkpoint's policy (e.g. kerb clone's) instead of a random one")
+      ->type_name("FILE");
+  train_cmd->add_option("--video-camera", train.camera, "Camera of the training videos")
       ->check(CLI::IsMember({"chase", "top", "overview"}))
+      ->type_name("NAME")
       ->capture_default_str();
 
   kerb::cli::CompareOptions compare;
-  CLI::App* compare_cmd = app.add_subcommand("compare",
-                                             "Train every (algorithm, seed) pair on a task, all cores busy, "
-                                             "then learning curves over seeds, every final policy's "
-                                             "evaluation on many episodes, summaries, "
-                                             "figures and a video of the first algorithm's final policy");
+  CLI::App* compare_cmd =
+      app.add_subcommand("compare", "Train every (algorithm, seed) pair and compare them: the main job");
+  compare_cmd->footer(
+      "Each run is its own kerb train process with one thread, as many at once as there are cores. Then it "
+      "writes the learning curves over seeds (curves.csv), every final policy's evaluation on many episodes "
+      "(final_eval.csv), the summaries (summary.md, summary.json), the figures (figures/) and a video of the "
+      "first algorithm's final policy. An interrupted comparison continues with --resume.\n\n"
+      "Example, the main job: the paper's lane-keeping comparison (about 2 minutes on 2 cores):\n" +
+      example("compare --task lane_keeping --algos pcpo,cpo,ppo --seeds 5 --out runs/compare"));
   add_preset_options(*compare_cmd, compare.preset);
-  compare_cmd->add_option("--algos", compare.algorithms,
-                          "Algorithms, comma-separated: " + kerb::algorithms::algorithm_list())
+  compare_cmd
+      ->add_option("--algos", compare.algorithms,
+                   "Algorithms, comma-separated: " + kerb::algorithms::algorithm_list())
       ->delimiter(',')
       ->check(CLI::IsMember(kerb::algorithms::algorithm_names()))
+      ->type_name("NAME")
       ->capture_default_str();
-  compare_cmd->add_option("--seeds", compare.seeds, "Seeds per algorithm: 1..N")
+  compare_cmd->add_option("--seeds", compare.seeds, "Seeds per algorithm: seeds 1 to N")
       ->check(CLI::Range(1, 1000))
       ->capture_default_str();
   compare_cmd->add_option("--epochs", compare.epochs, "Epochs per run (default: the preset's train.epochs)")
@@ -163,9 +209,14 @@ int main(int argc, char** argv) {
       ->capture_default_str();
 
   kerb::cli::CloneOptions clone;
-  CLI::App* clone_cmd = app.add_subcommand(
-      "clone",
-      "Behaviour cloning: fit a policy to the task's baseline controller (DAgger), then evaluate it");
+  CLI::App* clone_cmd =
+      app.add_subcommand("clone", "Fit a policy to the task's baseline controller (behaviour cloning)");
+  clone_cmd->footer(
+      "A supervised fit of the mean action, with DAgger rounds in which the fitted policy drives and the "
+      "controller labels the states it visits; then the policy is evaluated. It writes "
+      "DIR/checkpoints/final.kerbckpt, which eval, render, inspect and train --init-policy read.\n\n"
+      "Example:\n" +
+      example("clone --task intersection --out runs/clone"));
   add_preset_options(*clone_cmd, clone.preset);
   clone_cmd->add_option("--out", clone.out, "Folder to write")->required()->check(kNonEmptyPath);
   clone_cmd->add_option("--episodes", clone.episodes, "Episodes per round")
@@ -194,8 +245,12 @@ int main(int argc, char** argv) {
   kerb::cli::InspectOptions inspect;
   CLI::App* inspect_cmd =
       app.add_subcommand("inspect", "Print a trained policy's mean action and std at given observations");
+  inspect_cmd->footer(
+      "Example, with " + trained_note + ":\n" +
+      example("inspect --checkpoint " + trained + " --observation 0.3,0 --observation -0.3,0"));
   inspect_cmd->add_option("--checkpoint", inspect.checkpoint, "A trained policy (checkpoints/*.kerbckpt)")
-      ->required();
+      ->required()
+      ->type_name("FILE");
   inspect_cmd
       ->add_option(
           "--observation", inspect.observations,
@@ -205,19 +260,26 @@ int main(int argc, char** argv) {
       ->type_name("V1,V2,...");
 
   kerb::cli::RenderOptions render;
-  CLI::App* render_cmd = app.add_subcommand(
-      "render", "Render episodes of a checkpoint (or the baseline) to a video file, headless (OSMesa)");
+  CLI::App* render_cmd =
+      app.add_subcommand("render", "Render episodes of a checkpoint or the baseline to a video, headless");
+  render_cmd->footer(
+      "Examples: the task's baseline controller, then " + trained_note + ":\n" +
+      example("render --task intersection --camera overview --out runs/intersection.mp4") +
+      example("render --checkpoint " + trained + " --out runs/pcpo.mp4 --still runs/pcpo.png"));
   add_preset_options(*render_cmd, render.preset);
-  render_cmd->add_option("--checkpoint", render.checkpoint,
-                         "A trained policy (default: the task's baseline)");
+  render_cmd
+      ->add_option("--checkpoint", render.checkpoint,
+                   "A trained policy (default: the task's baseline controller)")
+      ->type_name("FILE");
   render_cmd->add_option("--out", render.out, "Video file, .mp4 (H.264) or .avi (Motion JPEG)")
       ->required()
       ->check(kNonEmptyPath);
-  render_cmd->add_option("--still", render.still, "Also write one frame as a PNG");
-  render_cmd->add_option("--camera", render.camera, "chase, top or overview")
+  render_cmd->add_option("--still", render.still, "Also write one frame as a PNG")->type_name("FILE");
+  render_cmd->add_option("--camera", render.camera, "Camera")
       ->check(CLI::IsMember({"chase", "top", "overview"}))
+      ->type_name("NAME")
       ->capture_default_str();
-  render_cmd->add_option("--episodes", render.episodes, "Episodes")
+  render_cmd->add_option("--episodes", render.episodes, "Episodes, one after the other")
       ->check(CLI::Range(1, 10000))
       ->capture_default_str();
   render_cmd->add_option("--seed", render.seed, "Seed of the episodes' starts")
@@ -231,15 +293,20 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   render_cmd
       ->add_option("--anti-aliasing", render.anti_aliasing,
-                   "supersample (2 x 2, the default), multisample (4 x, slow on llvmpipe) or none")
+                   "supersample (2 x 2), multisample (4 x, slow on llvmpipe) or none")
       ->check(CLI::IsMember({"supersample", "multisample", "none"}))
+      ->type_name("NAME")
       ->capture_default_str();
 
   kerb::cli::ValidateOptions validate;
-  CLI::App* validate_cmd = app.add_subcommand(
-      "validate",
-      "Fidelity study: the bicycle model against the Bullet car (slip and stock tyres) over step steer, sine "
-      "steer, constant radius and the ISO 3888-1 double lane change; tables, time series and plots");
+  CLI::App* validate_cmd =
+      app.add_subcommand("validate", "Fidelity study: the bicycle model against the Bullet physics car");
+  validate_cmd->footer(
+      "Lane keeping's bicycle model against the Bullet car with slip and stock tyres, over step steer, sine "
+      "steer, constant radius and the ISO 3888-1 double lane change: tables, time series and plots. With "
+      "--checkpoint, also the transfer study: the policy in the bicycle and both Bullet worlds.\n\n"
+      "Example:\n" +
+      example("validate --out runs/validate"));
   add_preset_options(*validate_cmd, validate.preset);
   validate_cmd->add_option("--out", validate.out, "Folder to write")->required()->check(kNonEmptyPath);
   validate_cmd->add_option("--speeds", validate.speeds_kmh, "Speeds, km/h (default 30,50,70,90)")
@@ -252,9 +319,10 @@ int main(int argc, char** argv) {
   validate_cmd->add_flag(
       "--fit", validate.fit,
       "Fit the bicycle's cornering stiffnesses to the slip-tyre runs and report the fit's error");
-  validate_cmd->add_option(
-      "--checkpoint", validate.checkpoint,
-      "Transfer study: evaluate this trained policy in the bicycle and both Bullet worlds");
+  validate_cmd
+      ->add_option("--checkpoint", validate.checkpoint,
+                   "Transfer study: evaluate this trained policy in the bicycle and both Bullet worlds")
+      ->type_name("FILE");
   validate_cmd->add_option("--episodes", validate.episodes, "Episodes per world in the transfer study")
       ->check(CLI::Range(1, 1000000))
       ->capture_default_str();
@@ -265,12 +333,30 @@ int main(int argc, char** argv) {
   validate_cmd->add_flag("--no-plots", no_plots, "Write the tables only (no matplotlib)");
   validate_cmd->add_flag("--force", validate.force, "Overwrite a folder that already holds a validation");
 
+  std::string help_verb;
+  CLI::App* help_cmd = app.add_subcommand("help", "List the verbs, or print a verb's options: help VERB");
+  help_cmd->add_option("VERB", help_verb, "The verb whose options and example to print")->type_name("");
+  for (CLI::App* verb : app.get_subcommands({})) verb->group("Verbs");
+  app.footer(overview_footer);  // after the verbs, which would inherit it
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     // --help and --version exit 0; every usage error exits 2, like every other bad input.
     const int code = app.exit(e);
     return code == 0 ? 0 : 2;
+  }
+  if (help_cmd->parsed() || app.get_subcommands().empty()) {
+    if (help_verb.empty()) {
+      std::cout << app.get_formatter()->make_help(&app, app.get_name(), CLI::AppFormatMode::Normal);
+      return 0;
+    }
+    for (const CLI::App* verb : app.get_subcommands({})) {
+      if (verb->get_name() != help_verb) continue;
+      std::cout << verb->help(app.get_name());
+      return 0;
+    }
+    return kerb::cli::report_unknown_verb(app, help_verb, program, std::cerr);
   }
   try {
     if (eval->parsed() && !checkpoint.empty()) {
@@ -280,8 +366,8 @@ int main(int argc, char** argv) {
     if (train_cmd->parsed()) {
       // A resumed run is the run that was started: what would change it is refused, not ignored.
       if (!train.resume.empty()) {
-        for (const char* flag : {"--config", "--task", "--set", "--algo", "--seed", "--epochs", "--out", "--force",
-                                 "--init-policy"}) {
+        for (const char* flag : {"--config", "--task", "--set", "--algo", "--seed", "--epochs", "--out",
+                                 "--force", "--init-policy"}) {
           if (train_cmd->count(flag) > 0)
             throw std::runtime_error(fmt::format(
                 "--resume continues the run with its own settings: leave out {} (the run's config.toml and "
@@ -289,7 +375,8 @@ int main(int argc, char** argv) {
                 flag));
         }
       } else if (train.out.empty()) {
-        throw std::runtime_error("kerb train needs --out DIR (a new run) or --resume DIR (an interrupted one)");
+        throw std::runtime_error(
+            "kerb train needs --out DIR (a new run) or --resume DIR (an interrupted one)");
       }
       return kerb::cli::run_train(train);
     }

@@ -397,6 +397,64 @@ if ! grep -q "^Command: \`kerb compare --task intersection_paper " "$run/cmpp/su
 fi
 expect 2 "excludes" -- compare --out "$run/cmp2" --epochs 1 --resume --force
 
+# The command line guides a newcomer: kerb alone, kerb help and kerb --help list every verb on one
+# line each and end with the main job; kerb help VERB is VERB --help; prose fits 80 columns.
+verbs=(eval train compare clone inspect render validate help)
+expect 0 "^Verbs:$" --
+expect 0 "^  compare   Train every \(algorithm, seed\) pair and compare them: the main job$" -- help
+expect 0 "^  .*kerb compare --task lane_keeping --algos pcpo,cpo,ppo --seeds 5 --out runs/compare$" -- --help
+if [ "$("$kerb" 2>&1)" != "$("$kerb" help 2>&1)" ] || [ "$("$kerb" 2>&1)" != "$("$kerb" --help 2>&1)" ]; then
+  echo "FAIL: kerb, kerb help and kerb --help should print the same list"; failures=$((failures + 1))
+fi
+listed=$("$kerb" help | sed -n '/^Verbs:$/,/^$/p' | sed '1d;$d')
+for verb in "${verbs[@]}"; do
+  if ! grep -Eq "^  $verb +[A-Z]" <<<"$listed"; then echo "FAIL: kerb help does not list $verb"; failures=$((failures + 1)); fi
+done
+if [ "$(wc -l <<<"$listed")" != "${#verbs[@]}" ]; then
+  echo "FAIL: kerb help should list ${#verbs[@]} verbs on one line each:"; echo "$listed" | sed 's/^/    /'
+  failures=$((failures + 1))
+fi
+for verb in "${verbs[@]}"; do
+  if [ "$("$kerb" help "$verb" 2>&1)" != "$("$kerb" "$verb" --help 2>&1)" ]; then
+    echo "FAIL: kerb help $verb differs from kerb $verb --help"; failures=$((failures + 1))
+  fi
+  # Commands to copy (they start with the program) are kept whole; everything else is wrapped.
+  long=$("$kerb" help "$verb" | grep -vF -- "$kerb" | awk 'length > 80')
+  if [ -n "$long" ]; then echo "FAIL: kerb help $verb has lines over 80 columns:"; echo "$long"; failures=$((failures + 1)); fi
+done
+long=$("$kerb" help | grep -vF -- "$kerb" | awk 'length > 80')
+if [ -n "$long" ]; then echo "FAIL: kerb help has lines over 80 columns:"; echo "$long"; failures=$((failures + 1)); fi
+expect 0 "^Usage: .*kerb compare \[OPTIONS\]" -- help compare
+expect 2 "^kerb: unknown command 'comprae'. Did you mean 'compare'\? Run \`.*kerb help\` for the list.$" -- help comprae
+# Every example the help gives is a command that works: run (in this order, so that the later ones
+# find the run that train's example writes) from a fresh folder, shortened by the flags below.
+declare -A shorter=(
+  [train]="--epochs 1 --set train.iterations_per_epoch=1"
+  [compare]="--epochs 1 --set train.iterations_per_epoch=1 --final-eval-episodes 2 --no-video --no-plots"
+  [clone]="--rounds 0 --episodes 2 --fit-epochs 1 --eval-episodes 2"
+  [render]="--width 64 --height 64 --set env.max_episode_steps=10"
+  [validate]="--speeds 50 --no-plots"
+)
+examples=$(for verb in "" "${verbs[@]}"; do "$kerb" help $verb; done |
+  awk -v p="  $kerb " 'index($0, p) == 1 { print substr($0, length(p) + 1) }' | awk '!seen[$0]++')
+mkdir -p "$run/examples"
+for verb in train compare clone eval inspect render validate; do
+  if ! grep -q "^$verb " <<<"$examples"; then echo "FAIL: kerb help $verb gives no example"; failures=$((failures + 1)); fi
+  while read -r -a args; do
+    [ "${args[0]:-}" = "$verb" ] || continue
+    # shellcheck disable=SC2206  # the shortening flags are words
+    extra=(${shorter[$verb]:-})
+    out=$(cd "$run/examples" && "$kerb" "${args[@]}" "${extra[@]}" 2>&1)
+    rc=$?
+    if [ "$rc" != 0 ]; then
+      echo "FAIL: the help's example 'kerb ${args[*]}' (with ${extra[*]:-nothing}) exits $rc:"; echo "$out" | tail -5
+      failures=$((failures + 1))
+    else
+      echo "ok: the help's example kerb ${args[*]}"
+    fi
+  done <<<"$examples"
+done
+
 if [ "$failures" -gt 0 ]; then
   echo "$failures CLI check(s) failed"
   exit 1
