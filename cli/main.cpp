@@ -343,8 +343,8 @@ int main(int argc, char** argv) {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     // --help and --version exit 0; every usage error exits 2, like every other bad input.
-    const int code = app.exit(e);
-    return code == 0 ? 0 : 2;
+    if (e.get_exit_code() == 0) return app.exit(e);
+    return kerb::cli::report_usage_error(app, e, program, std::cerr);
   }
   if (help_cmd->parsed() || app.get_subcommands().empty()) {
     if (help_verb.empty()) {

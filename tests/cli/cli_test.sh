@@ -426,6 +426,25 @@ long=$("$kerb" help | grep -vF -- "$kerb" | awk 'length > 80')
 if [ -n "$long" ]; then echo "FAIL: kerb help has lines over 80 columns:"; echo "$long"; failures=$((failures + 1)); fi
 expect 0 "^Usage: .*kerb compare \[OPTIONS\]" -- help compare
 expect 2 "^kerb: unknown command 'comprae'. Did you mean 'compare'\? Run \`.*kerb help\` for the list.$" -- help comprae
+# A misspelt verb or option is named with the closest one; every unknown option comes before the
+# error that stopped the parse (here, the missing --out), and each ends where to read the options.
+expect 2 "^kerb: unknown command 'trian'. Did you mean 'train'\? Run \`.*kerb help\` for the list.$" -- trian
+expect 2 "^kerb: unknown command 'frobnicate'. Run \`.*kerb help\` for the list.$" -- frobnicate --out x
+out=$("$kerb" compare --frob --sed 3 --jbos=2 2>&1); rc=$?
+want="kerb compare: unknown option '--frob'.
+kerb compare: unknown option '--sed'. Did you mean '--set'?
+kerb compare: unknown option '--jbos'. Did you mean '--jobs'?
+kerb compare: --out is required
+Run \`$kerb help compare\` for the options of kerb compare."
+if [ "$rc" != 2 ] || [ "$out" != "$want" ]; then
+  echo "FAIL: kerb compare --frob --sed 3 --jbos=2 (exit $rc) should report the unknown options first:"
+  echo "$out" | sed 's/^/    /'; failures=$((failures + 1))
+else
+  echo "ok: kerb compare reports every unknown option before the missing --out"
+fi
+expect 2 "^kerb compare: unknown option '--frob'.$" -- compare --frob
+expect 2 "^kerb eval: unexpected argument 'extra'.$" -- eval extra
+expect 2 "^kerb: unknown option '--hlep'. Did you mean '--help'\?$" -- --hlep
 # Every example the help gives is a command that works: run (in this order, so that the later ones
 # find the run that train's example writes) from a fresh folder, shortened by the flags below.
 declare -A shorter=(
