@@ -43,17 +43,27 @@ CLI::Validator seed_text(std::uint64_t max) {
 
 // A path that must not be empty (an empty --out would write into the current directory).
 const CLI::Validator kNonEmptyPath(
-    [](std::string& text) -> std::string { return text.empty() ? "the path must not be empty" : ""; }, "PATH");
+    [](std::string& text) -> std::string { return text.empty() ? "the path must not be empty" : ""; },
+    "PATH");
 
-constexpr auto kMaxSeed = std::numeric_limits<std::uint64_t>::max();
-constexpr auto kMaxTrainSeed = static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max());
+// Every verb's seeds range up to what kerb train's can be: a preset's train.seed is a TOML integer,
+// signed 64-bit.
+constexpr auto kMaxSeed = static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max());
 
-void add_preset_options(CLI::App& cmd, PresetOptions& o) {
+// --seed, of the same type and range in every verb (whatever the variable's type).
+template <typename Seed>
+CLI::Option* add_seed_option(CLI::App& cmd, Seed& seed, const std::string& description) {
+  return cmd.add_option("--seed", seed, description)->check(seed_text(kMaxSeed))->type_name("INT");
+}
+
+// --config, --task (offering `presets`: the shipped presets the verb runs) and --set.
+void add_preset_options(CLI::App& cmd, PresetOptions& o,
+                        const std::vector<std::string>& presets = kerb::cli::preset_names()) {
   cmd.add_option("--config", o.config_path,
                  "Preset TOML file (default: the task's preset under assets/presets)")
       ->type_name("FILE");
   cmd.add_option("--task", o.task, "Shipped preset; shorthand for --config <assets>/presets/NAME.toml")
-      ->check(CLI::IsMember(kerb::cli::preset_names()))
+      ->check(CLI::IsMember(presets))
       ->type_name("NAME");
   cmd.add_option("--set", o.overrides, "Override a preset key, e.g. --set env.speed_kmh=60 (repeatable)")
       ->type_name("KEY=VALUE");
@@ -120,9 +130,7 @@ int main(int argc, char** argv) {
   eval->add_option("--episodes", episodes, "Number of evaluation episodes")
       ->check(CLI::Range(1, 1000000))
       ->capture_default_str();
-  eval->add_option("--seed", seed, "Seed of the episodes' random starts")
-      ->check(seed_text(kMaxSeed))
-      ->capture_default_str();
+  add_seed_option(*eval, seed, "Seed of the episodes' random starts")->capture_default_str();
   std::string episodes_csv;
   eval->add_option("--episodes-csv", episodes_csv,
                    "Also write one row per episode (its start and how it ended) to this CSV (intersection)")
@@ -140,8 +148,7 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember(kerb::algorithms::algorithm_names()))
       ->type_name("NAME")
       ->capture_default_str();
-  train_cmd->add_option("--seed", train.seed, "Seed (default: the preset's train.seed)")
-      ->check(seed_text(kMaxTrainSeed));
+  add_seed_option(*train_cmd, train.seed, "Seed of the run (default: the preset's train.seed)");
   train_cmd->add_option("--epochs", train.epochs, "Epochs (default: the preset's train.epochs)")
       ->check(CLI::Range(1, 1000000));
   train_cmd->add_option("--out", train.out, "Run folder to write (or --resume one)")->check(kNonEmptyPath);
@@ -234,8 +241,7 @@ int main(int argc, char** argv) {
   clone_cmd->add_option("--learning-rate", clone.fit.learning_rate, "Adam's step size")
       ->check(CLI::Range(1e-9, 1.0))
       ->capture_default_str();
-  clone_cmd->add_option("--seed", clone.seed, "Seed of the network, the rounds' starts and the minibatches")
-      ->check(seed_text(kMaxSeed))
+  add_seed_option(*clone_cmd, clone.seed, "Seed of the network, the rounds' starts and the minibatches")
       ->capture_default_str();
   clone_cmd->add_option("--eval-episodes", clone.eval_episodes, "Evaluation episodes of the final policy")
       ->check(CLI::Range(1, 1000000))
@@ -282,9 +288,7 @@ int main(int argc, char** argv) {
   render_cmd->add_option("--episodes", render.episodes, "Episodes, one after the other")
       ->check(CLI::Range(1, 10000))
       ->capture_default_str();
-  render_cmd->add_option("--seed", render.seed, "Seed of the episodes' starts")
-      ->check(seed_text(kMaxSeed))
-      ->capture_default_str();
+  add_seed_option(*render_cmd, render.seed, "Seed of the episodes' starts")->capture_default_str();
   render_cmd->add_option("--width", render.width, "Frame width, pixels")
       ->check(CLI::Range(16, 8192))
       ->capture_default_str();
@@ -307,7 +311,7 @@ int main(int argc, char** argv) {
       "--checkpoint, also the transfer study: the policy in the bicycle and both Bullet worlds.\n\n"
       "Example:\n" +
       example("validate --out runs/validate"));
-  add_preset_options(*validate_cmd, validate.preset);
+  add_preset_options(*validate_cmd, validate.preset, kerb::cli::preset_names("lane_keeping"));
   validate_cmd->add_option("--out", validate.out, "Folder to write")->required()->check(kNonEmptyPath);
   validate_cmd->add_option("--speeds", validate.speeds_kmh, "Speeds, km/h (default 30,50,70,90)")
       ->delimiter(',')
@@ -326,9 +330,7 @@ int main(int argc, char** argv) {
   validate_cmd->add_option("--episodes", validate.episodes, "Episodes per world in the transfer study")
       ->check(CLI::Range(1, 1000000))
       ->capture_default_str();
-  validate_cmd->add_option("--seed", validate.seed, "Seed of the transfer study's starts")
-      ->check(seed_text(kMaxSeed))
-      ->capture_default_str();
+  add_seed_option(*validate_cmd, validate.seed, "Seed of the transfer study's starts")->capture_default_str();
   bool no_plots = false;
   validate_cmd->add_flag("--no-plots", no_plots, "Write the tables only (no matplotlib)");
   validate_cmd->add_flag("--force", validate.force, "Overwrite a folder that already holds a validation");

@@ -285,6 +285,19 @@ const std::vector<std::string>& preset_names() {
   return names;
 }
 
+std::vector<std::string> preset_names(const std::string& task) {
+  std::vector<std::string> names;
+  for (const std::string& name : preset_names()) {
+    try {
+      sim::Config preset = sim::Config::load(sim::assets_dir() + "/presets/" + name + ".toml");
+      if (preset.get_string("task", "lane_keeping") == task) names.push_back(name);
+    } catch (const sim::ConfigError&) {
+      names.push_back(name);  // offered, so that the verb that loads it says what is wrong with it
+    }
+  }
+  return names;
+}
+
 const std::vector<std::string>& task_names() {
   static const std::vector<std::string> names{"lane_keeping", "intersection"};
   return names;

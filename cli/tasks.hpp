@@ -68,6 +68,10 @@ const std::vector<std::string>& task_names();
 /// its task in its `task` key, e.g. intersection_paper is the intersection at the paper's settings).
 const std::vector<std::string>& preset_names();
 
+/// The shipped presets whose `task` key is `task` (lane_keeping: lane_keeping and
+/// lane_keeping_validity), sorted: what --task offers a verb that runs only that task.
+std::vector<std::string> preset_names(const std::string& task);
+
 /// Reads the preset's `task` key and that task's [env] and [controller] sections. Throws
 /// sim::ConfigError naming the key (or the layout's / road's file and field).
 std::unique_ptr<Task> load_task(sim::Config& config);

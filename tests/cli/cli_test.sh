@@ -281,7 +281,11 @@ if ! grep -q "## Where the bicycle model holds" "$run/val/summary.md" || ! grep 
 fi
 expect 2 "holds a validation already" -- validate --out "$run/val" --speeds 50 --no-plots
 expect 0 "wrote" -- validate --out "$run/val" --speeds 50 --no-plots --force
-expect 2 "needs lane_keeping" -- validate --task intersection --out "$run/val2"
+# kerb validate offers the lane-keeping presets only, and refuses an intersection configuration.
+expect 2 "--task: intersection not in \{lane_keeping,lane_keeping_validity\}" -- validate --task intersection \
+  --out "$run/val2"
+expect 2 "needs lane_keeping" -- validate --config "$(dirname "$0")/../../assets/presets/intersection.toml" \
+  --out "$run/val2"
 expect 2 "speeds" -- validate --out "$run/val3" --speeds 1
 KERB_SCRIPTS=/nonexistent expect 1 "plots were not drawn" -- validate --out "$run/val4" --speeds 50 \
   --set env.physics_hz=240
@@ -445,6 +449,41 @@ fi
 expect 2 "^kerb compare: unknown option '--frob'.$" -- compare --frob
 expect 2 "^kerb eval: unexpected argument 'extra'.$" -- eval extra
 expect 2 "^kerb: unknown option '--hlep'. Did you mean '--help'\?$" -- --hlep
+# Every preset a verb's --task offers, it runs (briefly: the flags below; OUT is a fresh path).
+declare -A briefly=(
+  [eval]="--episodes 1"
+  [train]="--epochs 1 --set train.iterations_per_epoch=1 --out OUT"
+  [compare]="--algos ppo --seeds 1 --epochs 1 --set train.iterations_per_epoch=1 --final-eval-episodes 1 --no-video --no-plots --out OUT"
+  [clone]="--rounds 0 --episodes 2 --fit-epochs 1 --eval-episodes 2 --out OUT"
+  [render]="--width 64 --height 64 --set env.max_episode_steps=5 --out OUT.mp4"
+  [validate]="--speeds 50 --no-plots --out OUT"
+)
+mkdir -p "$run/offered"
+for verb in "${!briefly[@]}"; do
+  offered=$("$kerb" help "$verb" | sed -n '/^  --task /,/^  -/p' | sed '$d' | tr -s ' \n' ' ' |
+    sed -n 's/.*One of: \([^.]*\)\..*/\1/p' | tr -d ',')
+  if [ -z "$offered" ]; then echo "FAIL: kerb help $verb lists no --task choices"; failures=$((failures + 1)); fi
+  for preset in $offered; do
+    # shellcheck disable=SC2206  # the flags are words
+    flags=(${briefly[$verb]//OUT/$run/offered/${verb}_$preset})
+    out=$("$kerb" "$verb" --task "$preset" "${flags[@]}" 2>&1)
+    rc=$?
+    if [ "$rc" != 0 ]; then
+      echo "FAIL: kerb $verb offers --task $preset, which exits $rc:"; echo "$out" | tail -3; failures=$((failures + 1))
+    else
+      echo "ok: kerb $verb --task $preset, as offered"
+    fi
+  done
+done
+# --seed is one option in every verb: the same type, range and refusal.
+for verb in eval train clone render validate; do
+  line=$("$kerb" help "$verb" | sed -n '/^  --seed /,/^  -/p' | sed '$d' | tr -s ' \n' ' ')
+  if ! grep -q "^ --seed INT .* From 0 to 9223372036854775807\." <<<"$line"; then
+    echo "FAIL: kerb $verb's --seed: $line"; failures=$((failures + 1))
+  fi
+done
+expect 2 "'9223372036854775808' is not a seed: give an integer from 0 to 9223372036854775807" -- eval --seed 9223372036854775808
+expect 2 "'9223372036854775808' is not a seed" -- render --out "$run/bad.mp4" --seed 9223372036854775808
 # Every example the help gives is a command that works: run (in this order, so that the later ones
 # find the run that train's example writes) from a fresh folder, shortened by the flags below.
 declare -A shorter=(
