@@ -41,6 +41,11 @@ void write_file(const std::filesystem::path& path, const std::string& text);
 /// A number for a CSV cell: 6 significant digits, "nan" when not finite.
 std::string format_number(double value);
 
+/// A risk estimate J_risk as printed for a reader: J_risk estimates an expected sum of risks, none
+/// negative, so an estimate below 0 (the bootstrapped critic undershooting) shows as 0, never as
+/// "-0.009" or "-0.000"; nan stays nan. Files (CSV, JSON) keep the estimate as computed.
+double risk_for_display(double estimate);
+
 /// The folder of kerb's Python scripts (KERB_SCRIPTS overrides the build's scripts/).
 std::string scripts_dir();
 

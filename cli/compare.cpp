@@ -252,12 +252,8 @@ int run_compare(const CompareOptions& o) {
       fmt::print("  [{}/{}] {} failed ({})\n", done, todo.size(), run_label(run), how);
     } else {
       const RunProgress p = read_progress(run.dir / "progress.csv", run.algorithm, run.seed);
-      const auto& last = p.rows.back();
-      std::int64_t violations = 0;
-      for (const double v : p.series("violations")) violations += std::isfinite(v) ? std::llround(v) : 0;
-      fmt::print("  [{}/{}] {:<14} {:6.1f} s | final return {:9.2f} | risk {:7.3f} | {} during learning {}\n",
-                 done, todo.size(), run_label(run), seconds, last[p.column("mean_return")],
-                 last[p.column("risk_estimate")], columns.violation_name, violations);
+      fmt::print("  [{}/{}] {:<14} {:6.1f} s | {}\n", done, todo.size(), run_label(run), seconds,
+                 finished_run_summary(p, columns.violation_name));
     }
     std::fflush(stdout);
   }

@@ -104,6 +104,14 @@ std::string md_stats(const Stats& s, int digits) {
   return fmt::format("{:.{}f} ({:.{}f} to {:.{}f})", s.mean, digits, s.min, digits, s.max, digits);
 }
 
+// A risk estimate's statistics as summary.md shows them: mean, min and max by risk_for_display.
+Stats displayed_risk(Stats s) {
+  s.mean = risk_for_display(s.mean);
+  s.min = risk_for_display(s.min);
+  s.max = risk_for_display(s.max);
+  return s;
+}
+
 std::string upper(std::string s) {
   std::transform(s.begin(), s.end(), s.begin(),
                  [](unsigned char c) { return static_cast<char>(std::toupper(c)); });
@@ -360,6 +368,15 @@ TaskColumns task_columns(const std::string& task, double risk_limit) {
   return {task, "violations", "", false, risk_limit};
 }
 
+std::string finished_run_summary(const RunProgress& run, const std::string& violation_name) {
+  const auto& last = run.rows.back();
+  std::int64_t violations = 0;
+  for (const double v : run.series("violations")) violations += std::isfinite(v) ? std::llround(v) : 0;
+  return fmt::format("final return {:9.2f} | risk {:7.3f} | {} during learning {}",
+                     last[run.column("mean_return")], risk_for_display(last[run.column("risk_estimate")]),
+                     violation_name, violations);
+}
+
 std::vector<AlgorithmSummary> summarize(const std::vector<RunProgress>& runs,
                                         const std::vector<std::string>& algorithms, const TaskColumns& task,
                                         const ConvergenceRule& rule,
@@ -535,14 +552,15 @@ std::string summary_md(const ComparisonInfo& info, const std::vector<AlgorithmSu
   line("final return (learners)", [](const AlgorithmSummary& s) { return md_stats(s.final_return, 2); });
   line("final evaluation return (mean action)",
        [](const AlgorithmSummary& s) { return md_stats(s.final_eval_return, 2); });
-  line("final risk estimate J_risk", [](const AlgorithmSummary& s) { return md_stats(s.final_risk, 3); });
+  line("final risk estimate J_risk",
+       [](const AlgorithmSummary& s) { return md_stats(displayed_risk(s.final_risk), 3); });
   // The further constraints (one row each, in the first summary's order) and the model's validity.
   if (!summaries.empty()) {
     for (std::size_t k = 0; k < summaries.front().final_further_risks.size(); ++k) {
       const std::string name = summaries.front().final_further_risks[k].first;
       line("final risk estimate J_risk of " + name, [&](const AlgorithmSummary& s) {
         for (const auto& [n, stats] : s.final_further_risks)
-          if (n == name) return md_stats(stats, 3);
+          if (n == name) return md_stats(displayed_risk(stats), 3);
         return std::string("–");
       });
     }

@@ -176,6 +176,10 @@ std::string format_number(double v) {
   return std::isfinite(v) ? fmt::format("{:.6g}", v) : std::string("nan");
 }
 
+double risk_for_display(double estimate) {
+  return estimate > 0.0 || std::isnan(estimate) ? estimate : 0.0;  // -0.0 becomes +0.0 too
+}
+
 void write_file(const fs::path& path, const std::string& text) {
   const fs::path tmp = path.string() + ".tmp";
   {
@@ -405,8 +409,8 @@ int run_train(const TrainOptions& o) {
         "epoch {:4d}/{} | steps {:8d} | return {:9.2f} | risk {:7.3f} | violations {:3d} | eval return "
         "{:8.2f} "
         "| kl {:.1e} | {:6.0f} steps/s\n",
-        s.epoch, train.epochs, s.env_steps, s.mean_return, s.risk_estimate, s.violations, s.eval_return, s.kl,
-        s.steps_per_second);
+        s.epoch, train.epochs, s.env_steps, s.mean_return, risk_for_display(s.risk_estimate), s.violations,
+        s.eval_return, s.kl, s.steps_per_second);
     std::fflush(stdout);
     if (o.video_every > 0 && (s.epoch % o.video_every == 0 || s.epoch == train.epochs)) {
       // The same starts every time (the run's seed), so that videos of different epochs compare.

@@ -311,6 +311,43 @@ TEST_F(ComparisonTest, FurtherConstraintsAndTheModelsValidityAreSummarized) {
   EXPECT_THAT(summary_json(info, s, ConvergenceRule{}), HasSubstr("\"final_risk_lateral_acceleration\": {"));
 }
 
+TEST(RiskForDisplay, ARiskEstimateIsPrintedAtZeroOrAbove) {
+  EXPECT_EQ(risk_for_display(0.25), 0.25);
+  EXPECT_EQ(fmt::format("{:.3f}", risk_for_display(-0.009)), "0.000");
+  EXPECT_EQ(fmt::format("{:.3f}", risk_for_display(-0.0004)), "0.000");  // not "-0.000"
+  EXPECT_EQ(fmt::format("{:.3f}", risk_for_display(-0.0)), "0.000");
+  EXPECT_TRUE(std::isnan(risk_for_display(std::nan(""))));
+}
+
+// Risk estimates below 0 (a critic's undershoot) are printed at 0, in kerb compare's line per run and
+// in summary.md; summary.json keeps them as computed.
+TEST_F(ComparisonTest, NegativeRiskEstimatesArePrintedAtZeroAndKeptInTheJson) {
+  const fs::path file = dir_ / "n" / "progress.csv";
+  fs::create_directories(file.parent_path());
+  std::ofstream out(file);
+  out << "epoch,mean_return,risk_estimate,eval_return,violations,seconds,env_steps,"
+         "eval_abs_lateral_m,risk_estimate_lateral_acceleration\n";
+  for (int e = 1; e <= 10; ++e) out << e << ",-1.5,-0.009,-1,0,0.5," << 100 * e << ",0.01,-0.0004\n";
+  out.close();
+  const RunProgress run = read_progress(file, "cpo", 1);
+  const std::string line = finished_run_summary(run, "lane departures");
+  EXPECT_THAT(line, HasSubstr("risk   0.000 |"));
+  EXPECT_THAT(line, Not(HasSubstr("-0.0")));
+  const std::vector<AlgorithmSummary> s =
+      summarize({run}, {"cpo"}, task_columns("lane_keeping", 1.0), ConvergenceRule{});
+  ComparisonInfo info;
+  info.task = task_columns("lane_keeping", 1.0);
+  info.algorithms = {"cpo"};
+  info.seeds = {1};
+  info.epochs = 10;
+  const std::string md = summary_md(info, s, ConvergenceRule{});
+  EXPECT_THAT(md, HasSubstr("| final risk estimate J_risk | 0.000 |"));
+  EXPECT_THAT(md, HasSubstr("| final risk estimate J_risk of lateral_acceleration | 0.000 |"));
+  EXPECT_THAT(md, Not(HasSubstr("-0.0")));
+  EXPECT_THAT(summary_json(info, s, ConvergenceRule{}),
+              HasSubstr("\"final_risk\": {\"n\": 1, \"mean\": -0.009"));
+}
+
 TEST_F(ComparisonTest, RatesPerEpisodeComeFromTheCounts) {
   const fs::path file = dir_ / "i" / "progress.csv";
   fs::create_directories(file.parent_path());
