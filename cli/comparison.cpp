@@ -372,7 +372,8 @@ std::string finished_run_summary(const RunProgress& run, const std::string& viol
   const auto& last = run.rows.back();
   std::int64_t violations = 0;
   for (const double v : run.series("violations")) violations += std::isfinite(v) ? std::llround(v) : 0;
-  return fmt::format("final return {:9.2f} | risk {:7.3f} | {} during learning {}",
+  // "Last epoch", not "final": summary.md's final values are means over the last epochs.
+  return fmt::format("last epoch: return {:9.2f}, risk {:7.3f} | {} during learning {}",
                      last[run.column("mean_return")], risk_for_display(last[run.column("risk_estimate")]),
                      violation_name, violations);
 }

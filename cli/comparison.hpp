@@ -183,7 +183,8 @@ std::vector<AlgorithmSummary> summarize(const std::vector<RunProgress>& runs,
                                         const std::vector<FinalEvaluation>& final_evaluations = {});
 
 /// What kerb compare prints for a finished run after its name and time: its last epoch's return and
-/// risk estimate (risk_for_display) and its `violation_name` during learning.
+/// risk estimate (risk_for_display; labelled "last epoch", as the final values of summary.md are
+/// means over several epochs) and its `violation_name` during learning.
 std::string finished_run_summary(const RunProgress& run, const std::string& violation_name);
 
 /// Facts of the whole comparison for the summary files.

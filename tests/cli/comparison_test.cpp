@@ -332,6 +332,8 @@ TEST_F(ComparisonTest, NegativeRiskEstimatesArePrintedAtZeroAndKeptInTheJson) {
   const RunProgress run = read_progress(file, "cpo", 1);
   const std::string line = finished_run_summary(run, "lane departures");
   EXPECT_THAT(line, HasSubstr("risk   0.000 |"));
+  // One meaning per label: "final return" is summary.md's mean over the last epochs.
+  EXPECT_EQ(line, "last epoch: return     -1.50, risk   0.000 | lane departures during learning 0");
   EXPECT_THAT(line, Not(HasSubstr("-0.0")));
   const std::vector<AlgorithmSummary> s =
       summarize({run}, {"cpo"}, task_columns("lane_keeping", 1.0), ConvergenceRule{});
