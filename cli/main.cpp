@@ -348,6 +348,7 @@ int main(int argc, char** argv) {
     if (e.get_exit_code() == 0) return app.exit(e);
     return kerb::cli::report_usage_error(app, e, program, std::cerr);
   }
+  // kerb alone and kerb help: the list of verbs; kerb help VERB: the verb's own help.
   if (help_cmd->parsed() || app.get_subcommands().empty()) {
     if (help_verb.empty()) {
       std::cout << app.get_formatter()->make_help(&app, app.get_name(), CLI::AppFormatMode::Normal);
