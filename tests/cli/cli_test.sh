@@ -281,7 +281,11 @@ if ! grep -q "## Where the bicycle model holds" "$run/val/summary.md" || ! grep 
 fi
 expect 2 "holds a validation already" -- validate --out "$run/val" --speeds 50 --no-plots
 expect 0 "wrote" -- validate --out "$run/val" --speeds 50 --no-plots --force
-expect 2 "needs lane_keeping" -- validate --task intersection --out "$run/val2"
+# kerb validate offers the lane-keeping presets only, and refuses an intersection configuration.
+expect 2 "--task: intersection not in \{lane_keeping,lane_keeping_validity\}" -- validate --task intersection \
+  --out "$run/val2"
+expect 2 "needs lane_keeping" -- validate --config "$(dirname "$0")/../../assets/presets/intersection.toml" \
+  --out "$run/val2"
 expect 2 "speeds" -- validate --out "$run/val3" --speeds 1
 KERB_SCRIPTS=/nonexistent expect 1 "plots were not drawn" -- validate --out "$run/val4" --speeds 50 \
   --set env.physics_hz=240
@@ -396,6 +400,118 @@ if ! grep -q "^Command: \`kerb compare --task intersection_paper " "$run/cmpp/su
   echo "FAIL: summary.md's command: $(grep '^Command' "$run/cmpp/summary.md")"; failures=$((failures + 1))
 fi
 expect 2 "excludes" -- compare --out "$run/cmp2" --epochs 1 --resume --force
+
+# The command line guides a newcomer: kerb alone, kerb help and kerb --help list every verb on one
+# line each and end with the main job; kerb help VERB is VERB --help; prose fits 80 columns.
+verbs=(eval train compare clone inspect render validate help)
+expect 0 "^Verbs:$" --
+expect 0 "^  compare   Train every \(algorithm, seed\) pair and compare them: the main job$" -- help
+expect 0 "^  .*kerb compare --task lane_keeping --algos pcpo,cpo,ppo --seeds 5 --out runs/compare$" -- --help
+if [ "$("$kerb" 2>&1)" != "$("$kerb" help 2>&1)" ] || [ "$("$kerb" 2>&1)" != "$("$kerb" --help 2>&1)" ]; then
+  echo "FAIL: kerb, kerb help and kerb --help should print the same list"; failures=$((failures + 1))
+fi
+listed=$("$kerb" help | sed -n '/^Verbs:$/,/^$/p' | sed '1d;$d')
+for verb in "${verbs[@]}"; do
+  if ! grep -Eq "^  $verb +[A-Z]" <<<"$listed"; then echo "FAIL: kerb help does not list $verb"; failures=$((failures + 1)); fi
+done
+if [ "$(wc -l <<<"$listed")" != "${#verbs[@]}" ]; then
+  echo "FAIL: kerb help should list ${#verbs[@]} verbs on one line each:"; echo "$listed" | sed 's/^/    /'
+  failures=$((failures + 1))
+fi
+for verb in "${verbs[@]}"; do
+  if [ "$("$kerb" help "$verb" 2>&1)" != "$("$kerb" "$verb" --help 2>&1)" ]; then
+    echo "FAIL: kerb help $verb differs from kerb $verb --help"; failures=$((failures + 1))
+  fi
+  # Commands to copy (they start with the program) are kept whole; everything else is wrapped.
+  long=$("$kerb" help "$verb" | grep -vF -- "$kerb" | awk 'length > 80')
+  if [ -n "$long" ]; then echo "FAIL: kerb help $verb has lines over 80 columns:"; echo "$long"; failures=$((failures + 1)); fi
+done
+long=$("$kerb" help | grep -vF -- "$kerb" | awk 'length > 80')
+if [ -n "$long" ]; then echo "FAIL: kerb help has lines over 80 columns:"; echo "$long"; failures=$((failures + 1)); fi
+expect 0 "^Usage: .*kerb compare \[OPTIONS\]" -- help compare
+expect 2 "^kerb: unknown command 'comprae'. Did you mean 'compare'\? Run \`.*kerb help\` for the list.$" -- help comprae
+# A misspelt verb or option is named with the closest one; every unknown option comes before the
+# error that stopped the parse (here, the missing --out), and each ends where to read the options.
+expect 2 "^kerb: unknown command 'trian'. Did you mean 'train'\? Run \`.*kerb help\` for the list.$" -- trian
+expect 2 "^kerb: unknown command 'frobnicate'. Run \`.*kerb help\` for the list.$" -- frobnicate --out x
+out=$("$kerb" compare --frob --sed 3 --jbos=2 2>&1); rc=$?
+want="kerb compare: unknown option '--frob'.
+kerb compare: unknown option '--sed'. Did you mean '--set'?
+kerb compare: unknown option '--jbos'. Did you mean '--jobs'?
+kerb compare: --out is required
+Run \`$kerb help compare\` for the options of kerb compare."
+if [ "$rc" != 2 ] || [ "$out" != "$want" ]; then
+  echo "FAIL: kerb compare --frob --sed 3 --jbos=2 (exit $rc) should report the unknown options first:"
+  echo "$out" | sed 's/^/    /'; failures=$((failures + 1))
+else
+  echo "ok: kerb compare reports every unknown option before the missing --out"
+fi
+expect 2 "^kerb compare: unknown option '--frob'.$" -- compare --frob
+expect 2 "^kerb eval: unexpected argument 'extra'.$" -- eval extra
+expect 2 "^kerb: unknown option '--hlep'. Did you mean '--help'\?$" -- --hlep
+# Every preset a verb's --task offers, it runs (briefly: the flags below; OUT is a fresh path).
+declare -A briefly=(
+  [eval]="--episodes 1"
+  [train]="--epochs 1 --set train.iterations_per_epoch=1 --out OUT"
+  [compare]="--algos ppo --seeds 1 --epochs 1 --set train.iterations_per_epoch=1 --final-eval-episodes 1 --no-video --no-plots --out OUT"
+  [clone]="--rounds 0 --episodes 2 --fit-epochs 1 --eval-episodes 2 --out OUT"
+  [render]="--width 64 --height 64 --set env.max_episode_steps=5 --out OUT.mp4"
+  [validate]="--speeds 50 --no-plots --out OUT"
+)
+mkdir -p "$run/offered"
+for verb in "${!briefly[@]}"; do
+  offered=$("$kerb" help "$verb" | sed -n '/^  --task /,/^  -/p' | sed '$d' | tr -s ' \n' ' ' |
+    sed -n 's/.*One of: \([^.]*\)\..*/\1/p' | tr -d ',')
+  if [ -z "$offered" ]; then echo "FAIL: kerb help $verb lists no --task choices"; failures=$((failures + 1)); fi
+  for preset in $offered; do
+    # shellcheck disable=SC2206  # the flags are words
+    flags=(${briefly[$verb]//OUT/$run/offered/${verb}_$preset})
+    out=$("$kerb" "$verb" --task "$preset" "${flags[@]}" 2>&1)
+    rc=$?
+    if [ "$rc" != 0 ]; then
+      echo "FAIL: kerb $verb offers --task $preset, which exits $rc:"; echo "$out" | tail -3; failures=$((failures + 1))
+    else
+      echo "ok: kerb $verb --task $preset, as offered"
+    fi
+  done
+done
+# --seed is one option in every verb: the same type, range and refusal.
+for verb in eval train clone render validate; do
+  line=$("$kerb" help "$verb" | sed -n '/^  --seed /,/^  -/p' | sed '$d' | tr -s ' \n' ' ')
+  if ! grep -q "^ --seed INT .* From 0 to 9223372036854775807\." <<<"$line"; then
+    echo "FAIL: kerb $verb's --seed: $line"; failures=$((failures + 1))
+  fi
+done
+expect 2 "'9223372036854775808' is not a seed: give an integer from 0 to 9223372036854775807" -- eval --seed 9223372036854775808
+expect 2 "'9223372036854775808' is not a seed" -- render --out "$run/bad.mp4" --seed 9223372036854775808
+# Every example the help gives is a command that works: run (in this order, so that the later ones
+# find the run that train's example writes) from a fresh folder, shortened by the flags below.
+declare -A shorter=(
+  [train]="--epochs 1 --set train.iterations_per_epoch=1"
+  [compare]="--epochs 1 --set train.iterations_per_epoch=1 --final-eval-episodes 2 --no-video --no-plots"
+  [clone]="--rounds 0 --episodes 2 --fit-epochs 1 --eval-episodes 2"
+  [render]="--width 64 --height 64 --set env.max_episode_steps=10"
+  [validate]="--speeds 50 --no-plots"
+)
+examples=$(for verb in "" "${verbs[@]}"; do "$kerb" help $verb; done |
+  awk -v p="  $kerb " 'index($0, p) == 1 { print substr($0, length(p) + 1) }' | awk '!seen[$0]++')
+mkdir -p "$run/examples"
+for verb in train compare clone eval inspect render validate; do
+  if ! grep -q "^$verb " <<<"$examples"; then echo "FAIL: kerb help $verb gives no example"; failures=$((failures + 1)); fi
+  while read -r -a args; do
+    [ "${args[0]:-}" = "$verb" ] || continue
+    # shellcheck disable=SC2206  # the shortening flags are words
+    extra=(${shorter[$verb]:-})
+    out=$(cd "$run/examples" && "$kerb" "${args[@]}" "${extra[@]}" 2>&1)
+    rc=$?
+    if [ "$rc" != 0 ]; then
+      echo "FAIL: the help's example 'kerb ${args[*]}' (with ${extra[*]:-nothing}) exits $rc:"; echo "$out" | tail -5
+      failures=$((failures + 1))
+    else
+      echo "ok: the help's example kerb ${args[*]}"
+    fi
+  done <<<"$examples"
+done
 
 if [ "$failures" -gt 0 ]; then
   echo "$failures CLI check(s) failed"
