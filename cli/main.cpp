@@ -4,11 +4,13 @@
 #include <CLI/CLI.hpp>
 #include <charconv>
 #include <cstdint>
+#include <cstdlib>
 #include <exception>
 #include <iostream>
 #include <limits>
 #include <stdexcept>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "commands.hpp"
@@ -361,6 +363,11 @@ int main(int argc, char** argv) {
     }
     return kerb::cli::report_unknown_verb(app, help_verb, program, std::cerr);
   }
+  // KERB_CHECK_ARGS=1: parse and check the arguments, then stop before running anything (the docs'
+  // command lines are checked this way, tests/cli/docs_commands_test.py).
+  const char* check_env = std::getenv("KERB_CHECK_ARGS");
+  const bool check_only = check_env != nullptr && std::string_view(check_env) == "1";
+  if (check_only && !train_cmd->parsed()) return 0;
   try {
     if (eval->parsed() && !checkpoint.empty()) {
       return kerb::cli::run_checkpoint_eval({eval_preset, checkpoint, episodes, seed, episodes_csv});
@@ -381,6 +388,7 @@ int main(int argc, char** argv) {
         throw std::runtime_error(
             "kerb train needs --out DIR (a new run) or --resume DIR (an interrupted one)");
       }
+      if (check_only) return 0;
       return kerb::cli::run_train(train);
     }
     if (compare_cmd->parsed()) {

@@ -42,3 +42,7 @@ add_test(NAME cli.eval COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/cli_test.sh 
 # kerb train --resume: runs killed (SIGKILL) or stopped (SIGINT) and resumed end byte-identical to the
 # same runs without a break (tests/cli/resume_test.sh).
 add_test(NAME cli.resume COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/resume_test.sh $<TARGET_FILE:kerb>)
+# Every kerb command line in README.md and docs/ names real options of its verb, and those written
+# to be copied (build/release/kerb ...) parse (tests/cli/docs_commands_test.py).
+add_test(NAME cli.docs_commands COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/cli/docs_commands_test.py
+                                        $<TARGET_FILE:kerb> ${PROJECT_SOURCE_DIR})

@@ -462,7 +462,7 @@ TEST(Cpo, RejectsSettingsOutOfRange) {
 // CPO and Parallel CPO at the paper's settings on lane keeping (10 epochs, 16 000 steps, seconds):
 // after a one-epoch warm-up the mean action's risk estimate on the evaluation episodes stays at or
 // below the limit, and the evaluation return improves from a few hundred below zero to better than
-// -20 (README, "CPO and Parallel CPO", gives the figures of a 12-epoch run).
+// -20 (docs/training.md, "CPO and Parallel CPO", gives the figures of a 12-epoch run).
 TEST(Cpo, CpoAndPcpoLearnLaneKeepingWithinTheRiskLimit) {
   for (const std::string algo : {"cpo", "pcpo"}) {
     SCOPED_TRACE(algo);

@@ -266,7 +266,7 @@ TEST(Trainer, RejectsSettingsOutOfRange) {
 
 // PPO at the paper's settings learns lane keeping within 12 epochs (19 200 steps, seconds): its mean
 // action, on 20 evaluation episodes, never leaves the lane and tracks about as well as the baseline
-// controller (the figures of the run are in the README).
+// controller (the figures of the run are in docs/training.md).
 // The same with single-precision networks (policy.precision = critic.precision = "float").
 TEST(Trainer, PpoLearnsLaneKeepingAboutAsWellAsTheBaseline) {
   for (const agents::Precision precision : {agents::Precision::kDouble, agents::Precision::kFloat}) {

@@ -20,7 +20,7 @@ enum class TyreModel {
 };
 
 /// Settings of the Bullet world that the bicycle model has no counterpart for. Defaults: a mid-size
-/// sedan on dry asphalt (typical values; sources in the README's Bullet section).
+/// sedan on dry asphalt (typical values; sources in docs/fidelity.md).
 struct BulletOptions {
   TyreModel tyres = TyreModel::kSlip;  ///< contact model (config: env.bullet_tyres = "slip" | "stock")
   int physics_hz = 240;  ///< fixed physics steps per second (the control period must be a multiple)
