@@ -15,7 +15,9 @@ and optionally bicycle_fitted, plotted as found):
                        M_steer_rad,M_x_m,M_y_m,M_yaw_rad,M_vy_mps,M_r_rps,M_ay_mps2,M_path_error_m
 
 Writes DIR/steady_state_gain.png, DIR/understeer.png, DIR/frequency_response.png and, when
-their time series exist, DIR/step_steer.png and DIR/double_lane_change.png.
+their time series exist, DIR/step_steer.png and DIR/double_lane_change.png. In the steady-state
+figures a circle a car did not hold (its measured lateral acceleration more than 10% off the
+circle's: it slid out or spun) is a cross at the circle's lateral acceleration, off the curve.
 
 Exits with status 1 and a message naming the file if a required CSV or a needed column is
 missing or a value is not a number.
@@ -38,6 +40,7 @@ from matplotlib import ticker  # noqa: E402
 import numpy as np  # noqa: E402
 
 G = 9.80665  # m/s^2 per g
+HELD_TOLERANCE = 0.10  # a steady-state circle is held when the measured a_y is within 10% of the circle's
 DPI = 120
 # Drawing order: the Bullet cars first, the (dashed, dotted) linear models on top of them.
 STYLES = {
@@ -142,23 +145,49 @@ def by_speed_and_model(rows, sort_column):
     return sorted({s for s, _ in series}), model_order({m for _, m in series}), series
 
 
+def held(row):
+    """True when a steady-state point held its circle: the measured lateral acceleration within
+    HELD_TOLERANCE of the circle's (a car that slides out or spins ends far off it)."""
+    target = row["target_g"]
+    return abs(row["lateral_accel_g"] - target) <= HELD_TOLERANCE * abs(target)
+
+
+def plot_not_held(ax, pts, column, scale, model):
+    """The points a car did not hold, at their circle's lateral acceleration, as crosses without a
+    line (a curve through them would run back and forth in measured acceleration). True if any."""
+    missed = [r for r in pts if not held(r)]
+    if missed:
+        ax.plot([r["target_g"] for r in missed], [r[column] * scale for r in missed], linestyle="none",
+                marker="x", markersize=6, color=style(model)["color"],
+                label=f"{model}: circle not held (a_y off by > {HELD_TOLERANCE:.0%})")
+    return bool(missed)
+
+
 def plot_steady(directory, rows):
     speeds, models, series = by_speed_and_model(rows, "target_g")
 
-    def curve(speed, model, column, scale=1.0):  # (measured lateral acceleration, column)
-        pts = series.get((speed, model), [])
+    def curve(speed, model, column, scale=1.0):  # (measured lateral acceleration, column), held points
+        pts = [r for r in series.get((speed, model), []) if held(r)]
         return [r["lateral_accel_g"] for r in pts], [r[column] * scale for r in pts]
+
 
     fig, axes = grid(2, len(speeds))
     for j, speed in enumerate(speeds):
         top, bottom = axes[0, j], axes[1, j]
         bottom.axhspan(-5, 5, color="0.85", label="±5 %")
         bottom.axhline(0, color="0.5", linewidth=0.8)
+        missed = False
         for m in models:
             top.plot(*curve(speed, m, "yaw_rate_gain_1ps"), marker="o", markersize=4, **style(m))
+            pts = series.get((speed, m), [])
+            missed |= plot_not_held(top, pts, "yaw_rate_gain_1ps", 1.0, m)
             if m != "bicycle":
                 bottom.plot(*curve(speed, m, "gain_error", 100.0), marker="o", markersize=4,
                             **style(m))
+                plot_not_held(bottom, pts, "gain_error", 100.0, m)
+        if missed:  # the first column's legends name the models; this one also the crosses
+            top.legend(fontsize="x-small")
+            bottom.legend(fontsize="x-small")
         label(top, f"Steady-state yaw-rate gain, {kmh(speed)}", "", "r/δ [1/s]")
         label(bottom, f"Gain error vs bicycle, {kmh(speed)}", "lateral acceleration [g]",
               "gain error [%]")
@@ -169,9 +198,13 @@ def plot_steady(directory, rows):
     fig, axes = grid(1, len(speeds), height=3.4, sharex=False)
     for j, speed in enumerate(speeds):
         ax = axes[0, j]
+        missed = False
         for m in models:
             ay, steer = curve(speed, m, "steer_rad", 180.0 / math.pi)
             ax.plot(ay, steer, marker="o", markersize=4, **style(m))
+            missed |= plot_not_held(ax, series.get((speed, m), []), "steer_rad", 180.0 / math.pi, m)
+        if missed:
+            ax.legend(fontsize="x-small")
         label(ax, f"Understeer characteristic, {kmh(speed)}", "lateral acceleration [g]",
               "steer angle δ [deg]")
     axes[0, 0].legend(fontsize="small")

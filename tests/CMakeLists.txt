@@ -46,3 +46,5 @@ add_test(NAME cli.resume COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/resume_tes
 # to be copied (build/release/kerb ...) parse (tests/cli/docs_commands_test.py).
 add_test(NAME cli.docs_commands COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/cli/docs_commands_test.py
                                         $<TARGET_FILE:kerb> ${PROJECT_SOURCE_DIR})
+# scripts/: the fidelity figures tell a circle the Bullet car did not hold apart from the curve.
+add_test(NAME scripts.plot_validation COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/scripts/plot_validation_test.py)
