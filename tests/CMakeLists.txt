@@ -48,3 +48,6 @@ add_test(NAME cli.docs_commands COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_
                                         $<TARGET_FILE:kerb> ${PROJECT_SOURCE_DIR})
 # scripts/: the fidelity figures tell a circle the Bullet car did not hold apart from the curve.
 add_test(NAME scripts.plot_validation COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/scripts/plot_validation_test.py)
+# cmake/git_commit.cmake: outside a git checkout run.toml's git_commit says why it has none.
+add_test(NAME cmake.git_commit_outside_a_checkout
+         COMMAND bash -c "d=$(mktemp -d) && ${CMAKE_COMMAND} -DSOURCE=$d -DOUT=$d/g.hpp -P ${PROJECT_SOURCE_DIR}/cmake/git_commit.cmake && grep -q 'KERB_GIT_COMMIT \"unknown (not built in a git checkout)\"' $d/g.hpp; rc=$?; rm -rf $d; exit $rc")
