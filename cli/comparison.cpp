@@ -526,28 +526,23 @@ std::string summary_json(const ComparisonInfo& info, const std::vector<Algorithm
   return out;
 }
 
-std::string summary_md(const ComparisonInfo& info, const std::vector<AlgorithmSummary>& summaries,
-                       const ConvergenceRule& rule) {
+SummaryTable summary_table(const ComparisonInfo& info, const std::vector<AlgorithmSummary>& summaries,
+                           const ConvergenceRule& rule) {
+  SummaryTable t;
   std::string seeds;
   for (std::size_t k = 0; k < info.seeds.size(); ++k)
     seeds += fmt::format("{}{}", k ? ", " : "", info.seeds[k]);
-  std::string out = fmt::format("# kerb compare: {}\n\n", info.task.task);
-  out += fmt::format("{} epochs, seeds {}, risk limit {:g}.", info.epochs, seeds, info.task.risk_limit);
+  t.title = fmt::format("kerb compare: {}", info.task.task);
+  t.description = fmt::format("{} epochs, seeds {}, risk limit {:g}.", info.epochs, seeds, info.task.risk_limit);
   if (std::isfinite(info.wall_seconds))
-    out += fmt::format(" Wall time {:.1f} s with {} runs at once.", info.wall_seconds, info.jobs);
-  out += fmt::format("\n\nCommand: `{}`\n\n", info.command);
+    t.description += fmt::format(" Wall time {:.1f} s with {} runs at once.", info.wall_seconds, info.jobs);
+  t.command = info.command;
+  for (const auto& s : summaries) t.algorithms.push_back(upper(s.algorithm));
   const bool deviation = !info.task.deviation_column.empty();
-  out += "| | " + [&] {
-    std::string h;
-    for (const auto& s : summaries) h += upper(s.algorithm) + " | ";
-    return h;
-  }() + "\n|---|";
-  for (std::size_t k = 0; k < summaries.size(); ++k) out += "---|";
-  out += '\n';
   auto line = [&](const std::string& label, auto cell) {
-    out += "| " + label + " | ";
-    for (const auto& s : summaries) out += cell(s) + " | ";
-    out += '\n';
+    SummaryTable::Row row{label, {}};
+    for (const auto& s : summaries) row.cells.push_back(cell(s));
+    t.rows.push_back(std::move(row));
   };
   line("runs", [](const AlgorithmSummary& s) { return std::to_string(s.runs); });
   line("final return (learners)", [](const AlgorithmSummary& s) { return md_stats(s.final_return, 2); });
@@ -570,7 +565,7 @@ std::string summary_md(const ComparisonInfo& info, const std::vector<AlgorithmSu
            [](const AlgorithmSummary& s) { return md_stats(s.final_beyond_linear_tyres, 4); });
   }
   if (deviation)
-    line("final evaluation mean \\|d\\| (m)",
+    line("final evaluation mean |d| (m)",
          [](const AlgorithmSummary& s) { return md_stats(s.final_deviation, 4); });
   if (info.task.successes)
     line("final success rate (learners' episodes)",
@@ -616,15 +611,15 @@ std::string summary_md(const ComparisonInfo& info, const std::vector<AlgorithmSu
   line("env steps/s per run", [](const AlgorithmSummary& s) { return md_stats(s.steps_per_second, 0); });
   const std::string per_epoch = info.eval_episodes > 0 ? fmt::format("{} fixed starts", info.eval_episodes)
                                                        : std::string("fixed starts");
-  out += fmt::format(
-      "\nCells are the mean over seeds with (min to max); \"–\": no value (e.g. a column that an older "
+  t.notes = fmt::format(
+      "Cells are the mean over seeds with (min to max); \"–\": no value (e.g. a column that an older "
       "run's progress.csv lacks). A final value is the mean of a run's last max({}, {:g}% of the epochs) "
       "epochs. **Epochs to converge**: {}; \"n.c.\": did not converge. Learners' quantities come from the "
       "learners' own episodes during training; evaluation quantities from the mean action on {} after "
       "each epoch, per episode (success: the episode terminated with no violation). ",
       rule.final_min, 100.0 * rule.final_share, describe(rule), per_epoch);
   if (info.final_eval_episodes > 0)
-    out += fmt::format(
+    t.notes += fmt::format(
         "**Final policy**: every run's `checkpoints/final.kerbckpt`, its mean action on {0} episodes whose "
         "starts are drawn from seed {1}, the numbers of `kerb eval --checkpoint "
         "runs/ALGO_seedS/checkpoints/final.kerbckpt --episodes {0}` (per run: `final_eval.csv`); a run's "
@@ -633,9 +628,33 @@ std::string summary_md(const ComparisonInfo& info, const std::vector<AlgorithmSu
         "min to max. ",
         info.final_eval_episodes, info.final_eval_seed);
   else
-    out += "The final policies were not evaluated (`--final-eval-episodes 0`). ";
-  out += "Per-epoch curves over seeds: `curves.csv`; figures: `figures/`; every run's folder: `runs/`.\n";
-  return out;
+    t.notes += "The final policies were not evaluated (`--final-eval-episodes 0`). ";
+  t.notes += "Per-epoch curves over seeds: `curves.csv`; figures: `figures/`; every run's folder: `runs/`.";
+  return t;
+}
+
+std::string summary_md(const ComparisonInfo& info, const std::vector<AlgorithmSummary>& summaries,
+                       const ConvergenceRule& rule) {
+  return summary_md(summary_table(info, summaries, rule));
+}
+
+std::string summary_md(const SummaryTable& t) {
+  auto cell = [](const std::string& text) {  // a '|' would end the Markdown cell
+    std::string out;
+    for (const char c : text) out += c == '|' ? std::string("\\|") : std::string(1, c);
+    return out;
+  };
+  std::string out = fmt::format("# {}\n\n{}\n\nCommand: `{}`\n\n| | ", t.title, t.description, t.command);
+  for (const auto& a : t.algorithms) out += a + " | ";
+  out += "\n|---|";
+  for (std::size_t k = 0; k < t.algorithms.size(); ++k) out += "---|";
+  out += '\n';
+  for (const auto& row : t.rows) {
+    out += "| " + cell(row.label) + " | ";
+    for (const auto& c : row.cells) out += cell(c) + " | ";
+    out += '\n';
+  }
+  return out + "\n" + t.notes + "\n";
 }
 
 Aggregation aggregate_comparison(const fs::path& dir, const std::vector<RunFolder>& runs,
@@ -660,7 +679,8 @@ Aggregation aggregate_comparison(const fs::path& dir, const std::vector<RunFolde
   out.summaries = summarize(progress, info.algorithms, info.task, rule, out.final_policies);
   write_file(dir / "curves.csv", curves_csv(aggregate_curves(progress, info.algorithms)));
   write_file(dir / "summary.json", summary_json(info, out.summaries, rule));
-  out.summary_md = summary_md(info, out.summaries, rule);
+  out.table = summary_table(info, out.summaries, rule);
+  out.summary_md = summary_md(out.table);
   write_file(dir / "summary.md", out.summary_md);
   return out;
 }

@@ -204,15 +204,36 @@ struct ComparisonInfo {
 /// summary.json.
 std::string summary_json(const ComparisonInfo& info, const std::vector<AlgorithmSummary>& summaries,
                          const ConvergenceRule& rule);
-/// summary.md: a table per algorithm with the definitions, readable on its own.
+/// summary.md's contents as data, so that summary.md and report.html show the same cells.
+struct SummaryTable {
+  std::string title;                    ///< "kerb compare: TASK"
+  std::string description;              ///< the sentence under the title: epochs, seeds, limit, wall time
+  std::string command;                  ///< how the comparison was run
+  std::vector<std::string> algorithms;  ///< the column heads, upper case
+  struct Row {
+    std::string label;               ///< what the row shows, plain text
+    std::vector<std::string> cells;  ///< one per algorithm, plain text
+  };
+  std::vector<Row> rows;  ///< in summary.md's order
+  std::string notes;      ///< the definitions under the table: Markdown with **bold** and `code` only
+};
+
+/// The summary table with its title, command and definitions.
+SummaryTable summary_table(const ComparisonInfo& info, const std::vector<AlgorithmSummary>& summaries,
+                           const ConvergenceRule& rule);
+
+/// summary.md: a table per algorithm with the definitions, readable on its own (summary_table in Markdown).
 std::string summary_md(const ComparisonInfo& info, const std::vector<AlgorithmSummary>& summaries,
                        const ConvergenceRule& rule);
+/// summary.md from its table.
+std::string summary_md(const SummaryTable& table);
 
 /// What aggregate_comparison() wrote, for kerb compare's printout.
 struct Aggregation {
   std::vector<AlgorithmSummary> summaries;      ///< per algorithm
   std::vector<FinalEvaluation> final_policies;  ///< per run, in the order of the runs; empty if skipped
   double final_eval_seconds = 0.0;              ///< wall time of the final evaluation, s
+  SummaryTable table;                           ///< summary.md's table (report.html shows it too)
   std::string summary_md;                       ///< the text of summary.md
 };
 
