@@ -28,6 +28,7 @@
 #include "comparison.hpp"
 #include "folder_lock.hpp"
 #include "interruption.hpp"
+#include "progress_time.hpp"
 #include "kerb/agents/thread_pool.hpp"
 #include "kerb/algorithms/registry.hpp"
 #include "kerb/algorithms/trainer.hpp"
@@ -206,6 +207,7 @@ int run_compare(const CompareOptions& o) {
   const fs::path self = fs::read_symlink("/proc/self/exe");
   std::map<pid_t, std::pair<RunFolder, std::chrono::steady_clock::time_point>> running;
   std::size_t next = 0, done = 0;
+  std::vector<double> durations;  // of the runs that finished, for the estimate of the time left
   std::string failure;
   // Ctrl-C, SIGTERM or SIGHUP: no new run starts, the signal goes on to the runs (each stops at its
   // next iteration and keeps what it trained), and this process waits for them.
@@ -252,8 +254,15 @@ int run_compare(const CompareOptions& o) {
       fmt::print("  [{}/{}] {} failed ({})\n", done, todo.size(), run_label(run), how);
     } else {
       const RunProgress p = read_progress(run.dir / "progress.csv", run.algorithm, run.seed);
-      fmt::print("  [{}/{}] {:<14} {:6.1f} s | {}\n", done, todo.size(), run_label(run), seconds,
-                 finished_run_summary(p, columns.violation_name));
+      durations.push_back(seconds);
+      const auto now = std::chrono::steady_clock::now();
+      std::vector<double> running_for;
+      for (const auto& [child, what] : running)
+        running_for.push_back(std::chrono::duration<double>(now - what.second).count());
+      const auto left = runs_time_left(durations, running_for, todo.size() - next, jobs);
+      fmt::print("  [{}/{}] {:<14} {:6.1f} s | {} | {}\n", done, todo.size(), run_label(run), seconds,
+                 finished_run_summary(p, columns.violation_name),
+                 compare_progress(done, todo.size(), std::chrono::duration<double>(now - start).count(), left));
     }
     std::fflush(stdout);
   }

@@ -16,6 +16,7 @@
 #include "folder_lock.hpp"
 #include "interruption.hpp"
 #include "git_commit.hpp"  // KERB_GIT_COMMIT, generated at build time
+#include "progress_time.hpp"
 #include "kerb/agents/checkpoint.hpp"
 #include "kerb/agents/thread_pool.hpp"
 #include "kerb/algorithms/registry.hpp"
@@ -390,6 +391,9 @@ int run_train(const TrainOptions& o) {
   });
   // Ctrl-C, SIGTERM or SIGHUP stop the run at the next iteration boundary.
   trainer.set_stop_flag(&interruption_flag());
+  // The epoch lines' elapsed time and estimate count this process's epochs (a resumed run's too).
+  const auto run_start = std::chrono::steady_clock::now();
+  const std::int64_t epochs_before = trainer.epochs_done();
   trainer.run([&](const algorithms::EpochStats& s, const algorithms::Trainer& t) {
     progress << fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}", s.epoch, s.env_steps,
                             s.episodes, format_number(s.mean_return), format_number(s.risk_estimate),
@@ -405,12 +409,14 @@ int run_train(const TrainOptions& o) {
     progress << "\n";
     progress.flush();
     iterations.flush();
+    const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - run_start).count();
     fmt::print(
         "epoch {:4d}/{} | steps {:8d} | return {:9.2f} | risk {:7.3f} | violations {:3d} | eval return "
         "{:8.2f} "
-        "| kl {:.1e} | {:6.0f} steps/s\n",
+        "| kl {:.1e} | {:6.0f} steps/s | {}\n",
         s.epoch, train.epochs, s.env_steps, s.mean_return, risk_for_display(s.risk_estimate), s.violations,
-        s.eval_return, s.kl, s.steps_per_second);
+        s.eval_return, s.kl, s.steps_per_second,
+        train_progress(elapsed, epochs_time_left(elapsed, s.epoch - epochs_before, train.epochs - s.epoch)));
     std::fflush(stdout);
     if (o.video_every > 0 && (s.epoch % o.video_every == 0 || s.epoch == train.epochs)) {
       // The same starts every time (the run's seed), so that videos of different epochs compare.
