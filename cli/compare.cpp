@@ -27,11 +27,14 @@
 #include "commands.hpp"
 #include "comparison.hpp"
 #include "folder_lock.hpp"
+#include "git_commit.hpp"  // KERB_GIT_COMMIT, generated at build time
 #include "interruption.hpp"
 #include "progress_time.hpp"
+#include "report.hpp"
 #include "kerb/agents/thread_pool.hpp"
 #include "kerb/algorithms/registry.hpp"
 #include "kerb/algorithms/trainer.hpp"
+#include "kerb/sim/config.hpp"
 
 extern char** environ;
 
@@ -117,6 +120,28 @@ pid_t spawn_train(const fs::path& self, const CompareOptions& o, const RunFolder
 
 std::string run_label(const RunFolder& r) {
   return fmt::format("{} seed {}", r.algorithm, r.seed);
+}
+
+// The git commit of the build that trained a run (its run.toml), or "" when unreadable.
+std::string trained_by(const fs::path& run) {
+  try {
+    return sim::Config::load((run / "run.toml").string()).get_string("git_commit", "");
+  } catch (const std::exception&) {
+    return "";
+  }
+}
+
+// The figures plot_compare.py drew: figures/compare.png (every panel) first, then the others by name.
+std::vector<std::string> figure_files(const fs::path& dir) {
+  std::vector<std::string> names;
+  if (fs::is_directory(dir / "figures"))
+    for (const auto& e : fs::directory_iterator(dir / "figures"))
+      if (e.path().extension() == ".png") names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end(), [](const std::string& a, const std::string& b) {
+    return std::make_pair(a != "compare.png", a) < std::make_pair(b != "compare.png", b);
+  });
+  for (auto& n : names) n = "figures/" + n;
+  return names;
 }
 
 }  // namespace
@@ -313,6 +338,7 @@ int run_compare(const CompareOptions& o) {
              todo.size(), wall, dir.string());
 
   int code = 0;
+  const RunFolder& first = planned.front();  // the run whose final policy the video shows
   if (o.plots) {
     const std::string command = shell_quote(python()) + " " +
                                 shell_quote(scripts_dir() + "/plot_compare.py") + " " +
@@ -327,13 +353,38 @@ int run_compare(const CompareOptions& o) {
   }
   if (o.video) {
     RenderOptions render;
-    const RunFolder& first = planned.front();
     render.checkpoint = (first.dir / "checkpoints" / "final.kerbckpt").string();
     render.out = (dir / fmt::format("{}_seed{}.mp4", first.algorithm, first.seed)).string();
     render.still = (dir / fmt::format("{}_seed{}.png", first.algorithm, first.seed)).string();
     run_render(render);
   }
-  fmt::print("kerb compare: figures in {}/figures/, summary in {}/summary.md\n", dir.string(), dir.string());
+  ReportContent report;
+  report.table = result.table;
+  for (const char* f : {"summary.md", "summary.json", "curves.csv", "final_eval.csv", "compare.toml"})
+    if (fs::exists(dir / f)) report.files.emplace_back(f);
+  if (!o.plots)
+    report.figures_left_out = "not drawn (--no-plots)";
+  else if (code != 0)
+    report.figures_left_out = "not drawn, scripts/plot_compare.py failed when kerb compare ran";
+  else
+    report.figures = figure_files(dir);
+  report.video_title = fmt::format("{} seed {}", first.algorithm, first.seed);
+  if (o.video) {
+    // H.264 in MP4, or Motion JPEG in AVI when neither H.264 nor MPEG-4 could be written.
+    const std::string name = fmt::format("{}_seed{}", first.algorithm, first.seed);
+    report.video = fs::exists(dir / (name + ".mp4")) ? name + ".mp4" : name + ".avi";
+    report.video_poster = name + ".png";
+  } else {
+    report.video_left_out = "not rendered (--no-video)";
+  }
+  for (const auto& r : planned)
+    report.runs.push_back({run_label(r), "runs/" + r.dir.filename().string(), trained_by(r.dir)});
+  report.settings = settings;
+  report.kerb_version = KERB_VERSION;
+  report.git_commit = KERB_GIT_COMMIT;
+  write_file(dir / "report.html", report_html(report));
+  fmt::print("kerb compare: figures in {}/figures/, summary in {}/summary.md, report in {}/report.html\n",
+             dir.string(), dir.string(), dir.string());
   return code;
 }
 

@@ -325,8 +325,24 @@ expect 2 "'x' is not a number" -- inspect --checkpoint "$run/r/checkpoints/final
 # policy's evaluation, the summaries, the figures and the first algorithm's video; it resumes and never
 # retrains silently.
 cmp=(--seeds 2 --epochs 2 --set train.iterations_per_epoch=2 --set env.max_episode_steps=20)
-expect 0 "figures in .*cmp/figures/, summary in .*cmp/summary.md" -- compare --algos pcpo,ppo --out "$run/cmp" "${cmp[@]}"
-for f in curves.csv summary.md summary.json final_eval.csv pcpo_seed1.mp4 pcpo_seed1.png figures/compare.png \
+out=$("$kerb" compare --algos pcpo,ppo --out "$run/cmp" "${cmp[@]}" 2>&1); rc=$?
+if [ "$rc" != 0 ] || ! grep -Eq "figures in .*cmp/figures/, summary in .*cmp/summary.md, report in .*cmp/report.html" <<<"$out"; then
+  echo "FAIL: kerb compare --algos pcpo,ppo --out $run/cmp ${cmp[*]} (exit $rc)"; echo "$out" | sed 's/^/    /'
+  failures=$((failures + 1))
+fi
+# Its line per finished run: how many are done, the time so far and, with a finished run to go by,
+# an estimate of the rest; kerb train's epoch lines: the time so far and the estimate.
+if ! grep -Eq '^  \[1/4\] .* \| 1 of 4 done, [0-9]+ s elapsed, about [0-9]+ (s|min) left$' <<<"$out" \
+  || ! grep -Eq '^  \[4/4\] .* \| 4 of 4 done, [0-9]+ s elapsed$' <<<"$out" \
+  || ! grep -Eq '^epoch +1/2 \|.* steps/s \| [0-9]+ s elapsed, about [0-9]+ (s|min) left$' "$run/cmp/runs/ppo_seed1/train.log" \
+  || ! grep -Eq '^epoch +2/2 \|.* steps/s \| [0-9]+ s elapsed$' "$run/cmp/runs/ppo_seed1/train.log"; then
+  echo "FAIL: kerb compare's lines per run or kerb train's epoch lines lack the elapsed time and the estimate:"
+  { grep -E '^  \[' <<<"$out"; grep '^epoch' "$run/cmp/runs/ppo_seed1/train.log"; } | sed 's/^/    /'
+  failures=$((failures + 1))
+else
+  echo "ok: kerb compare's lines per run and kerb train's epoch lines say the time elapsed and left"
+fi
+for f in curves.csv summary.md summary.json report.html final_eval.csv pcpo_seed1.mp4 pcpo_seed1.png figures/compare.png \
   figures/deviation.png figures/risk.png figures/return.png figures/violations.png runs/pcpo_seed2/progress.csv \
   runs/ppo_seed1/checkpoints/final.kerbckpt runs/ppo_seed2/train.log; do
   if [ ! -s "$run/cmp/$f" ]; then echo "FAIL: kerb compare did not write $f"; failures=$((failures + 1)); fi
