@@ -13,8 +13,8 @@ packages=(
   libosmesa6-dev libopencv-dev libavcodec-dev libavformat-dev libswscale-dev
   # command line, configuration, formatting
   libcli11-dev libtomlplusplus-dev libfmt-dev
-  # tests and benchmarks
-  libgtest-dev libgmock-dev libbenchmark-dev
+  # tests and benchmarks (chromium: tests/cli/report_test.sh opens kerb compare's report.html headless)
+  libgtest-dev libgmock-dev libbenchmark-dev chromium
   # fuzzing (tests/fuzz, the "fuzz" preset): clang and its libFuzzer runtime
   clang libclang-rt-14-dev
   # figures (kerb validate's plots)

@@ -42,3 +42,6 @@ add_test(NAME cli.eval COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/cli_test.sh 
 # kerb train --resume: runs killed (SIGKILL) or stopped (SIGINT) and resumed end byte-identical to the
 # same runs without a break (tests/cli/resume_test.sh).
 add_test(NAME cli.resume COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/resume_test.sh $<TARGET_FILE:kerb>)
+# kerb compare's report.html in headless Chromium: its table is summary.md's, its figures and video
+# load, its screenshot is not blank (tests/cli/report_test.sh; fails when chromium is missing).
+add_test(NAME cli.report COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/report_test.sh $<TARGET_FILE:kerb>)
