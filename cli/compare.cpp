@@ -27,10 +27,14 @@
 #include "commands.hpp"
 #include "comparison.hpp"
 #include "folder_lock.hpp"
+#include "git_commit.hpp"  // KERB_GIT_COMMIT, generated at build time
 #include "interruption.hpp"
+#include "progress_time.hpp"
+#include "report.hpp"
 #include "kerb/agents/thread_pool.hpp"
 #include "kerb/algorithms/registry.hpp"
 #include "kerb/algorithms/trainer.hpp"
+#include "kerb/sim/config.hpp"
 
 extern char** environ;
 
@@ -116,6 +120,28 @@ pid_t spawn_train(const fs::path& self, const CompareOptions& o, const RunFolder
 
 std::string run_label(const RunFolder& r) {
   return fmt::format("{} seed {}", r.algorithm, r.seed);
+}
+
+// The git commit of the build that trained a run (its run.toml), or "" when unreadable.
+std::string trained_by(const fs::path& run) {
+  try {
+    return sim::Config::load((run / "run.toml").string()).get_string("git_commit", "");
+  } catch (const std::exception&) {
+    return "";
+  }
+}
+
+// The figures plot_compare.py drew: figures/compare.png (every panel) first, then the others by name.
+std::vector<std::string> figure_files(const fs::path& dir) {
+  std::vector<std::string> names;
+  if (fs::is_directory(dir / "figures"))
+    for (const auto& e : fs::directory_iterator(dir / "figures"))
+      if (e.path().extension() == ".png") names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end(), [](const std::string& a, const std::string& b) {
+    return std::make_pair(a != "compare.png", a) < std::make_pair(b != "compare.png", b);
+  });
+  for (auto& n : names) n = "figures/" + n;
+  return names;
 }
 
 }  // namespace
@@ -206,6 +232,7 @@ int run_compare(const CompareOptions& o) {
   const fs::path self = fs::read_symlink("/proc/self/exe");
   std::map<pid_t, std::pair<RunFolder, std::chrono::steady_clock::time_point>> running;
   std::size_t next = 0, done = 0;
+  std::vector<double> durations;  // of the runs that finished, for the estimate of the time left
   std::string failure;
   // Ctrl-C, SIGTERM or SIGHUP: no new run starts, the signal goes on to the runs (each stops at its
   // next iteration and keeps what it trained), and this process waits for them.
@@ -252,8 +279,15 @@ int run_compare(const CompareOptions& o) {
       fmt::print("  [{}/{}] {} failed ({})\n", done, todo.size(), run_label(run), how);
     } else {
       const RunProgress p = read_progress(run.dir / "progress.csv", run.algorithm, run.seed);
-      fmt::print("  [{}/{}] {:<14} {:6.1f} s | {}\n", done, todo.size(), run_label(run), seconds,
-                 finished_run_summary(p, columns.violation_name));
+      durations.push_back(seconds);
+      const auto now = std::chrono::steady_clock::now();
+      std::vector<double> running_for;
+      for (const auto& [child, what] : running)
+        running_for.push_back(std::chrono::duration<double>(now - what.second).count());
+      const auto left = runs_time_left(durations, running_for, todo.size() - next, jobs);
+      fmt::print("  [{}/{}] {:<14} {:6.1f} s | {} | {}\n", done, todo.size(), run_label(run), seconds,
+                 finished_run_summary(p, columns.violation_name),
+                 compare_progress(done, todo.size(), std::chrono::duration<double>(now - start).count(), left));
     }
     std::fflush(stdout);
   }
@@ -304,6 +338,7 @@ int run_compare(const CompareOptions& o) {
              todo.size(), wall, dir.string());
 
   int code = 0;
+  const RunFolder& first = planned.front();  // the run whose final policy the video shows
   if (o.plots) {
     const std::string command = shell_quote(python()) + " " +
                                 shell_quote(scripts_dir() + "/plot_compare.py") + " " +
@@ -318,13 +353,38 @@ int run_compare(const CompareOptions& o) {
   }
   if (o.video) {
     RenderOptions render;
-    const RunFolder& first = planned.front();
     render.checkpoint = (first.dir / "checkpoints" / "final.kerbckpt").string();
     render.out = (dir / fmt::format("{}_seed{}.mp4", first.algorithm, first.seed)).string();
     render.still = (dir / fmt::format("{}_seed{}.png", first.algorithm, first.seed)).string();
     run_render(render);
   }
-  fmt::print("kerb compare: figures in {}/figures/, summary in {}/summary.md\n", dir.string(), dir.string());
+  ReportContent report;
+  report.table = result.table;
+  for (const char* f : {"summary.md", "summary.json", "curves.csv", "final_eval.csv", "compare.toml"})
+    if (fs::exists(dir / f)) report.files.emplace_back(f);
+  if (!o.plots)
+    report.figures_left_out = "not drawn (--no-plots)";
+  else if (code != 0)
+    report.figures_left_out = "not drawn, scripts/plot_compare.py failed when kerb compare ran";
+  else
+    report.figures = figure_files(dir);
+  report.video_title = fmt::format("{} seed {}", first.algorithm, first.seed);
+  if (o.video) {
+    // H.264 in MP4, or Motion JPEG in AVI when neither H.264 nor MPEG-4 could be written.
+    const std::string name = fmt::format("{}_seed{}", first.algorithm, first.seed);
+    report.video = fs::exists(dir / (name + ".mp4")) ? name + ".mp4" : name + ".avi";
+    report.video_poster = name + ".png";
+  } else {
+    report.video_left_out = "not rendered (--no-video)";
+  }
+  for (const auto& r : planned)
+    report.runs.push_back({run_label(r), "runs/" + r.dir.filename().string(), trained_by(r.dir)});
+  report.settings = settings;
+  report.kerb_version = KERB_VERSION;
+  report.git_commit = KERB_GIT_COMMIT;
+  write_file(dir / "report.html", report_html(report));
+  fmt::print("kerb compare: figures in {}/figures/, summary in {}/summary.md, report in {}/report.html\n",
+             dir.string(), dir.string(), dir.string());
   return code;
 }
 
