@@ -339,6 +339,7 @@ int run_compare(const CompareOptions& o) {
 
   int code = 0;
   const RunFolder& first = planned.front();  // the run whose final policy the video shows
+  const std::string video_name = fmt::format("{}_seed{}", first.algorithm, first.seed);  // .mp4 and .png
   if (o.plots) {
     const std::string command = shell_quote(python()) + " " +
                                 shell_quote(scripts_dir() + "/plot_compare.py") + " " +
@@ -354,8 +355,8 @@ int run_compare(const CompareOptions& o) {
   if (o.video) {
     RenderOptions render;
     render.checkpoint = (first.dir / "checkpoints" / "final.kerbckpt").string();
-    render.out = (dir / fmt::format("{}_seed{}.mp4", first.algorithm, first.seed)).string();
-    render.still = (dir / fmt::format("{}_seed{}.png", first.algorithm, first.seed)).string();
+    render.out = (dir / (video_name + ".mp4")).string();
+    render.still = (dir / (video_name + ".png")).string();
     run_render(render);
   }
   ReportContent report;
@@ -368,12 +369,11 @@ int run_compare(const CompareOptions& o) {
     report.figures_left_out = "not drawn, scripts/plot_compare.py failed when kerb compare ran";
   else
     report.figures = figure_files(dir);
-  report.video_title = fmt::format("{} seed {}", first.algorithm, first.seed);
+  report.video_title = run_label(first);
   if (o.video) {
     // H.264 in MP4, or Motion JPEG in AVI when neither H.264 nor MPEG-4 could be written.
-    const std::string name = fmt::format("{}_seed{}", first.algorithm, first.seed);
-    report.video = fs::exists(dir / (name + ".mp4")) ? name + ".mp4" : name + ".avi";
-    report.video_poster = name + ".png";
+    report.video = fs::exists(dir / (video_name + ".mp4")) ? video_name + ".mp4" : video_name + ".avi";
+    report.video_poster = video_name + ".png";
   } else {
     report.video_left_out = "not rendered (--no-video)";
   }

@@ -121,10 +121,12 @@ TrainerConfig load_trainer_config(sim::Config& cfg) {
 agents::GaussianPolicy make_policy(const sim::EnvSpec& spec, const TrainerConfig& config) {
   std::vector<double> low = spec.action_low, high = spec.action_high;
   // At scale 1 the task's bounds as they are (centre -+ half-range could round differently).
-  for (std::size_t k = 0; config.policy_mean_range_scale != 1.0 && k < low.size() && k < high.size(); ++k) {
-    const double centre = 0.5 * (low[k] + high[k]), half = 0.5 * (high[k] - low[k]);
-    low[k] = centre - config.policy_mean_range_scale * half;
-    high[k] = centre + config.policy_mean_range_scale * half;
+  if (config.policy_mean_range_scale != 1.0) {
+    for (std::size_t k = 0; k < low.size() && k < high.size(); ++k) {
+      const double centre = 0.5 * (low[k] + high[k]), half = 0.5 * (high[k] - low[k]);
+      low[k] = centre - config.policy_mean_range_scale * half;
+      high[k] = centre + config.policy_mean_range_scale * half;
+    }
   }
   return agents::GaussianPolicy(static_cast<Eigen::Index>(spec.observation_dim()), low, high, config.policy);
 }

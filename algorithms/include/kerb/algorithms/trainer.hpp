@@ -57,9 +57,9 @@ struct TrainerConfig {
 
 /// Reads [train], [policy] and [critic] keys (train.learners, train.steps_per_iteration, ...,
 /// policy.init_std, policy.std_floor, policy.output_scale, policy.precision, policy.hidden_layers,
-/// policy.hidden_units, critic.output_scale, critic.precision, critic.hidden_layers, critic.hidden_units,
-/// critic.risk_hidden_layers, critic.risk_hidden_units, policy.mean_range_scale), and every train.risk_limit_<name>, the limit of
-/// a task's further constraint.
+/// policy.hidden_units, policy.mean_range_scale, critic.output_scale, critic.precision,
+/// critic.hidden_layers, critic.hidden_units, critic.risk_hidden_layers, critic.risk_hidden_units),
+/// and every train.risk_limit_<name>, the limit of a task's further constraint.
 /// Throws sim::ConfigError naming the key on a bad value.
 TrainerConfig load_trainer_config(sim::Config& config);
 
