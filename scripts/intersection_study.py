@@ -226,6 +226,21 @@ EXPERIMENTS = {
                                "9 with the Fisher damping 0.001"),
     "step10_risk256_cpo": ("train", "cpo", 100, merged(STEP9, {"critic.risk_hidden_units": 256}),
                            "9 with a 2 x 256 risk critic"),
+    # 11. The likelihood at the bounds: the learners store unclipped samples and score them with the
+    # Gaussian's density, so a sample far beyond -3 m/s^2, which the environment applies as -3, counts as
+    # a different action, and a positive advantage pushes the mean towards it, into tanh's saturation.
+    # Scored as the actions applied (the mass beyond the bound; Fujita and Maeda 2018), every clipped
+    # sample is the same action and stops pulling the mean past it.
+    "step11_clipped_cpo": ("train", "cpo", 100, merged(STEP9, {"policy.log_prob": "clipped"}),
+                           "9 with log-probabilities of the clipped actions"),
+    "step11_clipped_range15_cpo": ("train", "cpo", 100,
+                                   merged(STEP9, {"policy.log_prob": "clipped", "policy.mean_range_scale": 1.5}),
+                                   "9 with log-probabilities of the clipped actions, the mean over 1.5 x the range"),
+    # Capacity, affordably: step 10's 2 x 256 policy cost 8 to 10 x a 2 x 100 one per epoch in double
+    # precision; its passes in float.
+    "step11_policy256_float_cpo": ("train", "cpo", 100,
+                                   merged(STEP9, {"policy.hidden_units": 256, "policy.precision": "float"}),
+                                   "9 with a 2 x 256 policy in float precision"),
 }
 
 

@@ -33,6 +33,26 @@ bool finite(double x) {
   return std::isfinite(x);
 }
 
+constexpr double kInvSqrtTwo = 0.70710678118654752440;  // 1 / sqrt(2)
+
+// log Phi(x) of the standard normal CDF and the inverse Mills ratio phi(x) / Phi(x) = d log Phi / dx.
+// erfc keeps Phi's relative precision in the lower tail down to x = -30; below, the asymptotic series
+// Phi(x) = phi(x) / -x (1 - 1/x^2 + 3/x^4 - ...) (Abramowitz and Stegun 26.2.12), whose next term is
+// 15 / x^6 < 2e-8 there.
+struct LogCdf {
+  double value;  ///< log Phi(x)
+  double slope;  ///< phi(x) / Phi(x)
+};
+LogCdf log_normal_cdf(double x) {
+  if (x > -30.0) {
+    const double cdf = 0.5 * std::erfc(-x * kInvSqrtTwo);
+    const double pdf = std::exp(-0.5 * x * x - kHalfLogTwoPi);
+    return {std::log(cdf), pdf / cdf};
+  }
+  const double r = 1.0 / (x * x), series = 1.0 - r + 3.0 * r * r;
+  return {-0.5 * x * x - kHalfLogTwoPi - std::log(-x) + std::log(series), -x / series};
+}
+
 // Means over the batch need at least one sample.
 void require_samples(Index batch, const char* where) {
   if (batch < 1) throw std::invalid_argument(std::string("GaussianPolicy::") + where + ": empty batch");
@@ -63,6 +83,15 @@ PolicyConfig validated(Index obs_dim, const std::vector<double>& low, const std:
     fail("init_std must be finite and > std_floor");
   }
   if (!finite(config.output_scale)) fail("output_scale must be finite");
+  if (!config.clip_low.empty() || !config.clip_high.empty()) {
+    if (config.clip_low.size() != low.size() || config.clip_high.size() != low.size())
+      fail("clip bounds must be empty or one per action entry");
+    for (std::size_t k = 0; k < low.size(); ++k) {
+      if (!finite(config.clip_low[k]) || !finite(config.clip_high[k]) ||
+          !(config.clip_low[k] < config.clip_high[k]))
+        fail("clip bound " + std::to_string(k) + " must be finite with low < high");
+    }
+  }
   return config;
 }
 
@@ -129,12 +158,21 @@ const Eigen::VectorXd& GaussianPolicy::log_prob(const Eigen::Ref<const Eigen::Ma
     throw std::invalid_argument("GaussianPolicy::log_prob: actions must be act_dim x B");
   }
   forward(states, ws);
-  // log N(a; m, s^2) = -0.5 ((a - m) / s)^2 - log s - 0.5 log(2 pi), summed over the entries.
+  // log N(a; m, s^2) = -0.5 ((a - m) / s)^2 - log s - 0.5 log(2 pi), summed over the entries; with
+  // clip bounds, log Phi((low - m) / s) at or below low and log Phi((m - high) / s) at or above high.
+  const bool clipped = !config_.clip_low.empty();
   for (Index i = 0; i < states.cols(); ++i) {
     double sum = 0.0;
     for (Index k = 0; k < action_dim(); ++k) {
-      const double u = (actions(k, i) - ws.mean(k, i)) / ws.stddev(k, i);
-      sum += -0.5 * u * u - std::log(ws.stddev(k, i)) - kHalfLogTwoPi;
+      const double a = actions(k, i), m = ws.mean(k, i), s = ws.stddev(k, i);
+      if (clipped && a <= config_.clip_low[static_cast<std::size_t>(k)]) {
+        sum += log_normal_cdf((config_.clip_low[static_cast<std::size_t>(k)] - m) / s).value;
+      } else if (clipped && a >= config_.clip_high[static_cast<std::size_t>(k)]) {
+        sum += log_normal_cdf((m - config_.clip_high[static_cast<std::size_t>(k)]) / s).value;
+      } else {
+        const double u = (a - m) / s;
+        sum += -0.5 * u * u - std::log(s) - kHalfLogTwoPi;
+      }
     }
     ws.per_sample(i) = sum;
   }
@@ -226,11 +264,24 @@ double GaussianPolicy::log_prob_gradient_after_log_prob(const Eigen::Ref<const E
       ws.per_sample.size() != ws.mean.cols())
     throw std::invalid_argument("GaussianPolicy::log_prob_gradient_after_log_prob: B weights and actions");
   const double objective = ws.per_sample.dot(weights);
-  // d log N / dm = (a - m) / s^2, d log N / ds = (a - m)^2 / s^3 - 1 / s.
+  // d log N / dm = (a - m) / s^2, d log N / ds = (a - m)^2 / s^3 - 1 / s. A clipped entry's
+  // log Phi(x), x = (low - m) / s or (m - high) / s, has d/dm = -+lambda(x) / s and d/ds = -lambda(x) x / s
+  // with lambda = phi / Phi.
   const Index a = action_dim();
+  const bool clipped = !config_.clip_low.empty();
   for (Index i = 0; i < actions.cols(); ++i) {
     for (Index k = 0; k < a; ++k) {
-      const double s = ws.stddev(k, i), diff = actions(k, i) - ws.mean(k, i);
+      const double s = ws.stddev(k, i), m = ws.mean(k, i), act = actions(k, i);
+      const auto kk = static_cast<std::size_t>(k);
+      if (clipped && (act <= config_.clip_low[kk] || act >= config_.clip_high[kk])) {
+        const bool below = act <= config_.clip_low[kk];
+        const double x = below ? (config_.clip_low[kk] - m) / s : (m - config_.clip_high[kk]) / s;
+        const double lambda = log_normal_cdf(x).slope;
+        ws.d_out(k, i) = weights(i) * (below ? -lambda : lambda) / s;
+        ws.d_out(a + k, i) = weights(i) * (-lambda * x / s);
+        continue;
+      }
+      const double diff = act - m;
       ws.d_out(k, i) = weights(i) * diff / (s * s);
       ws.d_out(a + k, i) = weights(i) * (diff * diff / (s * s * s) - 1.0 / s);
     }

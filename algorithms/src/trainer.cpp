@@ -94,6 +94,8 @@ TrainerConfig load_trainer_config(sim::Config& cfg) {
   c.policy.std_floor = cfg.get_double("policy.std_floor", c.policy.std_floor, 1e-9, 1e6);
   c.policy.output_scale = cfg.get_double("policy.output_scale", c.policy.output_scale, 0.0, 1e3);
   c.policy_mean_range_scale = cfg.get_double("policy.mean_range_scale", c.policy_mean_range_scale, 1.0, 100.0);
+  c.policy_clipped_log_prob = cfg.get_string("policy.log_prob", c.policy_clipped_log_prob ? "clipped" : "unclipped",
+                                             {"unclipped", "clipped"}) == "clipped";
   c.critic.output_scale = cfg.get_double("critic.output_scale", c.critic.output_scale, 0.0, 1e3);
   auto precision = [&](const std::string& key) {
     return cfg.get_string(key, "double", {"double", "float"}) == "float" ? agents::Precision::kFloat
@@ -128,7 +130,12 @@ agents::GaussianPolicy make_policy(const sim::EnvSpec& spec, const TrainerConfig
       high[k] = centre + config.policy_mean_range_scale * half;
     }
   }
-  return agents::GaussianPolicy(static_cast<Eigen::Index>(spec.observation_dim()), low, high, config.policy);
+  agents::PolicyConfig policy = config.policy;
+  if (config.policy_clipped_log_prob) {
+    policy.clip_low = spec.action_low;
+    policy.clip_high = spec.action_high;
+  }
+  return agents::GaussianPolicy(static_cast<Eigen::Index>(spec.observation_dim()), low, high, policy);
 }
 
 Constraints constraints_of(const TrainerConfig& config, const std::vector<std::string>& risk_names) {

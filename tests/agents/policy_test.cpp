@@ -176,6 +176,118 @@ TEST(GaussianPolicy, LogProbGradientMatchesCentralDifferences) {
   EXPECT_LT(relative_error(grad, numeric_gradient(policy, f)), 1e-7);
 }
 
+// A small policy whose log-probabilities are of the clipped actions, clip bounds inside the mean's
+// range so that means on both sides of a bound occur.
+GaussianPolicy clipped_policy(sim::Rng& rng) {
+  PolicyConfig config;
+  config.hidden = {6, 5};
+  config.init_std = 0.3;
+  config.output_scale = 1.0;
+  config.clip_low = {-0.6, -0.3};
+  config.clip_high = {1.2, 0.25};
+  GaussianPolicy policy(3, {-1.0, -0.5}, {2.0, 0.5}, config);
+  policy.init(rng);
+  return policy;
+}
+
+// The mass of N(m, s^2) beyond a bound by Simpson's rule on 12 s past the bound or the mean, whichever
+// is farther (the rest is below 1e-32 of it): an independent check of log Phi.
+double gaussian_mass_beyond(double bound, double m, double s, bool below) {
+  const int n = 200000;
+  const double from = bound, to = below ? std::min(bound, m) - 12.0 * s : std::max(bound, m) + 12.0 * s;
+  const double h = (to - from) / n;
+  double sum = 0.0;
+  for (int j = 0; j <= n; ++j) {
+    const double x = from + j * h, u = (x - m) / s;
+    const double pdf = std::exp(-0.5 * u * u) / (s * std::sqrt(2.0 * std::numbers::pi));
+    sum += (j == 0 || j == n ? 1.0 : (j % 2 == 1 ? 4.0 : 2.0)) * pdf;
+  }
+  return std::abs(sum * h / 3.0);
+}
+
+TEST(GaussianPolicy, ClippedLogProbIsTheMassBeyondABoundAndTheDensityInside) {
+  sim::Rng rng(31);
+  const GaussianPolicy policy = clipped_policy(rng);
+  const MatrixXd states = random_matrix(3, 3, rng);
+  MatrixXd actions(2, 3);
+  actions << -0.6, 5.0, 0.3,   // entry 0: at the low bound, far beyond the high one, inside
+      -2.0, 0.1, 0.25;         // entry 1: beyond the low bound, inside, at the high bound
+  PolicyWorkspace ws;
+  const VectorXd log_prob = policy.log_prob(states, actions, ws);
+  const double low[2] = {-0.6, -0.3}, high[2] = {1.2, 0.25};
+  for (Eigen::Index i = 0; i < 3; ++i) {
+    double lp = 0.0;
+    for (Eigen::Index k = 0; k < 2; ++k) {
+      const double m = ws.mean(k, i), s = ws.stddev(k, i), a = actions(k, i);
+      if (a <= low[k]) {
+        lp += std::log(gaussian_mass_beyond(low[k], m, s, true));
+      } else if (a >= high[k]) {
+        lp += std::log(gaussian_mass_beyond(high[k], m, s, false));
+      } else {
+        lp += -0.5 * (a - m) * (a - m) / (s * s) - std::log(s * std::sqrt(2.0 * std::numbers::pi));
+      }
+    }
+    EXPECT_NEAR(log_prob(i), lp, 1e-8) << "sample " << i;
+  }
+}
+
+TEST(GaussianPolicy, ClippedLogProbGradientMatchesCentralDifferences) {
+  sim::Rng rng(32);
+  GaussianPolicy policy = clipped_policy(rng);
+  const MatrixXd states = random_matrix(3, 8, rng);
+  const MatrixXd actions = random_matrix(2, 8, rng, 0.6);  // some of them beyond a bound, some inside
+  const VectorXd weights = random_matrix(8, 1, rng);
+  int beyond = 0;
+  for (Eigen::Index i = 0; i < 8; ++i)
+    beyond += (actions(0, i) <= -0.6 || actions(0, i) >= 1.2) + (actions(1, i) <= -0.3 || actions(1, i) >= 0.25);
+  ASSERT_GE(beyond, 3);
+  ASSERT_LE(beyond, 13);
+  PolicyWorkspace ws;
+  VectorXd grad = VectorXd::Zero(policy.param_count());
+  const double objective = policy.log_prob_gradient(states, actions, weights, ws, grad);
+  auto f = [&] { return policy.log_prob(states, actions, ws).dot(weights); };
+  EXPECT_NEAR(objective, f(), 1e-14);
+  EXPECT_LT(relative_error(grad, numeric_gradient(policy, f)), 1e-7);
+}
+
+// A mean 40 standard deviations inside a bound: Phi underflows in erfc's form, the asymptotic series
+// takes over, and the log-probability and its gradient stay finite.
+TEST(GaussianPolicy, ClippedLogProbStaysFiniteFarInTheTail) {
+  PolicyConfig config;
+  config.hidden = {2};
+  config.init_std = 0.01;
+  config.std_floor = 1e-4;
+  config.output_scale = 0.0;  // zero outputs: mean = 0, std = init_std in every state
+  config.clip_low = {-0.2};
+  config.clip_high = {0.4};
+  GaussianPolicy policy(1, {-1.0}, {1.0}, config);
+  sim::Rng rng(33);
+  policy.init(rng);
+  MatrixXd states = MatrixXd::Zero(1, 4);
+  MatrixXd actions(1, 4);
+  actions << -0.2, -0.3, 0.4, 0.2999;  // x = -20 and -20 (low); -40 (high); inside
+  PolicyWorkspace ws;
+  const VectorXd lp = policy.log_prob(states, actions, ws);
+  // log Phi(-20) = -203.9171553711 and log Phi(-40) = -804.6084420138 (mpmath, 30 digits)
+  EXPECT_NEAR(lp(0), -203.91715537110, 1e-8);
+  EXPECT_EQ(lp(1), lp(0));  // every sample beyond a bound has the same probability
+  EXPECT_NEAR(lp(2), -804.60844201375, 1e-7);
+  VectorXd grad = VectorXd::Zero(policy.param_count());
+  policy.log_prob_gradient(states, actions, VectorXd::Ones(4), ws, grad);
+  EXPECT_TRUE(grad.allFinite());
+}
+
+TEST(GaussianPolicy, ClipBoundsMustBeOnePerEntryWithLowBelowHigh) {
+  PolicyConfig config;
+  config.clip_low = {0.0};
+  config.clip_high = {0.0};
+  EXPECT_THROW(GaussianPolicy(2, {-1.0}, {1.0}, config), std::invalid_argument);
+  config.clip_high = {0.5, 1.0};
+  EXPECT_THROW(GaussianPolicy(2, {-1.0}, {1.0}, config), std::invalid_argument);
+  config.clip_high = {0.5};
+  EXPECT_NO_THROW(GaussianPolicy(2, {-1.0}, {1.0}, config));
+}
+
 TEST(GaussianPolicy, KlGradientMatchesCentralDifferences) {
   sim::Rng rng(27);
   GaussianPolicy old_policy = small_policy(rng);

@@ -255,6 +255,37 @@ TEST(Trainer, MeanRangeScaleWidensThePolicysMeanRange) {
   EXPECT_THROW(load_trainer_config(c), sim::ConfigError);
 }
 
+// policy.log_prob = "clipped" gives the policy the task's action bounds as its clip bounds (not the
+// mean's widened range), so that the learners' log-probabilities are of the actions the environment
+// applies: a sample beyond a bound then has the same log-probability however far beyond it lies.
+TEST(Trainer, ClippedLogProbTakesTheTasksActionBounds) {
+  TrainingSetup s = shipped();
+  EXPECT_FALSE(s.train.policy_clipped_log_prob);
+  EXPECT_TRUE(make_trainer(s, 1)->policy().config().clip_low.empty());
+  s.config.set_override("policy.log_prob=clipped");
+  s.config.set_override("policy.mean_range_scale=2");
+  s.train = load_trainer_config(s.config);
+  EXPECT_TRUE(s.train.policy_clipped_log_prob);
+  const auto trainer = make_trainer(s, 1);
+  const sim::LaneKeepingEnv env(s.lane.road, s.lane.vehicle, s.lane.env);
+  const agents::GaussianPolicy& policy = trainer->policy();
+  ASSERT_EQ(policy.config().clip_low.size(), env.spec().action_low.size());
+  EXPECT_EQ(policy.config().clip_low, env.spec().action_low);
+  EXPECT_EQ(policy.config().clip_high, env.spec().action_high);
+  EXPECT_GT(policy.action_high()(0), env.spec().action_high[0]);  // the mean's range is wider
+  const double high = env.spec().action_high[0];
+  Eigen::MatrixXd state = Eigen::MatrixXd::Zero(env.spec().observation_dim(), 2);
+  Eigen::MatrixXd actions(1, 2);
+  actions << high + 0.01, high + 5.0;
+  agents::PolicyWorkspace ws;
+  const Eigen::VectorXd lp = policy.log_prob(state, actions, ws);
+  EXPECT_EQ(lp(0), lp(1));
+  EXPECT_LT(lp(0), 0.0);
+  sim::Config c = sim::Config::load(sim::assets_dir() + "/presets/lane_keeping.toml");
+  c.set_override("policy.log_prob=censored");
+  EXPECT_THROW(load_trainer_config(c), sim::ConfigError);
+}
+
 TEST(Trainer, RejectsSettingsOutOfRange) {
   TrainingSetup s = shipped();
   s.train.gamma = 1.5;

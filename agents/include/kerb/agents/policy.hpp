@@ -22,6 +22,10 @@ struct PolicyConfig {
   double output_scale = 0.01;  ///< output-layer init gain: the first policy is near (centre, init_std)
   Precision precision =
       Precision::kDouble;  ///< arithmetic of the network's passes (not saved in checkpoints)
+  std::vector<double> clip_low{};   ///< the environment's lower action bounds when log-probabilities are of
+                                  ///< the clipped actions (see GaussianPolicy); empty: of the unclipped
+                                  ///< samples (not saved in checkpoints)
+  std::vector<double> clip_high{};  ///< the environment's upper action bounds (with clip_low)
 };
 
 /// Scratch of a GaussianPolicy for one batch size (see MlpWorkspace); one per thread.
@@ -40,7 +44,11 @@ struct PolicyWorkspace {
 /// Diagonal Gaussian policy pi(a | s) = N(mean(s), diag(std(s)^2)) on a network with 2 act_dim
 /// outputs z = (z_mu, z_sigma): mean = centre + half_range tanh(z_mu), std = floor + softplus(z_sigma
 /// + sigma_bias), sigma_bias set so that std = init_std at z_sigma = 0. Log-probabilities are of the
-/// unclipped samples (the environment clips actions to its bounds).
+/// unclipped samples (the environment clips actions to its bounds), or, with config.clip_low and
+/// clip_high, of the actions the environment applies: a sample at or beyond a bound has the Gaussian's
+/// mass beyond it, log Phi((low - mean) / std) or log Phi((mean - high) / std), and one inside its
+/// density (the clipped action policy gradient, Fujita and Maeda 2018, Eq. 6). Entropy, KL and the
+/// Fisher stay those of the unclipped Gaussian: its KL bounds the clipped actions' KL from above.
 class GaussianPolicy {
  public:
   /// A policy for obs_dim observations and actions bounded by action_low < action_high (per entry,

@@ -51,20 +51,23 @@ struct TrainerConfig {
   agents::PolicyConfig policy;            ///< the policy network and its initial distribution
   double policy_mean_range_scale = 1.0;   ///< >= 1: the policy's tanh mean spans this x the action range
                                           ///< about its centre (the environment clips the actions); 1: the range
+  bool policy_clipped_log_prob = false;   ///< log-probabilities of the actions the environment applies (the
+                                          ///< clipped action policy gradient); false: of the unclipped samples
   agents::CriticConfig critic;            ///< the value and risk critics' networks
   std::vector<Eigen::Index> risk_critic_hidden;  ///< the risk critics' hidden widths; empty: critic.hidden
 };
 
 /// Reads [train], [policy] and [critic] keys (train.learners, train.steps_per_iteration, ...,
 /// policy.init_std, policy.std_floor, policy.output_scale, policy.precision, policy.hidden_layers,
-/// policy.hidden_units, policy.mean_range_scale, critic.output_scale, critic.precision,
+/// policy.hidden_units, policy.mean_range_scale, policy.log_prob, critic.output_scale, critic.precision,
 /// critic.hidden_layers, critic.hidden_units, critic.risk_hidden_layers, critic.risk_hidden_units),
 /// and every train.risk_limit_<name>, the limit of a task's further constraint.
 /// Throws sim::ConfigError naming the key on a bad value.
 TrainerConfig load_trainer_config(sim::Config& config);
 
 /// The policy a training starts from (uninitialized): sized for the task's spec, its tanh mean spanning
-/// config.policy_mean_range_scale x the task's action range about its centre.
+/// config.policy_mean_range_scale x the task's action range about its centre, and with
+/// config.policy_clipped_log_prob its log-probabilities those of actions clipped to the task's range.
 agents::GaussianPolicy make_policy(const sim::EnvSpec& spec, const TrainerConfig& config);
 
 /// The constraints of a training on a task with the risks `risk_names` (sim::EnvSpec::risk_names): the
