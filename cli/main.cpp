@@ -15,6 +15,7 @@
 
 #include "commands.hpp"
 #include "guidance.hpp"
+#include "keys.hpp"
 #include "kerb/algorithms/registry.hpp"
 #include "kerb/algorithms/trainer.hpp"
 #include "kerb/sim/config.hpp"
@@ -337,6 +338,11 @@ int main(int argc, char** argv) {
   validate_cmd->add_flag("--no-plots", no_plots, "Write the tables only (no matplotlib)");
   validate_cmd->add_flag("--force", validate.force, "Overwrite a folder that already holds a validation");
 
+  CLI::App* keys_cmd = app.add_subcommand("keys", "List every configuration key: default, values, unit, meaning");
+  keys_cmd->footer("The keys a preset may set and --set may override, as Markdown tables (docs/config.md).\n\n"
+                   "Example:\n" +
+                   example("keys"));
+
   std::string help_verb;
   CLI::App* help_cmd = app.add_subcommand("help", "List the verbs, or print a verb's options: help VERB");
   help_cmd->add_option("VERB", help_verb, "The verb whose options and example to print")->type_name("");
@@ -368,6 +374,10 @@ int main(int argc, char** argv) {
   const char* check_env = std::getenv("KERB_CHECK_ARGS");
   const bool check_only = check_env != nullptr && std::string_view(check_env) == "1";
   if (check_only && !train_cmd->parsed()) return 0;
+  if (keys_cmd->parsed()) {
+    std::cout << kerb::cli::keys_markdown();
+    return 0;
+  }
   try {
     if (eval->parsed() && !checkpoint.empty()) {
       return kerb::cli::run_checkpoint_eval({eval_preset, checkpoint, episodes, seed, episodes_csv});

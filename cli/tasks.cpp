@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "commands.hpp"
+#include "keys.hpp"
 #include "kerb/sim/intersection.hpp"
 #include "kerb/sim/intersection_optimum.hpp"
 #include "kerb/sim/lane_keeping.hpp"
@@ -290,7 +291,7 @@ std::vector<std::string> preset_names(const std::string& task) {
   for (const std::string& name : preset_names()) {
     try {
       sim::Config preset = sim::Config::load(sim::assets_dir() + "/presets/" + name + ".toml");
-      if (preset.get_string("task", "lane_keeping") == task) names.push_back(name);
+      if (preset.get_string("task", PresetHeader{}.task) == task) names.push_back(name);
     } catch (const sim::ConfigError&) {
       names.push_back(name);  // offered, so that the verb that loads it says what is wrong with it
     }
@@ -304,7 +305,9 @@ const std::vector<std::string>& task_names() {
 }
 
 std::unique_ptr<Task> load_task(sim::Config& config) {
-  const std::string task = config.get_string("task", "lane_keeping", task_names());
+  PresetHeader header;
+  task_keys().read(config, header);
+  const std::string& task = header.task;
   if (task == "intersection") return std::make_unique<IntersectionTask>(config);
   return std::make_unique<LaneKeepingTask>(config);
 }

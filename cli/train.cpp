@@ -22,6 +22,7 @@
 #include "kerb/algorithms/registry.hpp"
 #include "kerb/algorithms/trainer.hpp"
 #include "kerb/sim/lane_keeping.hpp"
+#include "keys.hpp"
 #include "tasks.hpp"
 
 namespace kerb::cli {
@@ -30,7 +31,6 @@ namespace {
 namespace fs = std::filesystem;
 
 /// The preset schema this build reads.
-constexpr std::int64_t kSchemaVersion = 1;
 
 // Removes what kerb train writes into a run folder's checkpoints/ and videos/ (epoch and final
 // checkpoints, their partial writes NAME.kerbckpt.tmp.PID, epoch videos); other files stay.
@@ -146,7 +146,9 @@ std::filesystem::path resume_checkpoint(const std::filesystem::path& dir) {
 }
 
 void check_schema(sim::Config& config) {
-  const std::int64_t version = config.get_int("schema_version", kSchemaVersion, 0, 1000000);
+  PresetHeader header;
+  schema_keys().read(config, header);
+  const std::int64_t version = header.schema_version;
   if (version != kSchemaVersion) {
     throw sim::ConfigError(
         fmt::format("config file '{}': key 'schema_version': {} is not supported (this kerb reads {})",
@@ -169,7 +171,8 @@ sim::Config load_config_for(const PresetOptions& preset, const std::string& chec
 algorithms::TrainerConfig read_training_keys(sim::Config& config) {
   algorithms::TrainerConfig train = algorithms::load_trainer_config(config);
   algorithms::load_algorithm_configs(config);
-  config.get_int("train.checkpoint_every", 10, 0, 1000000);
+  CheckpointSettings checkpoints;
+  checkpoint_keys().read(config, checkpoints);
   return train;
 }
 
@@ -269,8 +272,13 @@ int run_train(const TrainOptions& o) {
                                      probe->spec().action_low, probe->spec().action_high, train.policy);
   std::unique_ptr<algorithms::Algorithm> algorithm = algorithms::make_algorithm(
       algo, config, sizes.param_count(), algorithms::constraints_of(train, probe->spec().risk_names));
-  const int checkpoint_every = static_cast<int>(config.get_int("train.checkpoint_every", 10, 0, 1000000));
+  CheckpointSettings checkpoints;
+  checkpoint_keys().read(config, checkpoints);
+  const int checkpoint_every = checkpoints.every;
   config.check_all_used();
+  if (!resuming) {
+    if (const std::string note = defaults_note(config, task); !note.empty()) fmt::print(stderr, "kerb train: {}\n", note);
+  }
 
   // The run folder: never overwrite a finished or running run unless asked to.
   if (!resuming && fs::exists(dir / "progress.csv") && !o.force) {

@@ -9,6 +9,7 @@
 #include <stdexcept>
 
 #include "commands.hpp"
+#include "keys.hpp"
 #include "kerb/agents/checkpoint.hpp"
 #include "kerb/algorithms/registry.hpp"
 #include "kerb/algorithms/trainer.hpp"
@@ -278,7 +279,7 @@ std::string summary_md(const sim::ValidationReport& r, const std::vector<Transfe
 int run_validate(const ValidateOptions& o) {
   // With a checkpoint inside a run folder, the run's configuration (as kerb eval does).
   sim::Config config = load_config_for(o.preset, o.checkpoint);
-  if (config.get_string("task", "lane_keeping") != "lane_keeping")
+  if (config.get_string("task", PresetHeader{}.task) != "lane_keeping")
     throw sim::ConfigError(
         fmt::format("config file '{}': key 'task': kerb validate needs lane_keeping", config.source()));
   sim::LaneKeepingSetup setup = sim::load_lane_keeping(config);

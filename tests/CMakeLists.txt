@@ -46,6 +46,8 @@ add_test(NAME cli.resume COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/resume_tes
 # to be copied (build/release/kerb ...) parse (tests/cli/docs_commands_test.py).
 add_test(NAME cli.docs_commands COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/cli/docs_commands_test.py
                                         $<TARGET_FILE:kerb> ${PROJECT_SOURCE_DIR})
+# docs/config.md is what `kerb keys` prints (regenerate it with build/release/kerb keys > docs/config.md).
+add_test(NAME cli.keys_doc COMMAND bash -c "diff -u ${PROJECT_SOURCE_DIR}/docs/config.md <($<TARGET_FILE:kerb> keys)")
 # scripts/: the fidelity figures tell a circle the Bullet car did not hold apart from the curve.
 add_test(NAME scripts.plot_validation COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/scripts/plot_validation_test.py)
 # cmake/git_commit.cmake: outside a git checkout run.toml's git_commit says why it has none.

@@ -12,19 +12,6 @@ namespace {
 
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
 
-void check(const CpoConfig& c) {
-  if (!(c.max_kl > 0.0) || !std::isfinite(c.max_kl)) throw std::invalid_argument("cpo.max_kl must be > 0");
-  if (!(c.damping >= 0.0) || !std::isfinite(c.damping))
-    throw std::invalid_argument("cpo.damping must be >= 0");
-  if (c.cg_iterations < 1) throw std::invalid_argument("cpo.cg_iterations must be >= 1");
-  if (!(c.cg_tolerance >= 0.0)) throw std::invalid_argument("cpo.cg_tolerance must be >= 0");
-  if (c.line_search_steps < 1) throw std::invalid_argument("cpo.line_search_steps must be >= 1");
-  if (!(c.line_search_ratio > 0.0 && c.line_search_ratio < 1.0))
-    throw std::invalid_argument("cpo.line_search_ratio must be in (0, 1)");
-  if (!(c.fisher_fraction > 0.0 && c.fisher_fraction <= 1.0))
-    throw std::invalid_argument("cpo.fisher_fraction must be in (0, 1]");
-}
-
 // J_risk_i of every learner's samples: the learners' J_risk_i weighted by their sample counts.
 Eigen::VectorXd every_learner_risk(std::span<const LearnerBatch> batches, Eigen::Index constraints) {
   Eigen::VectorXd sum = Eigen::VectorXd::Zero(constraints);
@@ -66,15 +53,26 @@ Eigen::Index fisher_stride(const CpoConfig& config) {
   return static_cast<Eigen::Index>(std::max(1.0, std::round(1.0 / config.fisher_fraction)));
 }
 
+const sim::KeyTable<CpoConfig>& cpo_keys() {
+  static const sim::KeyTable<CpoConfig> keys =
+      sim::KeyTable<CpoConfig>()
+          .real("cpo.max_kl", &CpoConfig::max_kl, 1e-12, 10.0, "nats",
+                "delta of the trust region 1/2 x^T H x <= delta and of the line search's KL bound (paper: 1e-3)")
+          .real("cpo.damping", &CpoConfig::damping, 0.0, 1e6, "", "added to the Fisher matrix: F + damping I")
+          .integer("cpo.cg_iterations", &CpoConfig::cg_iterations, 1, 10000, "", "conjugate-gradient iterations per solve")
+          .real("cpo.cg_tolerance", &CpoConfig::cg_tolerance, 0.0, 1.0, "",
+                "CG stops once |residual| <= this x |right-hand side|")
+          .integer("cpo.line_search_steps", &CpoConfig::line_search_steps, 1, 1000, "",
+                   "backtracking fractions ratio^j, j = 0 .. steps - 1, tried in turn")
+          .real("cpo.line_search_ratio", &CpoConfig::line_search_ratio, 1e-3, 0.999, "", "the backtracking factor")
+          .real("cpo.fisher_fraction", &CpoConfig::fisher_fraction, 1e-3, 1.0, "",
+                "share of the samples in the Fisher-vector products (every round(1 / this)-th)");
+  return keys;
+}
+
 CpoConfig load_cpo_config(sim::Config& cfg) {
   CpoConfig c;
-  c.max_kl = cfg.get_double("cpo.max_kl", c.max_kl, 1e-12, 10.0);
-  c.damping = cfg.get_double("cpo.damping", c.damping, 0.0, 1e6);
-  c.cg_iterations = static_cast<int>(cfg.get_int("cpo.cg_iterations", c.cg_iterations, 1, 10000));
-  c.cg_tolerance = cfg.get_double("cpo.cg_tolerance", c.cg_tolerance, 0.0, 1.0);
-  c.line_search_steps = static_cast<int>(cfg.get_int("cpo.line_search_steps", c.line_search_steps, 1, 1000));
-  c.line_search_ratio = cfg.get_double("cpo.line_search_ratio", c.line_search_ratio, 1e-3, 0.999);
-  c.fisher_fraction = cfg.get_double("cpo.fisher_fraction", c.fisher_fraction, 1e-3, 1.0);
+  cpo_keys().read(cfg, c);
   return c;
 }
 
@@ -84,7 +82,7 @@ Cpo::Cpo(const CpoConfig& config, Constraints constraints) : Cpo(config, std::mo
 
 Cpo::Cpo(const CpoConfig& config, Constraints constraints, bool constrained, RiskPenalty penalty)
     : config_(config), constraints_(std::move(constraints)), constrained_(constrained), penalty_(std::move(penalty)) {
-  check(config_);
+  cpo_keys().check(config_);
   constraints_.check();
   if (constrained_ && penalty_.active()) throw std::logic_error("CPO takes no multiplier: its constraint is exact");
   b_.resize(constraints_.size());
@@ -444,10 +442,22 @@ const std::vector<std::string>& pcpo_rule_names() {
   return names;
 }
 
+const sim::KeyTable<PcpoSettings>& pcpo_keys() {
+  static const sim::KeyTable<PcpoSettings> keys = [] {
+    std::vector<std::pair<std::string, PcpoRule>> names;
+    for (std::size_t i = 0; i < pcpo_rule_names().size(); ++i)
+      names.emplace_back(pcpo_rule_names()[i], static_cast<PcpoRule>(i));
+    return sim::KeyTable<PcpoSettings>().choice(
+        "pcpo.rule", &PcpoSettings::rule, names,
+        "which learners' samples Parallel CPO's step takes g, b, c and its recovery test from");
+  }();
+  return keys;
+}
+
 PcpoRule load_pcpo_rule(sim::Config& cfg) {
-  const std::string name = cfg.get_string("pcpo.rule", "paper", pcpo_rule_names());
-  const auto& names = pcpo_rule_names();
-  return static_cast<PcpoRule>(std::find(names.begin(), names.end(), name) - names.begin());
+  PcpoSettings settings;
+  pcpo_keys().read(cfg, settings);
+  return settings.rule;
 }
 
 Pcpo::Pcpo(const CpoConfig& config, double risk_limit, PcpoRule rule)

@@ -38,25 +38,44 @@ void check_limit(double risk_limit) {
 
 }  // namespace
 
+const sim::KeyTable<LagrangianConfig>& lagrangian_keys() {
+  using C = LagrangianConfig;
+  static const sim::KeyTable<C> keys =
+      sim::KeyTable<C>()
+          .real("lagrangian.initial", &C::initial, 0.0, 1e6, "", "lambda at the first update (omnisafe: 0.001)")
+          .real("lagrangian.learning_rate", &C::learning_rate, 0.0, 1e6, "",
+                "eta: lambda <- clamp(lambda + eta (J_risk - limit), 0, max) before every update")
+          .real("lagrangian.max", &C::max, 0.0, 1e9, "", "upper bound of lambda (omnisafe's PID penalty_max: 100)");
+  return keys;
+}
+
+const sim::KeyTable<PidConfig>& pid_keys() {
+  using C = PidConfig;
+  static const sim::KeyTable<C> keys =
+      sim::KeyTable<C>()
+          .real("pid.kp", &C::kp, 0.0, 1e6, "", "proportional gain on the smoothed error (omnisafe's CPPOPID: 0.1)")
+          .real("pid.ki", &C::ki, 0.0, 1e6, "", "integral gain (omnisafe: 0.01)")
+          .real("pid.kd", &C::kd, 0.0, 1e6, "", "derivative gain on the rise of the smoothed J_risk (omnisafe: 0.01)")
+          .integer("pid.derivative_delay", &C::derivative_delay, 1, 100000, "updates",
+                   "updates between the two smoothed J_risk the derivative compares (omnisafe: 10)")
+          .real("pid.p_smoothing", &C::p_smoothing, 0.0, 0.999999, "", "moving-average factor of the error (omnisafe: 0.95)")
+          .real("pid.d_smoothing", &C::d_smoothing, 0.0, 0.999999, "",
+                "moving-average factor of J_risk for the derivative (omnisafe: 0.95)")
+          .real("pid.initial", &C::initial, 0.0, 1e6, "", "the integral term's initial value")
+          .real("pid.max", &C::max, 0.0, 1e9, "", "upper bound of lambda (omnisafe: 100)");
+  return keys;
+}
+
 LagrangianConfig load_lagrangian_config(sim::Config& cfg) {
   LagrangianConfig c;
-  c.initial = cfg.get_double("lagrangian.initial", c.initial, 0.0, 1e6);
-  c.learning_rate = cfg.get_double("lagrangian.learning_rate", c.learning_rate, 0.0, 1e6);
-  c.max = cfg.get_double("lagrangian.max", c.max, 0.0, 1e9);
+  lagrangian_keys().read(cfg, c);
   if (c.initial > c.max) throw sim::ConfigError("lagrangian.initial: must be at most lagrangian.max");
   return c;
 }
 
 PidConfig load_pid_config(sim::Config& cfg) {
   PidConfig c;
-  c.kp = cfg.get_double("pid.kp", c.kp, 0.0, 1e6);
-  c.ki = cfg.get_double("pid.ki", c.ki, 0.0, 1e6);
-  c.kd = cfg.get_double("pid.kd", c.kd, 0.0, 1e6);
-  c.derivative_delay = static_cast<int>(cfg.get_int("pid.derivative_delay", c.derivative_delay, 1, 100000));
-  c.p_smoothing = cfg.get_double("pid.p_smoothing", c.p_smoothing, 0.0, 0.999999);
-  c.d_smoothing = cfg.get_double("pid.d_smoothing", c.d_smoothing, 0.0, 0.999999);
-  c.initial = cfg.get_double("pid.initial", c.initial, 0.0, 1e6);
-  c.max = cfg.get_double("pid.max", c.max, 0.0, 1e9);
+  pid_keys().read(cfg, c);
   if (c.initial > c.max) throw sim::ConfigError("pid.initial: must be at most pid.max");
   return c;
 }
@@ -66,10 +85,8 @@ std::vector<std::pair<std::string, double>> RiskMultiplier::diagnostics() const 
 LagrangeMultiplier::LagrangeMultiplier(const LagrangianConfig& config, double risk_limit)
     : RiskMultiplier(risk_limit, config.initial), config_(config) {
   check_limit(risk_limit);
-  if (!(config.learning_rate >= 0.0) || !finite(config.learning_rate))
-    throw std::invalid_argument("lagrangian.learning_rate must be finite and >= 0");
-  if (!(config.max >= 0.0) || !finite(config.max)) throw std::invalid_argument("lagrangian.max must be >= 0");
-  if (!(config.initial >= 0.0 && config.initial <= config.max))
+  lagrangian_keys().check(config);
+  if (!(config.initial <= config.max))
     throw std::invalid_argument("lagrangian.initial must be in [0, lagrangian.max]");
 }
 
@@ -91,14 +108,8 @@ void LagrangeMultiplier::restore(const AlgorithmState& state) {
 PidMultiplier::PidMultiplier(const PidConfig& config, double risk_limit)
     : RiskMultiplier(risk_limit, 0.0), config_(config), integral_(config.initial) {
   check_limit(risk_limit);
-  for (const double v : {config.kp, config.ki, config.kd})
-    if (!(v >= 0.0) || !finite(v)) throw std::invalid_argument("pid.kp, pid.ki and pid.kd must be finite and >= 0");
-  if (config.derivative_delay < 1) throw std::invalid_argument("pid.derivative_delay must be >= 1");
-  if (!(config.p_smoothing >= 0.0 && config.p_smoothing < 1.0) ||
-      !(config.d_smoothing >= 0.0 && config.d_smoothing < 1.0))
-    throw std::invalid_argument("pid.p_smoothing and pid.d_smoothing must be in [0, 1)");
-  if (!(config.max >= 0.0) || !finite(config.max)) throw std::invalid_argument("pid.max must be >= 0");
-  if (!(config.initial >= 0.0 && config.initial <= config.max))
+  pid_keys().check(config);
+  if (!(config.initial <= config.max))
     throw std::invalid_argument("pid.initial must be in [0, pid.max]");
   // Before any update lambda is the integral's initial value, as for the plain multiplier.
   lambda_ = config.initial;

@@ -17,15 +17,24 @@ agents::AdamConfig adam_config(const PpoConfig& c) {
 
 }  // namespace
 
+const sim::KeyTable<PpoConfig>& ppo_keys() {
+  static const sim::KeyTable<PpoConfig> keys =
+      sim::KeyTable<PpoConfig>()
+          .real("ppo.clip", &PpoConfig::clip, 1e-6, 0.999, "", "epsilon of the clipped ratio (paper: 0.2)")
+          .real("ppo.learning_rate", &PpoConfig::learning_rate, 1e-9, 1.0, "", "policy Adam step size (paper: 1e-4)")
+          .integer("ppo.epochs", &PpoConfig::epochs, 1, 100000, "", "passes over an update's samples")
+          .integer("ppo.minibatch", &PpoConfig::minibatch, 1, 100000000, "samples", "samples per gradient step")
+          .real("ppo.entropy_coef", &PpoConfig::entropy_coef, 0.0, 1e3, "", "weight of the entropy bonus")
+          .real("ppo.max_grad_norm", &PpoConfig::max_grad_norm, 0.0, 1e9, "",
+                "the policy gradient's global norm is clipped to this (0: off)")
+          .real("ppo.target_kl", &PpoConfig::target_kl, 0.0, 1e3, "nats",
+                "an update's epochs stop once the mean KL exceeds 1.5 x this (0: off)");
+  return keys;
+}
+
 PpoConfig load_ppo_config(sim::Config& cfg) {
   PpoConfig c;
-  c.clip = cfg.get_double("ppo.clip", c.clip, 1e-6, 0.999);
-  c.learning_rate = cfg.get_double("ppo.learning_rate", c.learning_rate, 1e-9, 1.0);
-  c.epochs = static_cast<int>(cfg.get_int("ppo.epochs", c.epochs, 1, 100000));
-  c.minibatch = cfg.get_int("ppo.minibatch", c.minibatch, 1, 100000000);
-  c.entropy_coef = cfg.get_double("ppo.entropy_coef", c.entropy_coef, 0.0, 1e3);
-  c.max_grad_norm = cfg.get_double("ppo.max_grad_norm", c.max_grad_norm, 0.0, 1e9);
-  c.target_kl = cfg.get_double("ppo.target_kl", c.target_kl, 0.0, 1e3);
+  ppo_keys().read(cfg, c);
   return c;
 }
 
@@ -65,11 +74,7 @@ Ppo::Ppo(Eigen::Index param_count, const PpoConfig& config, RiskPenalty penalty,
       penalty_(std::move(penalty)),
       name_(std::move(name)),
       adam_(param_count, adam_config(config)) {
-  if (!(config.clip > 0.0 && config.clip < 1.0)) throw std::invalid_argument("ppo.clip must be in (0, 1)");
-  if (config.epochs < 1) throw std::invalid_argument("ppo.epochs must be >= 1");
-  if (config.minibatch < 1) throw std::invalid_argument("ppo.minibatch must be >= 1");
-  if (!(config.entropy_coef >= 0.0)) throw std::invalid_argument("ppo.entropy_coef must be >= 0");
-  if (!(config.target_kl >= 0.0)) throw std::invalid_argument("ppo.target_kl must be >= 0");
+  ppo_keys().check(config);
 }
 
 UpdateDiagnostics Ppo::update(std::span<const LearnerBatch> batches, agents::GaussianPolicy& policy,

@@ -44,76 +44,129 @@ agents::CriticConfig risk_critic_config(const TrainerConfig& c) {
   return r;
 }
 
-void check(const TrainerConfig& c) {
-  auto require = [](bool ok, const char* what) {
-    if (!ok) throw std::invalid_argument(std::string("train.") + what);
-  };
-  require(c.learners >= 1, "learners must be >= 1");
-  require(c.steps_per_iteration >= 1, "steps_per_iteration must be >= 1");
-  require(c.iterations_per_epoch >= 1, "iterations_per_epoch must be >= 1");
-  require(c.epochs >= 0, "epochs must be >= 0");
-  require(c.gamma > 0.0 && c.gamma <= 1.0, "gamma must be in (0, 1]");
-  require(c.risk_gamma > 0.0 && c.risk_gamma <= 1.0, "risk_gamma must be in (0, 1]");
-  require(c.gae_lambda >= 0.0 && c.gae_lambda <= 1.0, "gae_lambda must be in [0, 1]");
-  require(c.risk_gae_lambda >= 0.0 && c.risk_gae_lambda <= 1.0, "risk_gae_lambda must be in [0, 1]");
-  require(c.critic_epochs >= 1, "critic_epochs must be >= 1");
-  require(c.critic_minibatch >= 1, "critic_minibatch must be >= 1");
-  require(c.eval_episodes >= 0, "eval_episodes must be >= 0");
-  require(c.policy_mean_range_scale >= 1.0 && c.policy_mean_range_scale <= 100.0,
-          "policy_mean_range_scale must be in [1, 100]");
-  require(c.policy_average_fraction >= 0.0 && c.policy_average_fraction <= 1.0,
-          "policy_average_fraction must be in [0, 1]");
+constexpr double kRiskLimitBound = 1e9;  // |train.risk_limit| and every further risk's limit
+
+// The hidden widths' keys of a network: how many layers, and their common width (default 100).
+// get(c) reads the widths, set(c) gives them to write.
+template <class C, class Get, class Set>
+sim::KeyTable<C>& hidden_keys(sim::KeyTable<C>& keys, const std::string& prefix, const std::string& what, Get get,
+                              Set set) {
+  return keys
+      .integer(
+          prefix + "hidden_layers", [get](const C& c) { return static_cast<std::int64_t>(get(c).size()); },
+          [set](C& c, std::int64_t layers) {
+            std::vector<Eigen::Index>& h = set(c);
+            h.assign(static_cast<std::size_t>(layers), h.empty() ? 100 : h.front());
+          },
+          1, 8, "", what + ": hidden layers, each of hidden_units ELU (paper: 2 x 100)")
+      .integer(
+          prefix + "hidden_units",
+          [get](const C& c) { return static_cast<std::int64_t>(get(c).empty() ? 100 : get(c).front()); },
+          [set](C& c, std::int64_t units) {
+            for (Eigen::Index& w : set(c)) w = static_cast<Eigen::Index>(units);
+          },
+          1, 4096, "units", what + ": the width of every hidden layer");
+}
+
+const std::vector<std::pair<std::string, agents::Precision>> kPrecisions{{"double", agents::Precision::kDouble},
+                                                                          {"float", agents::Precision::kFloat}};
+
+const sim::KeyTable<agents::PolicyConfig>& policy_keys() {
+  using C = agents::PolicyConfig;
+  static const sim::KeyTable<C> keys = [] {
+    sim::KeyTable<C> k;
+    k.real("policy.init_std", &C::init_std, 1e-6, 1e6, "action units", "initial std of every action entry")
+        .real("policy.std_floor", &C::std_floor, 1e-9, 1e6, "action units",
+              "lower bound of the std (below policy.init_std)")
+        .real("policy.output_scale", &C::output_scale, 0.0, 1e3, "",
+              "output-layer init gain: small, the first policy is near (centre, init_std)")
+        .choice("policy.precision", &C::precision, kPrecisions, "arithmetic of the network passes");
+    return hidden_keys(
+        k, "policy.", "the policy network", [](const C& c) -> const auto& { return c.hidden; },
+        [](C& c) -> auto& { return c.hidden; });
+  }();
+  return keys;
+}
+
+const sim::KeyTable<agents::CriticConfig>& critic_keys() {
+  using C = agents::CriticConfig;
+  static const sim::KeyTable<C> keys = [] {
+    sim::KeyTable<C> k;
+    k.real("critic.output_scale", &C::output_scale, 0.0, 1e3, "", "output-layer init gain of the critics")
+        .choice("critic.precision", &C::precision, kPrecisions, "arithmetic of the critics' network passes");
+    return hidden_keys(
+        k, "critic.", "the value critic", [](const C& c) -> const auto& { return c.hidden; },
+        [](C& c) -> auto& { return c.hidden; });
+  }();
+  return keys;
 }
 
 }  // namespace
 
+sim::KeyDoc further_risk_limit_doc() {
+  return {"train.risk_limit_<risk name>", "", sim::range_text(-kRiskLimitBound, kRiskLimitBound), "risk units",
+          "the safe limit of a task's further risk, e.g. train.risk_limit_lateral_acceleration (required for each)"};
+}
+
+const sim::KeyTable<TrainerConfig>& trainer_keys() {
+  using C = TrainerConfig;
+  static const sim::KeyTable<C> keys = [] {
+    sim::KeyTable<C> k;
+    k.integer("train.learners", &C::learners, 1, 1024, "", "parallel car-learners (paper: 4)")
+        .integer("train.steps_per_iteration", &C::steps_per_iteration, 1, 1000000, "decisions",
+                 "decisions each learner collects per update (paper: 16)")
+        .integer("train.iterations_per_epoch", &C::iterations_per_epoch, 1, 1000000, "",
+                 "updates per epoch (paper: 25, our reading of its \"25 episodes\")")
+        .integer("train.epochs", &C::epochs, 0, 10000000, "", "epochs to train")
+        .real("train.gamma", &C::gamma, 1e-6, 1.0, "", "reward discount (paper: 0.95)")
+        .real("train.gae_lambda", &C::gae_lambda, 0.0, 1.0, "", "reward GAE lambda (1: the paper's n-step return)")
+        .real("train.risk_gamma", &C::risk_gamma, 1e-6, 1.0, "", "risk discount (paper: 0.95)")
+        .real("train.risk_gae_lambda", &C::risk_gae_lambda, 0.0, 1.0, "", "risk GAE lambda")
+        .real("train.risk_limit", &C::risk_limit, -kRiskLimitBound, kRiskLimitBound, "risk units",
+              "the safe limit d on J_risk of the task's first risk (paper: 1 lane keeping, 5 intersection)")
+        .real("train.critic_learning_rate", &C::critic_learning_rate, 1e-9, 1.0, "",
+              "value and risk critics' Adam step (paper: 1e-3)")
+        .integer("train.critic_epochs", &C::critic_epochs, 1, 100000, "", "passes over an update's samples per critic fit")
+        .integer("train.critic_minibatch", &C::critic_minibatch, 1, 100000000, "samples", "samples per critic gradient step")
+        .flag("train.normalize_observations", &C::normalize_observations,
+              "a running observation normalizer (saved with the policy)")
+        .integer("train.eval_episodes", &C::eval_episodes, 0, 100000, "episodes",
+                 "mean-action evaluation episodes per epoch (fixed starts)")
+        .real("train.policy_average_fraction", &C::policy_average_fraction, 0.0, 1.0, "",
+              "> 0: the run delivers the mean of the policies at the ends of its last this x epochs (0: the last)")
+        .integer("train.seed", &C::seed, 0, std::numeric_limits<std::int64_t>::max(), "",
+                 "fixes everything: networks, learners, evaluation")
+        .part(&C::policy, policy_keys())
+        .real("policy.mean_range_scale", &C::policy_mean_range_scale, 1.0, 100.0, "",
+              "the tanh mean spans this x the action range about its centre (the environment clips actions)")
+        .choice("policy.log_prob", &C::policy_clipped_log_prob,
+                std::vector<std::pair<std::string, bool>>{{"unclipped", false}, {"clipped", true}},
+                "log-probabilities of the unclipped samples or of the clipped actions (Fujita and Maeda 2018)")
+        .part(&C::critic, critic_keys());
+    // Each risk critic's shape; without these keys, the value critic's.
+    return hidden_keys(
+        k, "critic.risk_", "each risk critic",
+        [](const C& c) -> const auto& { return c.risk_critic_hidden.empty() ? c.critic.hidden : c.risk_critic_hidden; },
+        [](C& c) -> auto& {
+          if (c.risk_critic_hidden.empty()) c.risk_critic_hidden = c.critic.hidden;
+          return c.risk_critic_hidden;
+        });
+  }();
+  return keys;
+}
+
+
 TrainerConfig load_trainer_config(sim::Config& cfg) {
   TrainerConfig c;
-  c.learners = static_cast<int>(cfg.get_int("train.learners", c.learners, 1, 1024));
-  c.steps_per_iteration = cfg.get_int("train.steps_per_iteration", c.steps_per_iteration, 1, 1000000);
-  c.iterations_per_epoch =
-      static_cast<int>(cfg.get_int("train.iterations_per_epoch", c.iterations_per_epoch, 1, 1000000));
-  c.epochs = static_cast<int>(cfg.get_int("train.epochs", c.epochs, 0, 10000000));
-  c.gamma = cfg.get_double("train.gamma", c.gamma, 1e-6, 1.0);
-  c.gae_lambda = cfg.get_double("train.gae_lambda", c.gae_lambda, 0.0, 1.0);
-  c.risk_gamma = cfg.get_double("train.risk_gamma", c.risk_gamma, 1e-6, 1.0);
-  c.risk_gae_lambda = cfg.get_double("train.risk_gae_lambda", c.risk_gae_lambda, 0.0, 1.0);
-  c.risk_limit = cfg.get_double("train.risk_limit", c.risk_limit, -1e9, 1e9);
-  const std::string further = "train.risk_limit_";
-  for (const std::string& key : cfg.keys_with_prefix(further))
-    c.extra_risk_limits.emplace_back(key.substr(further.size()), cfg.get_double(key, 0.0, -1e9, 1e9));
-  c.critic_learning_rate = cfg.get_double("train.critic_learning_rate", c.critic_learning_rate, 1e-9, 1.0);
-  c.critic_epochs = static_cast<int>(cfg.get_int("train.critic_epochs", c.critic_epochs, 1, 100000));
-  c.critic_minibatch = cfg.get_int("train.critic_minibatch", c.critic_minibatch, 1, 100000000);
-  c.normalize_observations = cfg.get_bool("train.normalize_observations", c.normalize_observations);
-  c.eval_episodes = static_cast<int>(cfg.get_int("train.eval_episodes", c.eval_episodes, 0, 100000));
-  c.policy_average_fraction = cfg.get_double("train.policy_average_fraction", c.policy_average_fraction, 0.0, 1.0);
-  c.seed = static_cast<std::uint64_t>(cfg.get_int("train.seed", static_cast<std::int64_t>(c.seed), 0,
-                                                  std::numeric_limits<std::int64_t>::max()));
-  c.policy.init_std = cfg.get_double("policy.init_std", c.policy.init_std, 1e-6, 1e6);
-  c.policy.std_floor = cfg.get_double("policy.std_floor", c.policy.std_floor, 1e-9, 1e6);
-  c.policy.output_scale = cfg.get_double("policy.output_scale", c.policy.output_scale, 0.0, 1e3);
-  c.policy_mean_range_scale = cfg.get_double("policy.mean_range_scale", c.policy_mean_range_scale, 1.0, 100.0);
-  c.policy_clipped_log_prob = cfg.get_string("policy.log_prob", c.policy_clipped_log_prob ? "clipped" : "unclipped",
-                                             {"unclipped", "clipped"}) == "clipped";
-  c.critic.output_scale = cfg.get_double("critic.output_scale", c.critic.output_scale, 0.0, 1e3);
-  auto precision = [&](const std::string& key) {
-    return cfg.get_string(key, "double", {"double", "float"}) == "float" ? agents::Precision::kFloat
-                                                                         : agents::Precision::kDouble;
-  };
-  c.policy.precision = precision("policy.precision");
-  c.critic.precision = precision("critic.precision");
-  // Hidden layers of equal width (the paper's networks: 2 x 100 ELU); the risk critics default to the
-  // value critic's shape.
-  auto hidden = [&](const std::string& layers_key, const std::string& units_key,
-                    const std::vector<Eigen::Index>& fallback) {
-    const auto layers = cfg.get_int(layers_key, static_cast<std::int64_t>(fallback.size()), 1, 8);
-    const auto units = cfg.get_int(units_key, fallback.empty() ? 100 : fallback.front(), 1, 4096);
-    return std::vector<Eigen::Index>(static_cast<std::size_t>(layers), static_cast<Eigen::Index>(units));
-  };
-  c.policy.hidden = hidden("policy.hidden_layers", "policy.hidden_units", c.policy.hidden);
-  c.critic.hidden = hidden("critic.hidden_layers", "critic.hidden_units", c.critic.hidden);
-  c.risk_critic_hidden = hidden("critic.risk_hidden_layers", "critic.risk_hidden_units", c.critic.hidden);
+  trainer_keys().read(cfg, c);
+  // Limits of a task's further risks: train.risk_limit_<risk name> (constraints_of() matches the names).
+  const sim::KeyDoc further = further_risk_limit_doc();
+  const std::string prefix = "train.risk_limit_";
+  for (const std::string& key : cfg.keys_with_prefix(prefix)) {
+    c.extra_risk_limits.emplace_back(key.substr(prefix.size()),
+                                     cfg.get_double(key, 0.0, -kRiskLimitBound, kRiskLimitBound));
+    cfg.annotate(key, sim::key_comment(further.doc, further.unit));
+  }
   if (!(c.policy.std_floor < c.policy.init_std)) {
     throw sim::ConfigError("policy.std_floor: must be below policy.init_std");
   }
@@ -166,7 +219,7 @@ Constraints constraints_of(const TrainerConfig& config, const std::vector<std::s
 
 Trainer::Trainer(const TrainerConfig& config, const EnvFactory& make_env,
                  std::unique_ptr<Algorithm> algorithm, int threads)
-    : config_((check(config), config)),
+    : config_((trainer_keys().check(config), config)),
       algorithm_(std::move(algorithm)),
       pool_(threads),
       policy_(make_policy(make_env(0, 1)->spec(), config)),

@@ -111,28 +111,40 @@ class SlipTyreVehicle final : public btRaycastVehicle {
 
 }  // namespace
 
+const KeyTable<BulletOptions>& bullet_keys() {
+  using C = BulletOptions;
+  constexpr double kBig = 1e9;
+  static const KeyTable<C> keys =
+      KeyTable<C>()
+          .choice("env.bullet_tyres", &C::tyres,
+                  std::vector<std::pair<std::string, TyreModel>>{{"slip", TyreModel::kSlip}, {"stock", TyreModel::kStock}},
+                  "Bullet's contact model: slip-angle tyres, or its stock raycast friction")
+          .integer("env.physics_hz", &C::physics_hz, 30, 10000, "Hz",
+                   "fixed physics steps per second (the control period must be a whole number of them)")
+          .real("vehicle.friction_coefficient", &C::friction_coefficient, 0.05, 3.0, "", "peak tyre-road friction mu")
+          .real("vehicle.ride_frequency_hz", &C::ride_frequency_hz, 0.3, 10.0, "Hz",
+                "undamped heave frequency of each corner on its spring")
+          .real("vehicle.damping_ratio", &C::damping_ratio, 0.01, 2.0, "",
+                "suspension damping as a share of each corner's critical damping")
+          .real("vehicle.suspension_travel_m", &C::suspension_travel_m, 0.01, 1.0, "m",
+                "travel either side of the static ride height")
+          .real("vehicle.roll_centre_height_m", &C::roll_centre_height_m, 0.0, 10.0, "m",
+                "height above ground where lateral tyre forces act on the body")
+          .real("vehicle.roll_inertia_kgm2", &C::roll_inertia_kgm2, 1e-3, kBig, "kg m^2",
+                "chassis moment of inertia about its longitudinal axis")
+          .real("vehicle.pitch_inertia_kgm2", &C::pitch_inertia_kgm2, 1e-3, kBig, "kg m^2",
+                "chassis moment of inertia about its lateral axis");
+  return keys;
+}
+
 void validate(const BulletOptions& o) {
-  require(o.physics_hz >= 30 && o.physics_hz <= 10000, "env.physics_hz", o.physics_hz,
-          "must be in [30, 10000]");
-  const std::pair<const char*, double> positive[] = {
-      {"vehicle.friction_coefficient", o.friction_coefficient},
-      {"vehicle.ride_frequency_hz", o.ride_frequency_hz},
-      {"vehicle.damping_ratio", o.damping_ratio},
-      {"vehicle.suspension_travel_m", o.suspension_travel_m},
-      {"vehicle.roll_inertia_kgm2", o.roll_inertia_kgm2},
-      {"vehicle.pitch_inertia_kgm2", o.pitch_inertia_kgm2},
-      {"env.speed_gain_1ps", o.speed_gain_1ps},
-      {"env.min_slip_speed_mps", o.min_slip_speed_mps},
-  };
-  for (const auto& [name, value] : positive)
+  bullet_keys().check<ConfigError>(o);
+  // The speed controller's settings, not configuration keys.
+  for (const auto& [name, value] : {std::pair<const char*, double>{"speed_gain_1ps", o.speed_gain_1ps},
+                                    std::pair<const char*, double>{"min_slip_speed_mps", o.min_slip_speed_mps}})
     require(std::isfinite(value) && value > 0.0, name, value, "must be > 0");
   require(std::isfinite(o.speed_integral_gain_1ps2) && o.speed_integral_gain_1ps2 >= 0.0,
-          "env.speed_integral_gain_1ps2", o.speed_integral_gain_1ps2, "must be >= 0");
-  require(std::isfinite(o.roll_centre_height_m) && o.roll_centre_height_m >= 0.0,
-          "vehicle.roll_centre_height_m", o.roll_centre_height_m, "must be >= 0");
-  require(o.ride_frequency_hz <= 10.0, "vehicle.ride_frequency_hz", o.ride_frequency_hz,
-          "must be at most 10 Hz");
-  require(o.damping_ratio <= 2.0, "vehicle.damping_ratio", o.damping_ratio, "must be at most 2");
+          "speed_integral_gain_1ps2", o.speed_integral_gain_1ps2, "must be >= 0");
 }
 
 int physics_steps_per_period(const BulletOptions& options, double control_period_s) {

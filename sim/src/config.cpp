@@ -1,5 +1,7 @@
 #include "kerb/sim/config.hpp"
 
+#include "kerb/sim/keys.hpp"
+
 #include <fmt/format.h>
 #include <toml++/toml.h>
 
@@ -16,7 +18,11 @@ std::string describe(const Config::Value& v) {
   struct Visitor {
     std::string operator()(bool b) const { return b ? "true" : "false"; }
     std::string operator()(std::int64_t i) const { return std::to_string(i); }
-    std::string operator()(double d) const { return fmt::format("{}", d); }
+    std::string operator()(double d) const {  // always a TOML float: "1.0", not the integer "1"
+      std::string text = fmt::format("{}", d);
+      if (text.find_first_of(".eni") == std::string::npos) text += ".0";
+      return text;
+    }
     std::string operator()(const std::string& s) const {
       std::string quoted = "\"";
       for (char c : s) {
@@ -218,6 +224,13 @@ std::vector<std::string> Config::keys_with_prefix(const std::string& prefix) con
   return out;
 }
 
+std::vector<std::string> Config::defaulted_keys() const {
+  std::vector<std::string> out;
+  for (const auto& [key, entry] : entries_)
+    if (entry.origin == "<default>") out.push_back(key);
+  return out;
+}
+
 void Config::check_all_used() const {
   std::vector<std::string> unknown;
   for (const auto& [key, e] : entries_) {
@@ -232,10 +245,36 @@ void Config::check_all_used() const {
   }
 }
 
+void Config::annotate(const std::string& key, std::string comment) {
+  const auto it = entries_.find(key);
+  if (it != entries_.end()) it->second.comment = std::move(comment);
+}
+
 std::string Config::to_toml() const {
   std::string out;
-  for (const auto& [key, e] : entries_) out += fmt::format("{} = {}\n", key, describe(e.value));
+  for (const auto& [key, e] : entries_) {
+    const std::string line = fmt::format("{} = {}", key, describe(e.value));
+    out += e.comment.empty() ? line + "\n" : fmt::format("{:<40} # {}\n", line, e.comment);
+  }
   return out;
+}
+
+std::string Config::toml_text(const Value& value) {
+  return describe(value);
+}
+
+std::string range_text(double lo, double hi) {
+  // 1e+09 rather than 1000000000: the bounds' magnitude at a glance.
+  auto bound = [](double v) { return std::abs(v) >= 1e6 ? fmt::format("{:g}", v) : fmt::format("{}", v); };
+  return fmt::format("[{}, {}]", bound(lo), bound(hi));
+}
+
+std::string range_text(std::int64_t lo, std::int64_t hi) {
+  return fmt::format("[{}, {}]", lo, hi);
+}
+
+std::string key_comment(const std::string& doc, const std::string& unit) {
+  return unit.empty() ? doc : fmt::format("{} ({})", doc, unit);
 }
 
 std::string assets_dir() {

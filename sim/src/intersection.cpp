@@ -3,6 +3,8 @@
 // assets/intersections/README.md).
 #include "kerb/sim/intersection.hpp"
 
+#include "kerb/sim/keys.hpp"
+
 #include <fmt/format.h>
 #include <toml++/toml.h>
 
@@ -436,90 +438,82 @@ double clamped_time_to_cover_s(double d, double v0, double a, double v_min, doub
 // ---------------------------------------------------------------------------------------------
 // Configuration.
 
+const KeyTable<IntersectionConfig>& intersection_keys() {
+  using C = IntersectionConfig;
+  constexpr double kBig = 1e6;
+  static const KeyTable<C> keys =
+      KeyTable<C>()
+          .real("env.control_period_s", &C::control_period_s, 1e-3, 1.0, "s",
+                "time per step (paper: unstated; the lab's usual 0.1 s)")
+          .integer("env.max_episode_steps", &C::max_episode_steps, 1, 100000000, "steps", "time limit of an episode")
+          .integer("env.action_repeat", &C::action_repeat, 1, 1000, "steps",
+                   "steps per policy decision: step() holds its action this long")
+          .real("env.speed_min_mps", &C::speed_min_mps, 1e-3, 100.0, "m/s",
+                "speeds are clamped to [speed_min, speed_max]: cars slow, never stop (paper: 6)")
+          .real("env.speed_max_mps", &C::speed_max_mps, 1e-3, 100.0, "m/s", "upper speed bound (paper: 14)")
+          .real("env.accel_limit_mps2", &C::accel_limit_mps2, 1e-3, 100.0, "m/s^2",
+                "actions are clipped to +-this (paper: 3)")
+          .real("env.start_distance_min_m", &C::start_distance_min_m, -kBig, kBig, "m",
+                "start l before the middle point uniform in [min, max]")
+          .real("env.start_distance_max_m", &C::start_distance_max_m, -kBig, kBig, "m", "upper end of the start distance")
+          .real("env.start_speed_min_mps", &C::start_speed_min_mps, 1e-3, 100.0, "m/s", "start speed uniform in [min, max]")
+          .real("env.start_speed_max_mps", &C::start_speed_max_mps, 1e-3, 100.0, "m/s", "upper end of the start speed")
+          .real("env.vehicle_length_m", &C::vehicle_length_m, 0.1, 100.0, "m",
+                "body length (a rectangle centred on the path point)")
+          .real("env.vehicle_width_m", &C::vehicle_width_m, 0.1, 100.0, "m", "body width")
+          .real("env.reward_per_pass", &C::reward_per_pass, -kBig, kBig, "",
+                "reward for each vehicle passing its exit (paper: 10)")
+          .real("env.reward_per_step", &C::reward_per_step, -kBig, kBig, "", "reward of every step (paper: -1)")
+          .real("env.reward_success", &C::reward_success, -kBig, kBig, "",
+                "extra reward when all vehicles have passed (paper: 10)")
+          .real("env.collision_risk", &C::collision_risk, 0.0, kBig, "risk units",
+                "risk of a collision step, which ends the episode (paper: 50)")
+          .integer("env.collision_checks_per_step", &C::collision_checks_per_step, 1, 1000, "",
+                   "bodies are tested for overlap at this many equally spaced times of each step")
+          .real("env.near_miss_margin_m", &C::near_miss_margin_m, 0.0, 100.0, "m",
+                "a near miss: bodies grown by this on every side overlap (0: none)")
+          .real("env.near_miss_risk", &C::near_miss_risk, 0.0, kBig, "risk units",
+                "risk of each step that ends in a near miss without a collision")
+          .real("env.observation_distance_scale_m", &C::observation_distance_scale_m, 1e-3, kBig, "m",
+                "observation l_i / this")
+          .real("env.observation_speed_offset_mps", &C::observation_speed_offset_mps, -kBig, kBig, "m/s",
+                "observation (v_i - offset) / scale")
+          .real("env.observation_speed_scale_mps", &C::observation_speed_scale_mps, 1e-3, kBig, "m/s",
+                "see env.observation_speed_offset_mps")
+          .real("env.observation_conflict_gap_scale_s", &C::observation_conflict_gap_scale_s, 0.0, kBig, "s",
+                "> 0: each conflict zone's two gaps at constant speeds are observed in units of this (0: not)");
+  return keys;
+}
+
+const KeyTable<LayoutSource>& layout_keys() {
+  static const KeyTable<LayoutSource> keys = KeyTable<LayoutSource>().path(
+      "env.layout", &LayoutSource::path, "assets/intersections/crossing.toml",
+      "the crossing and the three vehicles' paths (assets/intersections/README.md)");
+  return keys;
+}
+
 void validate(const IntersectionConfig& c) {
-  require(std::isfinite(c.control_period_s) && c.control_period_s >= 1e-3 && c.control_period_s <= 1.0,
-          "control_period_s", c.control_period_s, "must be in [0.001, 1] s");
-  require(c.max_episode_steps >= 1, "max_episode_steps", c.max_episode_steps, "must be at least 1");
-  require(c.action_repeat >= 1 && c.action_repeat <= 1000, "action_repeat", c.action_repeat,
-          "must be in [1, 1000]");
-  require(std::isfinite(c.speed_min_mps) && c.speed_min_mps > 0.0, "speed_min_mps", c.speed_min_mps,
-          "must be > 0 m/s (a car that stops would never pass)");
-  require(std::isfinite(c.speed_max_mps) && c.speed_max_mps >= c.speed_min_mps, "speed_max_mps",
-          c.speed_max_mps, "must be >= speed_min_mps");
-  require(std::isfinite(c.accel_limit_mps2) && c.accel_limit_mps2 > 0.0, "accel_limit_mps2",
-          c.accel_limit_mps2, "must be > 0 m/s^2");
-  require(std::isfinite(c.start_distance_min_m), "start_distance_min_m", c.start_distance_min_m,
-          "must be finite");
-  require(std::isfinite(c.start_distance_max_m) && c.start_distance_max_m >= c.start_distance_min_m,
-          "start_distance_max_m", c.start_distance_max_m, "must be >= start_distance_min_m");
-  require(std::isfinite(c.start_speed_min_mps) && c.start_speed_min_mps >= c.speed_min_mps,
-          "start_speed_min_mps", c.start_speed_min_mps, "must be >= speed_min_mps");
-  require(std::isfinite(c.start_speed_max_mps) && c.start_speed_max_mps >= c.start_speed_min_mps &&
-              c.start_speed_max_mps <= c.speed_max_mps,
+  intersection_keys().check<ConfigError>(c);
+  // Relations between keys (each key's own bounds are its declaration's).
+  require(c.speed_max_mps >= c.speed_min_mps, "speed_max_mps", c.speed_max_mps, "must be >= speed_min_mps");
+  require(c.start_distance_max_m >= c.start_distance_min_m, "start_distance_max_m", c.start_distance_max_m,
+          "must be >= start_distance_min_m");
+  require(c.start_speed_min_mps >= c.speed_min_mps, "start_speed_min_mps", c.start_speed_min_mps,
+          "must be >= speed_min_mps");
+  require(c.start_speed_max_mps >= c.start_speed_min_mps && c.start_speed_max_mps <= c.speed_max_mps,
           "start_speed_max_mps", c.start_speed_max_mps, "must be in [start_speed_min_mps, speed_max_mps]");
-  require(std::isfinite(c.vehicle_length_m) && c.vehicle_length_m > 0.0, "vehicle_length_m",
-          c.vehicle_length_m, "must be > 0 m");
-  require(std::isfinite(c.vehicle_width_m) && c.vehicle_width_m > 0.0, "vehicle_width_m", c.vehicle_width_m,
-          "must be > 0 m");
-  require(std::isfinite(c.reward_per_pass), "reward_per_pass", c.reward_per_pass, "must be finite");
-  require(std::isfinite(c.reward_per_step), "reward_per_step", c.reward_per_step, "must be finite");
-  require(std::isfinite(c.reward_success), "reward_success", c.reward_success, "must be finite");
-  require(std::isfinite(c.collision_risk) && c.collision_risk >= 0.0, "collision_risk", c.collision_risk,
-          "must be >= 0");
-  require(c.collision_checks_per_step >= 1 && c.collision_checks_per_step <= 1000,
-          "collision_checks_per_step", c.collision_checks_per_step, "must be in [1, 1000]");
-  require(std::isfinite(c.near_miss_margin_m) && c.near_miss_margin_m >= 0.0, "near_miss_margin_m",
-          c.near_miss_margin_m, "must be >= 0 m");
-  require(std::isfinite(c.near_miss_risk) && c.near_miss_risk >= 0.0, "near_miss_risk", c.near_miss_risk,
-          "must be >= 0");
   require(c.near_miss_risk == 0.0 || c.near_miss_margin_m > 0.0, "near_miss_risk", c.near_miss_risk,
           "needs near_miss_margin_m > 0 (with no margin no step is a near miss)");
-  require(std::isfinite(c.observation_distance_scale_m) && c.observation_distance_scale_m > 0.0,
-          "observation_distance_scale_m", c.observation_distance_scale_m, "must be > 0 m");
-  require(std::isfinite(c.observation_speed_offset_mps), "observation_speed_offset_mps",
-          c.observation_speed_offset_mps, "must be finite");
-  require(std::isfinite(c.observation_speed_scale_mps) && c.observation_speed_scale_mps > 0.0,
-          "observation_speed_scale_mps", c.observation_speed_scale_mps, "must be > 0 m/s");
-  require(std::isfinite(c.observation_conflict_gap_scale_s) && c.observation_conflict_gap_scale_s >= 0.0,
-          "observation_conflict_gap_scale_s", c.observation_conflict_gap_scale_s, "must be >= 0 s (0: not observed)");
 }
 
 IntersectionSetup load_intersection(Config& cfg) {
   IntersectionSetup setup;
   IntersectionConfig& e = setup.env;
-  constexpr double kBig = 1e6;
-  e.control_period_s = cfg.get_double("env.control_period_s", e.control_period_s, 1e-3, 1.0);
-  e.max_episode_steps =
-      static_cast<int>(cfg.get_int("env.max_episode_steps", e.max_episode_steps, 1, 100000000));
-  e.action_repeat = static_cast<int>(cfg.get_int("env.action_repeat", e.action_repeat, 1, 1000));
-  e.speed_min_mps = cfg.get_double("env.speed_min_mps", e.speed_min_mps, 1e-3, 100.0);
-  e.speed_max_mps = cfg.get_double("env.speed_max_mps", e.speed_max_mps, 1e-3, 100.0);
-  e.accel_limit_mps2 = cfg.get_double("env.accel_limit_mps2", e.accel_limit_mps2, 1e-3, 100.0);
-  e.start_distance_min_m = cfg.get_double("env.start_distance_min_m", e.start_distance_min_m, -kBig, kBig);
-  e.start_distance_max_m = cfg.get_double("env.start_distance_max_m", e.start_distance_max_m, -kBig, kBig);
-  e.start_speed_min_mps = cfg.get_double("env.start_speed_min_mps", e.start_speed_min_mps, 1e-3, 100.0);
-  e.start_speed_max_mps = cfg.get_double("env.start_speed_max_mps", e.start_speed_max_mps, 1e-3, 100.0);
-  e.vehicle_length_m = cfg.get_double("env.vehicle_length_m", e.vehicle_length_m, 0.1, 100.0);
-  e.vehicle_width_m = cfg.get_double("env.vehicle_width_m", e.vehicle_width_m, 0.1, 100.0);
-  e.reward_per_pass = cfg.get_double("env.reward_per_pass", e.reward_per_pass, -kBig, kBig);
-  e.reward_per_step = cfg.get_double("env.reward_per_step", e.reward_per_step, -kBig, kBig);
-  e.reward_success = cfg.get_double("env.reward_success", e.reward_success, -kBig, kBig);
-  e.collision_risk = cfg.get_double("env.collision_risk", e.collision_risk, 0.0, kBig);
-  e.collision_checks_per_step =
-      static_cast<int>(cfg.get_int("env.collision_checks_per_step", e.collision_checks_per_step, 1, 1000));
-  e.near_miss_margin_m = cfg.get_double("env.near_miss_margin_m", e.near_miss_margin_m, 0.0, 100.0);
-  e.near_miss_risk = cfg.get_double("env.near_miss_risk", e.near_miss_risk, 0.0, kBig);
-  e.observation_distance_scale_m =
-      cfg.get_double("env.observation_distance_scale_m", e.observation_distance_scale_m, 1e-3, kBig);
-  e.observation_speed_offset_mps =
-      cfg.get_double("env.observation_speed_offset_mps", e.observation_speed_offset_mps, -kBig, kBig);
-  e.observation_speed_scale_mps =
-      cfg.get_double("env.observation_speed_scale_mps", e.observation_speed_scale_mps, 1e-3, kBig);
-  e.observation_conflict_gap_scale_s =
-      cfg.get_double("env.observation_conflict_gap_scale_s", e.observation_conflict_gap_scale_s, 0.0, kBig);
+  intersection_keys().read(cfg, e);
   validate(e);
-  const std::string layout_path = cfg.get_path("env.layout", assets_dir() + "/intersections/crossing.toml");
-  setup.layout = std::make_shared<const IntersectionLayout>(load_intersection_layout(layout_path));
+  LayoutSource layout;
+  layout_keys().read(cfg, layout);
+  setup.layout = std::make_shared<const IntersectionLayout>(load_intersection_layout(layout.path));
   // The layout-dependent checks (three paths, starts on the paths and apart) name the keys too.
   IntersectionEnv check(setup);
   (void)check;
@@ -794,10 +788,20 @@ double IntersectionEnv::control_period(std::span<const double> action) {
 // ---------------------------------------------------------------------------------------------
 // The baseline.
 
+const KeyTable<IntersectionBaselineParams>& intersection_baseline_keys() {
+  using C = IntersectionBaselineParams;
+  static const KeyTable<C> keys =
+      KeyTable<C>()
+          .real("controller.time_gap_s", &C::time_gap_s, 0.0, 100.0, "s",
+                "the planner's gap between two vehicles' occupations of a conflict zone")
+          .real("controller.accel_step_mps2", &C::accel_step_mps2, 1e-3, 100.0, "m/s^2",
+                "resolution of the planner's candidate accelerations");
+  return keys;
+}
+
 IntersectionBaselineParams load_intersection_baseline(Config& cfg) {
   IntersectionBaselineParams p;
-  p.time_gap_s = cfg.get_double("controller.time_gap_s", p.time_gap_s, 0.0, 100.0);
-  p.accel_step_mps2 = cfg.get_double("controller.accel_step_mps2", p.accel_step_mps2, 1e-3, 100.0);
+  intersection_baseline_keys().read(cfg, p);
   return p;
 }
 

@@ -20,32 +20,69 @@ void require(bool ok, const char* field, T value, const char* reason) {
 
 }  // namespace
 
+const KeyTable<LaneKeepingConfig>& lane_keeping_keys() {
+  using C = LaneKeepingConfig;
+  static const KeyTable<C> keys =
+      KeyTable<C>()
+          .choice("env.dynamics", &C::dynamics,
+                  std::vector<std::pair<std::string, Dynamics>>{{"bicycle", Dynamics::kBicycle},
+                                                                {"bullet", Dynamics::kBullet}},
+                  "the vehicle model: the paper's 2-DOF bicycle or the Bullet raycast car")
+          .real("env.speed_kmh", &C::speed_kmh, 1.0, 200.0, "km/h", "constant longitudinal speed (paper: 50)")
+          .real("env.control_period_s", &C::control_period_s, 1e-3, 1.0, "s", "time per step (paper: unstated; 0.1 s)")
+          .integer("env.max_episode_steps", &C::max_episode_steps, 1, 100000000, "steps", "time limit of an episode")
+          .real("env.steer_limit_rad", &C::steer_limit_rad, 1e-3, 1.2, "rad", "actions are clipped to +-this (paper: pi/4)")
+          .real("env.start_lateral_max_m", &C::start_lateral_max_m, 0.0, 100.0, "m", "start offset d uniform in +-this")
+          .real("env.start_heading_max_rad", &C::start_heading_max_rad, 0.0, 1.0, "rad",
+                "start heading error uniform in +-this")
+          .real("env.reward_lateral_weight", &C::lateral_weight, 0.0, 1e6, "1/m^2",
+                "reward = -lateral_weight d^2 - heading_weight e^2 (paper: 100/9)")
+          .real("env.reward_heading_weight", &C::heading_weight, 0.0, 1e6, "1/rad^2", "see env.reward_lateral_weight (paper: 1)")
+          .real("env.departure_risk", &C::departure_risk, 0.0, 1e6, "risk units", "risk of a lane departure (paper: 100)")
+          .choice("env.departure_rule", &C::departure_rule,
+                  std::vector<std::pair<std::string, DepartureRule>>{{"centre", DepartureRule::kCentre},
+                                                                     {"body", DepartureRule::kBody}},
+                  "a departure: the centre of gravity leaves the lane, or any corner of the body does")
+          .choice("env.after_departure", &C::after_departure,
+                  std::vector<std::pair<std::string, AfterDeparture>>{{"recover", AfterDeparture::kRecover},
+                                                                      {"terminate", AfterDeparture::kTerminate}},
+                  "after a departure the car is put back on the lane, or the episode ends")
+          .real(
+              "env.linear_tyre_limit_g", [](const C& c) { return c.linear_tyre_limit_mps2 / kGravity_mps2; },
+              [](C& c, double g) { c.linear_tyre_limit_mps2 = g * kGravity_mps2; }, 0.01, 5.0, "g",
+              "|a_y| above this is outside the linear-tyre range, where the bicycle model stops being valid")
+          .real("env.validity_risk", &C::validity_risk, 0.0, 1e6, "risk units",
+                "> 0: a second risk, lateral_acceleration, of this per step beyond env.linear_tyre_limit_g")
+          .flag("env.steady_cornering_start", &C::steady_cornering_start,
+                "starts and recoveries corner steadily with the road (else yaw rate and v_y start at 0)")
+          .integer("env.start_stretch_count", &C::start_stretch_count, 1, 1000000, "",
+                   "the loop is cut into this many equal stretches for the starts")
+          .integer("env.start_stretch_index", &C::start_stretch_index, 0, 999999, "",
+                   "starts are drawn from this stretch (below env.start_stretch_count)");
+  return keys;
+}
+
 void validate(const LaneKeepingConfig& c) {
-  require(std::isfinite(c.speed_kmh) && c.speed_kmh >= 1.0 && c.speed_kmh <= 200.0, "speed_kmh", c.speed_kmh,
-          "must be in [1, 200] km/h");
-  require(std::isfinite(c.control_period_s) && c.control_period_s >= 1e-3 && c.control_period_s <= 1.0,
-          "control_period_s", c.control_period_s, "must be in [0.001, 1] s");
-  require(c.max_episode_steps >= 1, "max_episode_steps", c.max_episode_steps, "must be at least 1");
-  require(std::isfinite(c.steer_limit_rad) && c.steer_limit_rad > 0.0 && c.steer_limit_rad <= 1.2,
-          "steer_limit_rad", c.steer_limit_rad, "must be in (0, 1.2] rad");
-  require(std::isfinite(c.start_lateral_max_m) && c.start_lateral_max_m >= 0.0, "start_lateral_max_m",
-          c.start_lateral_max_m, "must be >= 0 m");
-  require(std::isfinite(c.start_heading_max_rad) && c.start_heading_max_rad >= 0.0 &&
-              c.start_heading_max_rad <= 1.0,
-          "start_heading_max_rad", c.start_heading_max_rad, "must be in [0, 1] rad");
-  require(std::isfinite(c.lateral_weight) && c.lateral_weight >= 0.0, "reward_lateral_weight",
-          c.lateral_weight, "must be >= 0");
-  require(std::isfinite(c.heading_weight) && c.heading_weight >= 0.0, "reward_heading_weight",
-          c.heading_weight, "must be >= 0");
-  require(std::isfinite(c.departure_risk) && c.departure_risk >= 0.0, "departure_risk", c.departure_risk,
-          "must be >= 0");
-  require(std::isfinite(c.linear_tyre_limit_mps2) && c.linear_tyre_limit_mps2 > 0.0, "linear_tyre_limit_g",
-          c.linear_tyre_limit_mps2 / kGravity_mps2, "must be > 0");
-  require(std::isfinite(c.validity_risk) && c.validity_risk >= 0.0, "validity_risk", c.validity_risk,
-          "must be >= 0");
-  require(c.start_stretch_count >= 1, "start_stretch_count", c.start_stretch_count, "must be at least 1");
-  require(c.start_stretch_index >= 0 && c.start_stretch_index < c.start_stretch_count, "start_stretch_index",
-          c.start_stretch_index, "must be in [0, start_stretch_count)");
+  lane_keeping_keys().check<ConfigError>(c);
+  require(c.start_stretch_index < c.start_stretch_count, "start_stretch_index", c.start_stretch_index,
+          "must be in [0, start_stretch_count)");
+}
+
+const KeyTable<RoadSource>& road_keys() {
+  using C = RoadSource;
+  static const KeyTable<C> keys =
+      KeyTable<C>()
+          .real(
+              "env.lane_width_m", [](const C& c) { return c.options.lane_width_m; },
+              [](C& c, double v) { c.options.lane_width_m = v; }, 0.5, 100.0, "m",
+              "lane (road) width; the paper's test road is 3 m wide")
+          .real(
+              "env.road_sample_spacing_m", [](const C& c) { return c.options.sample_spacing_m; },
+              [](C& c, double v) { c.options.sample_spacing_m = v; }, 1e-3, 10.0, "m",
+              "target spacing of the resampled centre line (the paper's GPS spacing: 0.015)")
+          .path("env.road", &C::path, "assets/roads/test_field.csv",
+                "the road's survey CSV (x_m,y_m per line; assets/roads/README.md)");
+  return keys;
 }
 
 void check_start_inside_lane(const LaneKeepingConfig& c, const VehicleParams& vehicle, double lane_width_m) {
@@ -65,18 +102,8 @@ void check_start_inside_lane(const LaneKeepingConfig& c, const VehicleParams& ve
 }
 
 BulletOptions load_bullet_options(Config& cfg, double control_period_s) {
-  constexpr double kBig = 1e9;
   BulletOptions b;
-  b.tyres = cfg.get_string("env.bullet_tyres", "slip", {"slip", "stock"}) == "stock" ? TyreModel::kStock
-                                                                                     : TyreModel::kSlip;
-  b.physics_hz = static_cast<int>(cfg.get_int("env.physics_hz", b.physics_hz, 30, 10000));
-  b.friction_coefficient = cfg.get_double("vehicle.friction_coefficient", b.friction_coefficient, 0.05, 3.0);
-  b.ride_frequency_hz = cfg.get_double("vehicle.ride_frequency_hz", b.ride_frequency_hz, 0.3, 10.0);
-  b.damping_ratio = cfg.get_double("vehicle.damping_ratio", b.damping_ratio, 0.01, 2.0);
-  b.suspension_travel_m = cfg.get_double("vehicle.suspension_travel_m", b.suspension_travel_m, 0.01, 1.0);
-  b.roll_centre_height_m = cfg.get_double("vehicle.roll_centre_height_m", b.roll_centre_height_m, 0.0, 10.0);
-  b.roll_inertia_kgm2 = cfg.get_double("vehicle.roll_inertia_kgm2", b.roll_inertia_kgm2, 1e-3, kBig);
-  b.pitch_inertia_kgm2 = cfg.get_double("vehicle.pitch_inertia_kgm2", b.pitch_inertia_kgm2, 1e-3, kBig);
+  bullet_keys().read(cfg, b);
   validate(b);
   physics_steps_per_period(b, control_period_s);
   return b;
@@ -85,61 +112,19 @@ BulletOptions load_bullet_options(Config& cfg, double control_period_s) {
 LaneKeepingSetup load_lane_keeping(Config& cfg) {
   LaneKeepingSetup setup;
   LaneKeepingConfig& e = setup.env;
-  e.dynamics = cfg.get_string("env.dynamics", "bicycle", {"bicycle", "bullet"}) == "bullet"
-                   ? Dynamics::kBullet
-                   : Dynamics::kBicycle;
-  e.speed_kmh = cfg.get_double("env.speed_kmh", e.speed_kmh, 1.0, 200.0);
-  e.control_period_s = cfg.get_double("env.control_period_s", e.control_period_s, 1e-3, 1.0);
-  e.max_episode_steps =
-      static_cast<int>(cfg.get_int("env.max_episode_steps", e.max_episode_steps, 1, 100000000));
-  e.steer_limit_rad = cfg.get_double("env.steer_limit_rad", e.steer_limit_rad, 1e-3, 1.2);
-  e.start_lateral_max_m = cfg.get_double("env.start_lateral_max_m", e.start_lateral_max_m, 0.0, 100.0);
-  e.start_heading_max_rad = cfg.get_double("env.start_heading_max_rad", e.start_heading_max_rad, 0.0, 1.0);
-  e.lateral_weight = cfg.get_double("env.reward_lateral_weight", e.lateral_weight, 0.0, 1e6);
-  e.heading_weight = cfg.get_double("env.reward_heading_weight", e.heading_weight, 0.0, 1e6);
-  e.departure_risk = cfg.get_double("env.departure_risk", e.departure_risk, 0.0, 1e6);
-  e.departure_rule = cfg.get_string("env.departure_rule", "centre", {"centre", "body"}) == "body"
-                         ? DepartureRule::kBody
-                         : DepartureRule::kCentre;
-  e.after_departure =
-      cfg.get_string("env.after_departure", "recover", {"recover", "terminate"}) == "terminate"
-          ? AfterDeparture::kTerminate
-          : AfterDeparture::kRecover;
-  e.linear_tyre_limit_mps2 = kGravity_mps2 * cfg.get_double("env.linear_tyre_limit_g", 0.4, 0.01, 5.0);
-  e.validity_risk = cfg.get_double("env.validity_risk", e.validity_risk, 0.0, 1e6);
-  e.steady_cornering_start = cfg.get_bool("env.steady_cornering_start", e.steady_cornering_start);
-  e.start_stretch_count =
-      static_cast<int>(cfg.get_int("env.start_stretch_count", e.start_stretch_count, 1, 1000000));
-  e.start_stretch_index = static_cast<int>(
-      cfg.get_int("env.start_stretch_index", e.start_stretch_index, 0, e.start_stretch_count - 1));
+  lane_keeping_keys().read(cfg, e);
 
   VehicleParams& v = setup.vehicle;
-  constexpr double kBig = 1e9;
-  v.mass_kg = cfg.get_double("vehicle.mass_kg", v.mass_kg, 1.0, kBig);
-  v.yaw_inertia_kgm2 = cfg.get_double("vehicle.yaw_inertia_kgm2", v.yaw_inertia_kgm2, 1e-3, kBig);
-  v.cg_to_front_axle_m = cfg.get_double("vehicle.cg_to_front_axle_m", v.cg_to_front_axle_m, 0.01, 100.0);
-  v.cg_to_rear_axle_m = cfg.get_double("vehicle.cg_to_rear_axle_m", v.cg_to_rear_axle_m, 0.01, 100.0);
-  v.front_axle_cornering_stiffness_npr = cfg.get_double("vehicle.front_axle_cornering_stiffness_npr",
-                                                        v.front_axle_cornering_stiffness_npr, 1.0, kBig);
-  v.rear_axle_cornering_stiffness_npr = cfg.get_double("vehicle.rear_axle_cornering_stiffness_npr",
-                                                       v.rear_axle_cornering_stiffness_npr, 1.0, kBig);
-  v.track_width_m = cfg.get_double("vehicle.track_width_m", v.track_width_m, 0.1, 100.0);
-  v.wheel_radius_m = cfg.get_double("vehicle.wheel_radius_m", v.wheel_radius_m, 0.01, 10.0);
-  v.cg_height_m = cfg.get_double("vehicle.cg_height_m", v.cg_height_m, 0.01, 10.0);
-  v.body_length_m = cfg.get_double("vehicle.body_length_m", v.body_length_m, 0.1, 100.0);
-  v.body_width_m = cfg.get_double("vehicle.body_width_m", v.body_width_m, 0.1, 100.0);
+  vehicle_keys().read(cfg, v);
   validate(v);
   // Read only for Bullet: set for the bicycle, they stay unread, and unread keys are errors.
   if (e.dynamics == Dynamics::kBullet) e.bullet = load_bullet_options(cfg, e.control_period_s);
 
-  RoadOptions road_options;
-  road_options.lane_width_m = cfg.get_double("env.lane_width_m", road_options.lane_width_m, 0.5, 100.0);
-  road_options.sample_spacing_m =
-      cfg.get_double("env.road_sample_spacing_m", road_options.sample_spacing_m, 1e-3, 10.0);
+  RoadSource road;
+  road_keys().read(cfg, road);
   validate(e);
-  check_start_inside_lane(e, v, road_options.lane_width_m);
-  const std::string road_path = cfg.get_path("env.road", assets_dir() + "/roads/test_field.csv");
-  setup.road = std::make_shared<const Road>(Road::load_csv(road_path, road_options));
+  check_start_inside_lane(e, v, road.options.lane_width_m);
+  setup.road = std::make_shared<const Road>(Road::load_csv(road.path, road.options));
   return setup;
 }
 
@@ -326,12 +311,21 @@ StepResult LaneKeepingEnv::step(std::span<const double> action, std::span<double
   return result;
 }
 
+const KeyTable<LaneKeepingBaseline>& lane_keeping_baseline_keys() {
+  using C = LaneKeepingBaseline;
+  static const KeyTable<C> keys =
+      KeyTable<C>()
+          .real("controller.lateral_gain_rad_per_m", &C::lateral_gain_rad_per_m, 0.0, 100.0, "rad/m",
+                "the baseline's steer per metre of lateral offset")
+          .real("controller.heading_gain", &C::heading_gain, 0.0, 100.0, "rad/rad",
+                "the baseline's steer per radian of heading error")
+          .real("controller.max_steer_rad", &C::max_steer_rad, 0.0, 1.2, "rad", "the baseline's steer limit");
+  return keys;
+}
+
 LaneKeepingBaseline load_lane_keeping_baseline(Config& cfg) {
   LaneKeepingBaseline b;
-  b.lateral_gain_rad_per_m =
-      cfg.get_double("controller.lateral_gain_rad_per_m", b.lateral_gain_rad_per_m, 0.0, 100.0);
-  b.heading_gain = cfg.get_double("controller.heading_gain", b.heading_gain, 0.0, 100.0);
-  b.max_steer_rad = cfg.get_double("controller.max_steer_rad", b.max_steer_rad, 0.0, 1.2);
+  lane_keeping_baseline_keys().read(cfg, b);
   return b;
 }
 

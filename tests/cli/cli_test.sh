@@ -161,6 +161,23 @@ if [ "$rc" != 143 ] || ! grep -q "interrupted by SIGTERM" "$run/cint.log" ||
 else
   echo "ok: kerb compare passes SIGTERM on to its runs and waits for them"
 fi
+# A preset written from scratch is told which of kerb's defaults differ from the shipped preset of its
+# task; a shipped preset is not; config.toml carries each key's doc line.
+printf 'task = "lane_keeping"\n' > "$run/scratch.toml"
+expect 0 "note: 3 keys absent from .*scratch.toml.*cpo.damping = 0.1 \(the preset: 1.0\)" -- \
+  train --config "$run/scratch.toml" --algo pcpo --epochs 1 --out "$run/scratch_run" --set train.iterations_per_epoch=1
+if "$kerb" train --task lane_keeping --algo pcpo --epochs 1 --out "$run/shipped_run" --set train.iterations_per_epoch=1 2>&1 |
+    grep -q "note:"; then
+  echo "FAIL: kerb train on a shipped preset printed a note about defaults"; failures=$((failures + 1))
+else
+  echo "ok: kerb train on a shipped preset prints no note about defaults"
+fi
+if grep -Eq '^cpo.damping = 1.0 +# added to the Fisher matrix' "$run/shipped_run/config.toml"; then
+  echo "ok: config.toml carries each key's doc line"
+else
+  echo "FAIL: config.toml should carry cpo.damping's doc line"; sed 's/^/    /' "$run/shipped_run/config.toml" | head; failures=$((failures + 1))
+fi
+
 # kerb eval --checkpoint inside the checkpoints folder still finds the run's config.toml.
 expect 0 "kerb train: done" -- train --task lane_keeping --algo ppo --epochs 1 --out "$run/r60" \
   --set train.iterations_per_epoch=1 --set env.speed_kmh=60
@@ -419,7 +436,7 @@ expect 2 "excludes" -- compare --out "$run/cmp2" --epochs 1 --resume --force
 
 # The command line guides a newcomer: kerb alone, kerb help and kerb --help list every verb on one
 # line each and end with the main job; kerb help VERB is VERB --help; prose fits 80 columns.
-verbs=(eval train compare clone inspect render validate help)
+verbs=(eval train compare clone inspect render validate keys help)
 expect 0 "^Verbs:$" --
 expect 0 "^  compare   Train every \(algorithm, seed\) pair and compare them: the main job$" -- help
 expect 0 "^  .*kerb compare --task lane_keeping --algos pcpo,cpo,ppo --seeds 5 --out runs/compare$" -- --help

@@ -26,6 +26,7 @@
 #include "kerb/algorithms/cpo_step.hpp"
 #include "kerb/algorithms/lagrangian.hpp"
 #include "kerb/sim/config.hpp"
+#include "kerb/sim/keys.hpp"
 
 namespace kerb::algorithms {
 
@@ -50,6 +51,9 @@ Eigen::Index fisher_stride(const CpoConfig& config);
 /// Reads [cpo] keys (cpo.max_kl, cpo.damping, cpo.cg_iterations, cpo.cg_tolerance,
 /// cpo.line_search_steps, cpo.line_search_ratio, cpo.fisher_fraction). Throws sim::ConfigError naming the
 /// key.
+/// The [cpo] keys: their bounds, units and doc lines.
+const sim::KeyTable<CpoConfig>& cpo_keys();
+
 CpoConfig load_cpo_config(sim::Config& config);
 
 /// CPO on the pooled samples of all learners, with one constraint or several (cpo_multi_step.hpp; one
@@ -198,6 +202,14 @@ enum class PcpoRule {
 const std::vector<std::string>& pcpo_rule_names();
 
 /// Reads pcpo.rule (default "paper"). Throws sim::ConfigError naming the key.
+/// The [pcpo] section's settings.
+struct PcpoSettings {
+  PcpoRule rule = PcpoRule::kPaper;  ///< which learners' samples the step comes from
+};
+
+/// The [pcpo] key (pcpo.rule).
+const sim::KeyTable<PcpoSettings>& pcpo_keys();
+
 PcpoRule load_pcpo_rule(sim::Config& config);
 
 /// Parallel CPO (Wen et al., Algorithm 1): learner i's linearized problem, from its own samples

@@ -24,6 +24,7 @@
 
 #include "kerb/algorithms/algorithm.hpp"
 #include "kerb/sim/config.hpp"
+#include "kerb/sim/keys.hpp"
 
 namespace kerb::algorithms {
 
@@ -49,6 +50,11 @@ struct PidConfig {
 /// Reads [lagrangian] (lagrangian.initial, lagrangian.learning_rate, lagrangian.max). Throws
 /// sim::ConfigError naming the key.
 LagrangianConfig load_lagrangian_config(sim::Config& config);
+
+/// The [lagrangian] keys: their bounds, units and doc lines.
+const sim::KeyTable<LagrangianConfig>& lagrangian_keys();
+/// The [pid] keys.
+const sim::KeyTable<PidConfig>& pid_keys();
 
 /// Reads [pid] (pid.kp, pid.ki, pid.kd, pid.derivative_delay, pid.p_smoothing, pid.d_smoothing,
 /// pid.initial, pid.max). Throws sim::ConfigError naming the key.

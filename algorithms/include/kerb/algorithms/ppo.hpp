@@ -9,6 +9,7 @@
 #include "kerb/algorithms/algorithm.hpp"
 #include "kerb/algorithms/lagrangian.hpp"
 #include "kerb/sim/config.hpp"
+#include "kerb/sim/keys.hpp"
 
 namespace kerb::algorithms {
 
@@ -23,8 +24,10 @@ struct PpoConfig {
   double target_kl = 0.0;       ///< stop the epochs early once the mean KL exceeds 1.5 x this (0: off)
 };
 
-/// Reads [ppo] keys (ppo.clip, ppo.learning_rate, ppo.epochs, ppo.minibatch, ppo.entropy_coef,
-/// ppo.max_grad_norm, ppo.target_kl). Throws sim::ConfigError naming the key.
+/// The [ppo] keys (ppo.clip, ppo.learning_rate, ...): their bounds, units and doc lines.
+const sim::KeyTable<PpoConfig>& ppo_keys();
+
+/// Reads the [ppo] keys. Throws sim::ConfigError naming the key.
 PpoConfig load_ppo_config(sim::Config& config);
 
 /// The clipped surrogate L = mean_i min(rho_i A_i, clip(rho_i, 1 - eps, 1 + eps) A_i), rho_i =

@@ -22,6 +22,7 @@
 #include "kerb/agents/thread_pool.hpp"
 #include "kerb/algorithms/algorithm.hpp"
 #include "kerb/sim/config.hpp"
+#include "kerb/sim/keys.hpp"
 #include "kerb/sim/env.hpp"
 
 namespace kerb::algorithms {
@@ -64,6 +65,13 @@ struct TrainerConfig {
 /// and every train.risk_limit_<name>, the limit of a task's further constraint.
 /// Throws sim::ConfigError naming the key on a bad value.
 TrainerConfig load_trainer_config(sim::Config& config);
+
+/// The [train], [policy] and [critic] keys: their bounds, units and doc lines (the further risks'
+/// train.risk_limit_<name> keys aside).
+const sim::KeyTable<TrainerConfig>& trainer_keys();
+
+/// The declaration of the further risks' limits, train.risk_limit_<risk name> (one key per risk).
+sim::KeyDoc further_risk_limit_doc();
 
 /// The policy a training starts from (uninitialized): sized for the task's spec, its tanh mean spanning
 /// config.policy_mean_range_scale x the task's action range about its centre, and with

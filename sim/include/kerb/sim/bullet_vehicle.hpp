@@ -39,6 +39,9 @@ struct BulletOptions {
 /// Throws ConfigError naming the first field that is out of range.
 void validate(const BulletOptions& options);
 
+/// The Bullet world's keys (env.bullet_tyres, env.physics_hz, vehicle.friction_coefficient, ...).
+const KeyTable<BulletOptions>& bullet_keys();
+
 /// Physics steps per control period of `control_period_s`; throws ConfigError (naming env.physics_hz)
 /// when the period is not a whole number of them.
 int physics_steps_per_period(const BulletOptions& options, double control_period_s);

@@ -56,15 +56,32 @@ class Config {
     return it != entries_.end() && it->second.origin != "<default>";
   }
 
+  /// The keys read but not given: each took its getter's fallback (the key's default), sorted.
+  std::vector<std::string> defaulted_keys() const;
+
+  /// The value of a key given or read; nullptr when there is none.
+  const Value* value(const std::string& key) const {
+    const auto it = entries_.find(key);
+    return it == entries_.end() ? nullptr : &it->second.value;
+  }
+
   /// The given keys (in the file or by an override) that start with `prefix`, sorted.
   std::vector<std::string> keys_with_prefix(const std::string& prefix) const;
 
   /// Throws ConfigError naming every key that was given but never read (unknown or misspelt keys).
   void check_all_used() const;
 
+  /// Records the comment to_toml() writes beside a key already read (its declaration's doc line;
+  /// see KeyTable).
+  void annotate(const std::string& key, std::string comment);
+
   /// Every key given or read (a getter's fallback is recorded when the key is absent), with its value,
-  /// in TOML syntax, sorted by key: the fully resolved configuration, for the run's record.
+  /// in TOML syntax, sorted by key, each with its declaration's comment: the fully resolved
+  /// configuration, for the run's record.
   std::string to_toml() const;
+
+  /// A value in TOML syntax (strings quoted and escaped).
+  static std::string toml_text(const Value& value);
 
   /// Name of the main source (file path, or "<defaults>").
   const std::string& source() const { return source_; }
@@ -75,6 +92,7 @@ class Config {
     std::string origin;    // file path or "--set"
     std::string base_dir;  // for relative paths
     bool used = false;
+    std::string comment{};  // written beside the value by to_toml()
   };
   Entry* find(const std::string& key);
   void remember_default(const std::string& key, Value value);  // records a getter's fallback

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "kerb/sim/config.hpp"
+#include "kerb/sim/keys.hpp"
 #include "kerb/sim/env.hpp"
 
 namespace kerb::sim {
@@ -158,8 +159,19 @@ struct IntersectionConfig {
   double observation_conflict_gap_scale_s = 0.0;
 };
 
+/// The intersection's env.* keys: their bounds, units and doc lines.
+const KeyTable<IntersectionConfig>& intersection_keys();
+
 /// Throws ConfigError naming the field (env.<key>) that is out of range.
 void validate(const IntersectionConfig& config);
+
+/// Where the intersection's layout comes from.
+struct LayoutSource {
+  std::string path = assets_dir() + "/intersections/crossing.toml";  ///< the layout TOML (env.layout)
+};
+
+/// The layout's key (env.layout).
+const KeyTable<LayoutSource>& layout_keys();
 
 /// Everything needed to build intersection environments, loaded from a config.
 struct IntersectionSetup {
@@ -291,6 +303,9 @@ struct IntersectionBaselineParams {
   double time_gap_s = 0.3;       ///< required gap between two vehicles' occupations of a conflict zone, s
   double accel_step_mps2 = 0.5;  ///< resolution of the candidate accelerations, m/s^2
 };
+
+/// The planner's controller.* keys.
+const KeyTable<IntersectionBaselineParams>& intersection_baseline_keys();
 
 /// Reads [controller] keys (controller.time_gap_s, controller.accel_step_mps2).
 IntersectionBaselineParams load_intersection_baseline(Config& config);

@@ -59,8 +59,20 @@ struct LaneKeepingConfig {
   BulletOptions bullet;                    ///< the Bullet world's settings, when dynamics is kBullet
 };
 
+/// The lane-keeping task's env.* keys (the road's and Bullet's aside): bounds, units, doc lines.
+const KeyTable<LaneKeepingConfig>& lane_keeping_keys();
+
 /// Throws ConfigError naming the field that is out of range.
 void validate(const LaneKeepingConfig& config);
+
+/// Where the lane-keeping road comes from: its survey file and how it is loaded.
+struct RoadSource {
+  std::string path = assets_dir() + "/roads/test_field.csv";  ///< the survey CSV (env.road)
+  RoadOptions options;                                         ///< lane width and sample spacing
+};
+
+/// The road's keys (env.road, env.lane_width_m, env.road_sample_spacing_m).
+const KeyTable<RoadSource>& road_keys();
 
 /// Throws ConfigError (naming env.start_lateral_max_m) when the widest random start would already
 /// be a departure on a lane of `lane_width_m`.
@@ -170,6 +182,9 @@ struct LaneKeepingBaseline {
     return steer > max_steer_rad ? max_steer_rad : (steer < -max_steer_rad ? -max_steer_rad : steer);
   }
 };
+
+/// The baseline controller's controller.* keys.
+const KeyTable<LaneKeepingBaseline>& lane_keeping_baseline_keys();
 
 /// Reads [controller] keys (controller.lateral_gain_rad_per_m, controller.heading_gain,
 /// controller.max_steer_rad).

@@ -3,6 +3,8 @@
 
 #include <numbers>
 
+#include "kerb/sim/keys.hpp"
+
 namespace kerb::sim {
 
 /// Parameters of a passenger car, SI units. Immutable once validated.
@@ -36,7 +38,10 @@ struct VehicleParams {
   }
 };
 
-/// Throws ConfigError naming the first field that is non-finite, non-positive or inconsistent.
+/// The vehicle.* keys of the bicycle model's parameters: their bounds, units and doc lines.
+const KeyTable<VehicleParams>& vehicle_keys();
+
+/// Throws ConfigError naming the first field that is out of its key's bounds or inconsistent.
 void validate(const VehicleParams& params);
 
 /// Standard gravity, m/s^2.
