@@ -33,6 +33,7 @@ constexpr double kClosureFactor = 1.5;           // closure rule, see check_clos
 constexpr double kStraightCurvature = 1e-12;     // |kappa| below this: treat a sample as straight, 1/m
 constexpr double kArcLengthTolM = 1e-12;         // resampling: arc-length error of a sample, m
 constexpr std::size_t kMaxSamples = 10'000'000;  // ~480 MB of samples; beyond, ask for a coarser spacing
+constexpr double kLongPieceSamples = 10'000;     // pieces with more samples are resampled incrementally
 constexpr int kMaxJumps = 8;                     // project(): jumps before giving up on convergence
 
 // ---------------------------------------------------------------------------------------------
@@ -204,6 +205,30 @@ double parameter_at_arc_length(const SplineSegment& seg, double target) {
   for (int iter = 0; iter < 100; ++iter) {
     const double f = arc_length(seg, 0.0, u) - target;
     if (std::abs(f) <= kArcLengthTolM) break;
+    (f > 0.0 ? hi : lo) = u;
+    const double speed = seg.speed(u);
+    double next = speed > 0.0 ? u - f / speed : 0.5 * (lo + hi);
+    if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
+    if (next == u) break;  // the bracket is down to rounding
+    u = next;
+  }
+  return u;
+}
+
+/// The parameter u >= u0 at which the piece's arc length from u = 0 equals `target`, given the arc
+/// length s0 at u0 <= u: Newton's method on s0 + A(u0, u) - target, safeguarded by bisection, to
+/// kArcLengthTolM or the rounding of `target`, whichever is larger. Each step integrates only from
+/// u0, the previous sample's parameter: on a piece kilometres long (a survey with points far apart)
+/// A(0, u) would cost the adaptive quadrature's deepest subdivision at every sample.
+double parameter_at_arc_length_from(const SplineSegment& seg, double u0, double s0, double target) {
+  const double tolerance = std::max(kArcLengthTolM, 8.0 * std::numeric_limits<double>::epsilon() * target);
+  double lo = u0;
+  double hi = seg.h;
+  const double speed0 = seg.speed(u0);
+  double u = speed0 > 0.0 ? std::min(u0 + (target - s0) / speed0, hi) : 0.5 * (lo + hi);
+  for (int iter = 0; iter < 100; ++iter) {
+    const double f = s0 + arc_length(seg, u0, u) - target;
+    if (std::abs(f) <= tolerance) break;
     (f > 0.0 ? hi : lo) = u;
     const double speed = seg.speed(u);
     double next = speed > 0.0 ? u - f / speed : 0.5 * (lo + hi);
@@ -614,12 +639,24 @@ Road Road::from_points(std::vector<SurveyPoint> points, const RoadOptions& optio
   std::vector<CentreSample, SampleAllocator<CentreSample>> samples(n);
   double max_curvature = 0.0;
   std::size_t seg = 0;
+  // On a long piece, each sample's parameter is found from the previous one's (u_prev at s_prev).
+  double u_prev = 0.0, s_prev = 0.0;
   for (std::size_t i = 0; i < n; ++i) {
     const double s = static_cast<double>(i) * spacing;
+    const std::size_t before = seg;
     while (seg + 1 < segments.size() && s >= segments[seg + 1].s0) ++seg;
+    if (seg != before || i == 0) u_prev = s_prev = 0.0;
     const SplineSegment& piece = segments[seg];
     const double target = std::clamp(s - piece.s0, 0.0, piece.length);
-    samples[i] = sample_of(piece, parameter_at_arc_length(piece, target));
+    double u = 0.0;
+    if (piece.length > kLongPieceSamples * spacing) {
+      u = parameter_at_arc_length_from(piece, u_prev, s_prev, target);
+      s_prev += arc_length(piece, u_prev, u);
+      u_prev = u;
+    } else {
+      u = parameter_at_arc_length(piece, target);
+    }
+    samples[i] = sample_of(piece, u);
     max_curvature = std::max(max_curvature, std::abs(samples[i].curvature_1pm));
   }
 

@@ -133,6 +133,24 @@ TEST(RoadCentreLine, CircleLengthAndCurvature) {
   EXPECT_NEAR(road.sample(0).y_m, r * std::sin(0.3), 1e-12);
 }
 
+// Pieces kilometres long (a survey with points far apart) are resampled from one sample to the next:
+// the samples still lie at equal arc lengths, across the pieces' ends too. On a 2 km circle the chord
+// of 0.015 m differs from its arc by 3e-14 m.
+TEST(RoadCentreLine, LongPiecesAreResampledAtEqualArcLength) {
+  const double r = 2000.0;
+  const Road road = Road::from_points(circle_points(r, 12, true, 0.0), {}, "circle of 12 points");
+  EXPECT_EQ(road.sample_count(), static_cast<std::size_t>(std::round(road.length_m() / 0.015)));
+  const double spacing = road.sample_spacing_m();
+  double worst = 0.0;
+  for (std::size_t i = 0; i < road.sample_count(); ++i) {
+    const CentreSample& a = road.sample(i);
+    const CentreSample& b = road.sample((i + 1) % road.sample_count());
+    worst = std::max(worst, std::abs(std::hypot(b.x_m - a.x_m, b.y_m - a.y_m) - spacing));
+  }
+  EXPECT_LT(worst, 1e-9);
+  EXPECT_NEAR(road.sample(0).x_m, r, 1e-9);  // sample 0 is the first survey point
+}
+
 TEST(RoadCentreLine, AtInterpolatesAndWraps) {
   const double r = 60.0;
   const Road road = Road::from_points(circle_points(r, 200), {}, "circle");
