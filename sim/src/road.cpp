@@ -196,36 +196,14 @@ double arc_length(const SplineSegment& seg, double a, double b) {
   return arc_length(seg, a, b, gauss_arc_length(seg, a, b), 0);
 }
 
-/// The parameter u at which the piece's arc length from u = 0 equals `target`: Newton's method on
-/// A(u) - target (A' = speed), safeguarded by bisection, to kArcLengthTolM.
-double parameter_at_arc_length(const SplineSegment& seg, double target) {
-  double lo = 0.0;
-  double hi = seg.h;
-  double u = seg.length > 0.0 ? seg.h * target / seg.length : 0.0;
-  for (int iter = 0; iter < 100; ++iter) {
-    const double f = arc_length(seg, 0.0, u) - target;
-    if (std::abs(f) <= kArcLengthTolM) break;
-    (f > 0.0 ? hi : lo) = u;
-    const double speed = seg.speed(u);
-    double next = speed > 0.0 ? u - f / speed : 0.5 * (lo + hi);
-    if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
-    if (next == u) break;  // the bracket is down to rounding
-    u = next;
-  }
-  return u;
-}
-
 /// The parameter u >= u0 at which the piece's arc length from u = 0 equals `target`, given the arc
-/// length s0 at u0 <= u: Newton's method on s0 + A(u0, u) - target, safeguarded by bisection, to
-/// kArcLengthTolM or the rounding of `target`, whichever is larger. Each step integrates only from
-/// u0, the previous sample's parameter: on a piece kilometres long (a survey with points far apart)
-/// A(0, u) would cost the adaptive quadrature's deepest subdivision at every sample.
-double parameter_at_arc_length_from(const SplineSegment& seg, double u0, double s0, double target) {
-  const double tolerance = std::max(kArcLengthTolM, 8.0 * std::numeric_limits<double>::epsilon() * target);
+/// length s0 at u0: Newton's method on s0 + A(u0, u) - target (A' = speed) from `guess`, safeguarded
+/// by bisection, to `tolerance`.
+double solve_arc_length(const SplineSegment& seg, double u0, double s0, double target, double guess,
+                        double tolerance) {
   double lo = u0;
   double hi = seg.h;
-  const double speed0 = seg.speed(u0);
-  double u = speed0 > 0.0 ? std::min(u0 + (target - s0) / speed0, hi) : 0.5 * (lo + hi);
+  double u = guess;
   for (int iter = 0; iter < 100; ++iter) {
     const double f = s0 + arc_length(seg, u0, u) - target;
     if (std::abs(f) <= tolerance) break;
@@ -237,6 +215,23 @@ double parameter_at_arc_length_from(const SplineSegment& seg, double u0, double 
     u = next;
   }
   return u;
+}
+
+/// The parameter u at which the piece's arc length from u = 0 equals `target`, to kArcLengthTolM.
+double parameter_at_arc_length(const SplineSegment& seg, double target) {
+  const double guess = seg.length > 0.0 ? seg.h * target / seg.length : 0.0;
+  return solve_arc_length(seg, 0.0, 0.0, target, guess, kArcLengthTolM);
+}
+
+/// The same from the previous sample's parameter u0 <= u and arc length s0, to kArcLengthTolM or
+/// the rounding of `target`, whichever is larger. Each step integrates only from u0: on a piece
+/// kilometres long (a survey with points far apart) A(0, u) would cost the adaptive quadrature's
+/// deepest subdivision at every sample.
+double parameter_at_arc_length_from(const SplineSegment& seg, double u0, double s0, double target) {
+  const double speed0 = seg.speed(u0);
+  const double guess = speed0 > 0.0 ? std::min(u0 + (target - s0) / speed0, seg.h) : 0.5 * (u0 + seg.h);
+  const double tolerance = std::max(kArcLengthTolM, 8.0 * std::numeric_limits<double>::epsilon() * target);
+  return solve_arc_length(seg, u0, s0, target, guess, tolerance);
 }
 
 /// Centre-line sample at parameter u of a piece: heading = atan2(y', x'), signed curvature
