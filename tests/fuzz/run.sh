@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Runs each libFuzzer harness of the "fuzz" build on its seed corpus (tests/fuzz/corpus/NAME/, copied
 # to a scratch folder so the repository is never written) and prints the executions. Any crash, leak,
-# sanitizer report, hang (60 s per input; a valid road of many kilometres takes 30 s under the
-# sanitizers) or allocation over 2 GiB fails.
+# sanitizer report, hang (60 s per input; a valid road of 150 km, the longest the loader accepts at its
+# default spacing, takes about 12 s under the sanitizers) or allocation over 2 GiB fails.
 # Usage: tests/fuzz/run.sh BUILD_DIR --seconds S [NAME...]   fuzz each harness for S seconds
 #        tests/fuzz/run.sh BUILD_DIR --runs N [NAME...]      N inputs each from seed 1: the same run every time
 # (names: config road layout checkpoint; default all four).
