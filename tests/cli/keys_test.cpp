@@ -49,6 +49,27 @@ TEST(Keys, EveryShippedPresetKeyIsListed) {
 }
 
 // Once per section: a task's key is listed with that task (env.control_period_s is in both tasks').
+// Every shipped preset sets every key its task's main preset sets (so that a copy of it, no longer a
+// shipped preset, draws no note about defaults from kerb train).
+TEST(Keys, EveryShippedPresetSetsTheKeysOfItsTasksMainPreset) {
+  const std::string dir = sim::assets_dir() + "/presets/";
+  auto keys_of = [](const sim::Config& preset) {
+    std::set<std::string> keys;
+    const std::string record = preset.to_toml();
+    for (std::size_t line = 0; line < record.size(); line = record.find('\n', line) + 1)
+      keys.insert(record.substr(line, record.find(" = ", line) - line));
+    return keys;
+  };
+  for (const auto& entry : std::filesystem::directory_iterator(dir)) {
+    if (entry.path().extension() != ".toml") continue;
+    sim::Config preset = sim::Config::load(entry.path().string());
+    const std::string task = preset.get_string("task", PresetHeader{}.task);
+    const std::set<std::string> own = keys_of(sim::Config::load(entry.path().string()));
+    for (const std::string& key : keys_of(sim::Config::load(dir + task + ".toml")))
+      EXPECT_EQ(own.count(key), 1u) << entry.path() << " does not set " << key;
+  }
+}
+
 TEST(Keys, EachKeyIsListedOncePerSection) {
   const std::string text = keys_markdown();
   std::size_t begin = text.find("\n## ");
