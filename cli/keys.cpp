@@ -89,17 +89,16 @@ std::string defaults_note(const sim::Config& config, const std::string& task) {
 
 namespace {
 
-// "`a`" with the Markdown table's pipes escaped.
-std::string code(const std::string& text) {
-  std::string out;
-  for (char c : text) out += c == '|' ? std::string("\\|") : std::string(1, c);
-  return out.empty() ? std::string("–") : "`" + out + "`";
-}
-
+// A Markdown table cell: the text with its pipes escaped, "–" when empty.
 std::string cell(const std::string& text) {
   std::string out;
   for (char c : text) out += c == '|' ? std::string("\\|") : std::string(1, c);
   return out.empty() ? std::string("–") : out;
+}
+
+// A cell set in code type (backticks).
+std::string code(const std::string& text) {
+  return text.empty() ? cell(text) : fmt::format("`{}`", cell(text));
 }
 
 std::string table(const std::string& title, const std::string& note, const std::vector<sim::KeyDoc>& keys) {

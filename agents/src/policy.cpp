@@ -165,10 +165,11 @@ const Eigen::VectorXd& GaussianPolicy::log_prob(const Eigen::Ref<const Eigen::Ma
     double sum = 0.0;
     for (Index k = 0; k < action_dim(); ++k) {
       const double a = actions(k, i), m = ws.mean(k, i), s = ws.stddev(k, i);
-      if (clipped && a <= config_.clip_low[static_cast<std::size_t>(k)]) {
-        sum += log_normal_cdf((config_.clip_low[static_cast<std::size_t>(k)] - m) / s).value;
-      } else if (clipped && a >= config_.clip_high[static_cast<std::size_t>(k)]) {
-        sum += log_normal_cdf((m - config_.clip_high[static_cast<std::size_t>(k)]) / s).value;
+      const auto kk = static_cast<std::size_t>(k);
+      if (clipped && a <= config_.clip_low[kk]) {
+        sum += log_normal_cdf((config_.clip_low[kk] - m) / s).value;
+      } else if (clipped && a >= config_.clip_high[kk]) {
+        sum += log_normal_cdf((m - config_.clip_high[kk]) / s).value;
       } else {
         const double u = (a - m) / s;
         sum += -0.5 * u * u - std::log(s) - kHalfLogTwoPi;

@@ -155,7 +155,6 @@ const sim::KeyTable<TrainerConfig>& trainer_keys() {
   return keys;
 }
 
-
 TrainerConfig load_trainer_config(sim::Config& cfg) {
   TrainerConfig c;
   trainer_keys().read(cfg, c);

@@ -196,38 +196,45 @@ double arc_length(const SplineSegment& seg, double a, double b) {
   return arc_length(seg, a, b, gauss_arc_length(seg, a, b), 0);
 }
 
+/// A parameter of a piece and the piece's arc length from u = 0 to it.
+struct ArcPoint {
+  double u;  ///< the parameter
+  double s;  ///< arc length from the piece's start, m
+};
+
 /// The parameter u >= u0 at which the piece's arc length from u = 0 equals `target`, given the arc
 /// length s0 at u0: Newton's method on s0 + A(u0, u) - target (A' = speed) from `guess`, safeguarded
-/// by bisection, to `tolerance`.
-double solve_arc_length(const SplineSegment& seg, double u0, double s0, double target, double guess,
-                        double tolerance) {
+/// by bisection, to `tolerance`. Returns u with s0 + A(u0, u), the arc length it reached.
+ArcPoint solve_arc_length(const SplineSegment& seg, double u0, double s0, double target, double guess,
+                          double tolerance) {
   double lo = u0;
   double hi = seg.h;
   double u = guess;
   for (int iter = 0; iter < 100; ++iter) {
-    const double f = s0 + arc_length(seg, u0, u) - target;
-    if (std::abs(f) <= tolerance) break;
+    const double reached = s0 + arc_length(seg, u0, u);
+    const double f = reached - target;
+    if (std::abs(f) <= tolerance) return {u, reached};
     (f > 0.0 ? hi : lo) = u;
     const double speed = seg.speed(u);
     double next = speed > 0.0 ? u - f / speed : 0.5 * (lo + hi);
     if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
-    if (next == u) break;  // the bracket is down to rounding
+    if (next == u) return {u, reached};  // the bracket is down to rounding
     u = next;
   }
-  return u;
+  return {u, s0 + arc_length(seg, u0, u)};
 }
 
 /// The parameter u at which the piece's arc length from u = 0 equals `target`, to kArcLengthTolM.
 double parameter_at_arc_length(const SplineSegment& seg, double target) {
   const double guess = seg.length > 0.0 ? seg.h * target / seg.length : 0.0;
-  return solve_arc_length(seg, 0.0, 0.0, target, guess, kArcLengthTolM);
+  return solve_arc_length(seg, 0.0, 0.0, target, guess, kArcLengthTolM).u;
 }
 
 /// The same from the previous sample's parameter u0 <= u and arc length s0, to kArcLengthTolM or
-/// the rounding of `target`, whichever is larger. Each step integrates only from u0: on a piece
-/// kilometres long (a survey with points far apart) A(0, u) would cost the adaptive quadrature's
-/// deepest subdivision at every sample.
-double parameter_at_arc_length_from(const SplineSegment& seg, double u0, double s0, double target) {
+/// the rounding of `target`, whichever is larger, with the arc length reached. Each step integrates
+/// only from u0: on a piece kilometres long (a survey with points far apart) A(0, u) would cost the
+/// adaptive quadrature's deepest subdivision at every sample.
+ArcPoint parameter_at_arc_length_from(const SplineSegment& seg, double u0, double s0, double target) {
   const double speed0 = seg.speed(u0);
   const double guess = speed0 > 0.0 ? std::min(u0 + (target - s0) / speed0, seg.h) : 0.5 * (u0 + seg.h);
   const double tolerance = std::max(kArcLengthTolM, 8.0 * std::numeric_limits<double>::epsilon() * target);
@@ -645,9 +652,9 @@ Road Road::from_points(std::vector<SurveyPoint> points, const RoadOptions& optio
     const double target = std::clamp(s - piece.s0, 0.0, piece.length);
     double u = 0.0;
     if (piece.length > kLongPieceSamples * spacing) {
-      u = parameter_at_arc_length_from(piece, u_prev, s_prev, target);
-      s_prev += arc_length(piece, u_prev, u);
-      u_prev = u;
+      const ArcPoint reached = parameter_at_arc_length_from(piece, u_prev, s_prev, target);
+      u = u_prev = reached.u;
+      s_prev = reached.s;
     } else {
       u = parameter_at_arc_length(piece, target);
     }

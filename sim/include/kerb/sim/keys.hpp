@@ -59,7 +59,7 @@ class KeyTable {
                                     : key + " must be in " + range_text(lo, hi) + ", got " + Config::toml_text(v);
         },
         [key, get, lo, hi, unit, doc](const S& s) {
-          return KeyDoc{key, Config::toml_text(get(s)), range_text(lo, hi), unit, doc};
+          return std::vector<KeyDoc>{{key, Config::toml_text(get(s)), range_text(lo, hi), unit, doc}};
         }});
     return *this;
   }
@@ -87,7 +87,7 @@ class KeyTable {
                                     : key + " must be in " + range_text(lo, hi) + ", got " + std::to_string(v);
         },
         [key, get, lo, hi, unit, doc](const S& s) {
-          return KeyDoc{key, std::to_string(get(s)), range_text(lo, hi), unit, doc};
+          return std::vector<KeyDoc>{{key, std::to_string(get(s)), range_text(lo, hi), unit, doc}};
         }});
     return *this;
   }
@@ -100,7 +100,7 @@ class KeyTable {
           cfg.annotate(key, comment);
         },
         [](const S&) { return std::string(); },
-        [key, member, doc](const S& s) { return KeyDoc{key, s.*member ? "true" : "false", "true, false", "", doc}; }});
+        [key, member, doc](const S& s) { return std::vector<KeyDoc>{{key, s.*member ? "true" : "false", "true, false", "", doc}}; }});
     return *this;
   }
   /// A string key naming one of the values of E (a member of type E).
@@ -135,7 +135,7 @@ class KeyTable {
         },
         [](const S&) { return std::string(); },
         [key, get, word_of, range, doc](const S& s) {
-          return KeyDoc{key, Config::toml_text(word_of(get(s))), range, "", doc};
+          return std::vector<KeyDoc>{{key, Config::toml_text(word_of(get(s))), range, "", doc}};
         }});
     return *this;
   }
@@ -150,7 +150,7 @@ class KeyTable {
         },
         [](const S&) { return std::string(); },
         [key, shown_default, doc](const S&) {
-          return KeyDoc{key, Config::toml_text(shown_default), "a file path", "", doc};
+          return std::vector<KeyDoc>{{key, Config::toml_text(shown_default), "a file path", "", doc}};
         }});
     return *this;
   }
@@ -158,9 +158,8 @@ class KeyTable {
   template <class M>
   KeyTable& part(M S::*member, const KeyTable<M>& keys) {
     entries_.push_back(Entry{[member, &keys](Config& cfg, S& s) { keys.read(cfg, s.*member); },
-                             [member, &keys](const S& s) { return keys.first_error(s.*member); }, nullptr});
-    parts_.push_back([member, &keys](const S& s) { return keys.docs(s.*member); });
-    entries_.back().part = parts_.size();
+                             [member, &keys](const S& s) { return keys.first_error(s.*member); },
+                             [member, &keys](const S& s) { return keys.docs(s.*member); }});
     return *this;
   }
 
@@ -183,11 +182,8 @@ class KeyTable {
   std::vector<KeyDoc> docs(const S& defaults = S{}) const {
     std::vector<KeyDoc> out;
     for (const Entry& e : entries_) {
-      if (e.part > 0) {
-        for (KeyDoc& d : parts_[e.part - 1](defaults)) out.push_back(std::move(d));
-      } else {
-        out.push_back(e.doc(defaults));
-      }
+      std::vector<KeyDoc> docs = e.doc(defaults);
+      out.insert(out.end(), docs.begin(), docs.end());
     }
     return out;
   }
@@ -196,11 +192,9 @@ class KeyTable {
   struct Entry {
     std::function<void(Config&, S&)> read;
     std::function<std::string(const S&)> check;  // the reason s is out of bounds; empty if it is not
-    std::function<KeyDoc(const S&)> doc;
-    std::size_t part = 0;  // 1-based index into parts_ for a part(); 0 for a key
+    std::function<std::vector<KeyDoc>(const S&)> doc;  // one declaration, or a part's
   };
   std::vector<Entry> entries_;
-  std::vector<std::function<std::vector<KeyDoc>(const S&)>> parts_;
 };
 
 }  // namespace kerb::sim
