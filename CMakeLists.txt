@@ -68,10 +68,12 @@ pkg_check_modules(BULLET REQUIRED IMPORTED_TARGET bullet)
 # Where the shipped data lives; the KERB_ASSETS environment variable overrides it at run time.
 set(KERB_ASSETS_DIR "${PROJECT_SOURCE_DIR}/assets" CACHE PATH "Directory of kerb's shipped assets")
 
-# One library target per folder; dependency direction sim <- agents <- algorithms, render reads sim.
+# One library target per folder; dependency direction sim <- agents <- algorithms, sim <- tasks (the tasks
+# loaded from presets), render reads sim and tasks; the CLI is on top of all.
 add_subdirectory(sim)
 add_subdirectory(agents)
 add_subdirectory(algorithms)
+add_subdirectory(tasks)
 # The fuzzing build (preset "fuzz", clang): the libraries and the loaders' libFuzzer harnesses only.
 option(KERB_FUZZ "Build only the libraries and the libFuzzer harnesses of tests/fuzz (clang)" OFF)
 if(KERB_FUZZ)

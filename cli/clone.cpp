@@ -139,7 +139,7 @@ int run_clone(const CloneOptions& o) {
   agents::save_checkpoint(dir / "checkpoints" / "final.kerbckpt",
                           agents::Checkpoint{policy, std::nullopt, {}, {}, {}, agents::kCheckpointFormatVersion});
   const agents::Checkpoint saved{policy, std::nullopt, {}, {}, {}, agents::kCheckpointFormatVersion};
-  task->print_policy(fmt::format("kerb clone: the fitted policy's mean action, task {}", task->name()),
+  print_policy(*task, fmt::format("kerb clone: the fitted policy's mean action, task {}", task->name()),
                      mean_action_policy(saved), o.eval_episodes, o.eval_seed, "");
   fmt::print("kerb clone: done; checkpoint {}\n", (dir / "checkpoints" / "final.kerbckpt").string());
   return 0;

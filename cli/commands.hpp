@@ -8,6 +8,7 @@
 
 #include "kerb/agents/checkpoint.hpp"
 #include "kerb/algorithms/behaviour_cloning.hpp"
+#include "kerb/algorithms/registry.hpp"
 #include "kerb/algorithms/trainer.hpp"
 #include "kerb/sim/config.hpp"
 #include "tasks.hpp"
@@ -24,16 +25,13 @@ struct PresetOptions {
 /// Loads the preset named by --config/--task (default: lane keeping) and applies the overrides.
 sim::Config load_preset(const PresetOptions& options, const std::string& default_path = "");
 
-/// Throws ConfigError unless the config's schema_version is the one this build reads.
-void check_schema(sim::Config& config);
+using tasks::check_schema;  // ConfigError unless the config's schema_version is the one this build reads
 
 /// The preset of `preset`, checked for its schema; with a checkpoint inside a run folder
 /// (RUN/checkpoints/X.kerbckpt) and no --config or --task, that run's config.toml.
 sim::Config load_config_for(const PresetOptions& preset, const std::string& checkpoint);
 
-/// Reads the training sections ([train], the algorithms', checkpoint_every) so that every key of a
-/// preset or run configuration is checked; returns [train] for the verbs that need it.
-algorithms::TrainerConfig read_training_keys(sim::Config& config);
+using algorithms::read_training_keys;  // every training key checked; returns [train]
 
 /// Writes `text` to `path` through a temporary file and a rename (never a half-written file).
 void write_file(const std::filesystem::path& path, const std::string& text);

@@ -18,30 +18,6 @@
 
 namespace kerb::cli {
 
-const sim::KeyTable<PresetHeader>& task_keys() {
-  static const sim::KeyTable<PresetHeader> keys = [] {
-    std::vector<std::pair<std::string, std::string>> names;
-    for (const std::string& name : task_names()) names.emplace_back(name, name);
-    return sim::KeyTable<PresetHeader>().choice("task", &PresetHeader::task, names,
-                                                "the task the preset configures (docs/tasks.md)");
-  }();
-  return keys;
-}
-
-const sim::KeyTable<PresetHeader>& schema_keys() {
-  static const sim::KeyTable<PresetHeader> keys = sim::KeyTable<PresetHeader>().integer(
-      "schema_version", &PresetHeader::schema_version, 0, 1000000, "",
-      "the preset format the file follows (this kerb reads 1)");
-  return keys;
-}
-
-const sim::KeyTable<CheckpointSettings>& checkpoint_keys() {
-  static const sim::KeyTable<CheckpointSettings> keys = sim::KeyTable<CheckpointSettings>().integer(
-      "train.checkpoint_every", &CheckpointSettings::every, 0, 1000000, "epochs",
-      "epochs between checkpoints, where a killed run resumes (0: only the final one and an interruption's)");
-  return keys;
-}
-
 namespace {
 
 // Two values equal as TOML values (an integer and a real of the same value are equal; a path

@@ -1,4 +1,4 @@
-// The app's own configuration keys (task, schema_version, train.checkpoint_every) and the list of
+// The app's own configuration key (train.checkpoint_every) and the list of
 // every key kerb reads, by section, as `kerb keys` prints it (docs/config.md is that output).
 #pragma once
 
@@ -6,31 +6,19 @@
 #include <string>
 
 #include "kerb/sim/config.hpp"
+#include "kerb/algorithms/trainer.hpp"
 #include "kerb/sim/keys.hpp"
+#include "kerb/tasks/task.hpp"
 
 namespace kerb::cli {
 
-/// The preset format this kerb reads (schema_version).
-inline constexpr std::int64_t kSchemaVersion = 1;
+using tasks::kSchemaVersion;
+using tasks::PresetHeader;
+using tasks::schema_keys;
+using tasks::task_keys;
 
-/// The keys every preset may hold whatever its task.
-struct PresetHeader {
-  std::string task = "lane_keeping";         ///< which task the preset configures
-  std::int64_t schema_version = kSchemaVersion;  ///< the preset format the file follows
-};
-
-/// The task key (task).
-const sim::KeyTable<PresetHeader>& task_keys();
-/// The preset format key (schema_version).
-const sim::KeyTable<PresetHeader>& schema_keys();
-
-/// How often kerb train writes a checkpoint.
-struct CheckpointSettings {
-  int every = 10;  ///< epochs between checkpoints (0: only the final one and an interruption's)
-};
-
-/// The checkpoint key (train.checkpoint_every).
-const sim::KeyTable<CheckpointSettings>& checkpoint_keys();
+using algorithms::checkpoint_keys;
+using algorithms::CheckpointSettings;
 
 /// When `config` (read by a command) is not a shipped preset: a note naming the keys it left out
 /// whose defaults differ from what the shipped preset of its task sets, with both values; empty when

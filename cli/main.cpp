@@ -78,7 +78,7 @@ int run_eval(const PresetOptions& preset, const std::string& controller, int epi
   const std::unique_ptr<kerb::cli::Task> task = kerb::cli::load_task(config);
   kerb::cli::read_training_keys(config);  // part of every preset: read so that each one is checked
   config.check_all_used();
-  task->print_controller(controller, episodes, seed, episodes_csv);
+  kerb::cli::print_controller(*task, controller, episodes, seed, episodes_csv);
   return 0;
 }
 

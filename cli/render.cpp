@@ -11,7 +11,7 @@
 
 #include "commands.hpp"
 #include "kerb/agents/checkpoint.hpp"
-#include "kerb/render/episode.hpp"
+#include "kerb/render/task_video.hpp"
 #include "tasks.hpp"
 
 namespace kerb::cli {
@@ -79,7 +79,7 @@ int run_render(const RenderOptions& o) {
     throw render::RenderError(
         fmt::format("--out '{}': the folder '{}' does not exist", o.out, parent.string()));
   const render::RenderSummary r =
-      task->render(policy ? &policy : nullptr, o.episodes, o.seed, settings, o.out, o.still);
+      render::render_task(*task, policy ? &policy : nullptr, o.episodes, o.seed, settings, o.out, o.still);
   fmt::print(
       "kerb render: {} | {} | {} episode(s), {} steps, {} frames {} x {} ({}) "
       "in {:.2f} s ({:.0f} frames/s)\n",

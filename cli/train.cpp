@@ -21,6 +21,7 @@
 #include "kerb/agents/thread_pool.hpp"
 #include "kerb/algorithms/registry.hpp"
 #include "kerb/algorithms/trainer.hpp"
+#include "kerb/render/task_video.hpp"
 #include "kerb/sim/lane_keeping.hpp"
 #include "keys.hpp"
 #include "tasks.hpp"
@@ -145,17 +146,6 @@ std::filesystem::path resume_checkpoint(const std::filesystem::path& dir) {
   return best;
 }
 
-void check_schema(sim::Config& config) {
-  PresetHeader header;
-  schema_keys().read(config, header);
-  const std::int64_t version = header.schema_version;
-  if (version != kSchemaVersion) {
-    throw sim::ConfigError(
-        fmt::format("config file '{}': key 'schema_version': {} is not supported (this kerb reads {})",
-                    config.source(), version, kSchemaVersion));
-  }
-}
-
 sim::Config load_config_for(const PresetOptions& preset, const std::string& checkpoint) {
   std::string default_config;
   if (!checkpoint.empty()) {
@@ -168,13 +158,6 @@ sim::Config load_config_for(const PresetOptions& preset, const std::string& chec
   return config;
 }
 
-algorithms::TrainerConfig read_training_keys(sim::Config& config) {
-  algorithms::TrainerConfig train = algorithms::load_trainer_config(config);
-  algorithms::load_algorithm_configs(config);
-  CheckpointSettings checkpoints;
-  checkpoint_keys().read(config, checkpoints);
-  return train;
-}
 
 std::string format_number(double v) {
   return std::isfinite(v) ? fmt::format("{:.6g}", v) : std::string("nan");
@@ -439,7 +422,7 @@ int run_train(const TrainOptions& o) {
       settings.epoch = s.epoch;
       const fs::path video = dir / "videos" / fmt::format("epoch_{:04d}.mp4", s.epoch);
       const render::RenderSummary r =
-          task_runtime->render_learners(policy, train.learners, train.seed, settings, video.string());
+          render::render_task_learners(*task_runtime, policy, train.learners, train.seed, settings, video.string());
       fmt::print("  video {} ({} frames, {:.1f} s)\n", r.path, r.frames, r.seconds);
     }
     if (checkpoint_every > 0 && s.epoch % checkpoint_every == 0) {
@@ -508,7 +491,7 @@ int run_checkpoint_eval(const CheckpointEvalOptions& o) {
                     probe->spec().observation_dim(), probe->spec().action_dim()));
   }
   const ObservationPolicy act = mean_action_policy(checkpoint);
-  task->print_policy(
+  print_policy(*task,
       fmt::format("kerb eval: task {} | checkpoint {} (mean action)", task->name(), o.checkpoint), act,
       o.episodes, o.seed, o.episodes_csv);
   return 0;

@@ -13,5 +13,5 @@ add_library(kerb::render ALIAS kerb_render)
 target_include_directories(kerb_render PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_include_directories(kerb_render SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 # Only libOSMesa provides the GL entry points: never link libGL into the same program.
-target_link_libraries(kerb_render PUBLIC kerb_sim ${OpenCV_LIBS} PRIVATE PkgConfig::OSMESA PkgConfig::FFMPEG fmt::fmt Threads::Threads
+target_link_libraries(kerb_render PUBLIC kerb_sim kerb_tasks ${OpenCV_LIBS} PRIVATE PkgConfig::OSMESA PkgConfig::FFMPEG fmt::fmt Threads::Threads
                                           kerb_warnings)

@@ -241,6 +241,27 @@ EXPERIMENTS = {
     "step11_policy256_float_cpo": ("train", "cpo", 100,
                                    merged(STEP9, {"policy.hidden_units": 256, "policy.precision": "float"}),
                                    "9 with a 2 x 256 policy in float precision"),
+    # 12. A curriculum on the risky starts: half of the collisions left are at starts every seed fails,
+    # about 1% of the start distribution, so an update of 230 episodes holds two or three of them. Each
+    # learner replays, with this chance, the start of one of its last 64 episodes that incurred risk
+    # (prioritized level replay's idea, Jiang et al. 2021); J_risk, the constraint's value, still comes
+    # from the episodes of the task's own starts.
+    "step12_replay025_cpo": ("train", "cpo", 100, merged(STEP9, {"train.start_replay_fraction": 0.25}),
+                             "9 replaying risky starts in 25% of the learners' episodes"),
+    "step12_replay05_cpo": ("train", "cpo", 100, merged(STEP9, {"train.start_replay_fraction": 0.5}),
+                            "9 replaying risky starts in 50% of the learners' episodes"),
+    # Longer training, now that the delivered policy is a mean: the averaged window (the last 20% of
+    # epochs) grows with the run, and the level the updates share may still be falling at epoch 100.
+    "step12_epochs150_cpo": ("train", "cpo", 150, STEP9, "9 for 150 epochs (the mean of the last 30)"),
+    "step12_epochs200_cpo": ("train", "cpo", 200, STEP9, "9 for 200 epochs (the mean of the last 40)"),
+    # 150 epochs cost 1.5 x 100; half the critic passes (their fits are a quarter of a run) and the
+    # Fisher on every 8th sample instead of every 4th (its products half of it) cost a third less.
+    "step12_epochs150_cheap_cpo": ("train", "cpo", 150,
+                                   merged(STEP9, {"train.critic_epochs": 5, "cpo.fisher_fraction": 0.125}),
+                                   "9 for 150 epochs, 5 critic passes, the Fisher on every 8th sample"),
+    # ... or the policy's passes in float (the Fisher products are half of a run, in double precision).
+    "step12_epochs150_float_cpo": ("train", "cpo", 150, merged(STEP9, {"policy.precision": "float"}),
+                                   "9 for 150 epochs, the policy's passes in float"),
 }
 
 

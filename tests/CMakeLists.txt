@@ -25,6 +25,12 @@ target_link_libraries(kerb_algorithms_tests PRIVATE kerb_algorithms kerb_test_su
                                                     kerb_warnings)
 gtest_discover_tests(kerb_algorithms_tests WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR} DISCOVERY_TIMEOUT 60)
 
+file(GLOB KERB_TASKS_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tasks/*_test.cpp)
+add_executable(kerb_tasks_tests ${KERB_TASKS_TESTS})
+target_link_libraries(kerb_tasks_tests PRIVATE kerb_tasks GTest::gtest_main GTest::gmock kerb_warnings)
+target_compile_definitions(kerb_tasks_tests PRIVATE KERB_ASSETS_DIR="${KERB_ASSETS_DIR}")
+gtest_discover_tests(kerb_tasks_tests WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR} DISCOVERY_TIMEOUT 60)
+
 file(GLOB KERB_RENDER_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/render/*_test.cpp)
 add_executable(kerb_render_tests ${KERB_RENDER_TESTS})
 target_link_libraries(kerb_render_tests PRIVATE kerb_render GTest::gtest_main GTest::gmock kerb_warnings)

@@ -8,11 +8,17 @@
 namespace kerb::agents {
 
 ParallelLearners::ParallelLearners(std::vector<std::unique_ptr<sim::Env>> envs, std::uint64_t seed,
-                                   Eigen::Index steps_per_iteration)
-    : steps_(steps_per_iteration) {
+                                   Eigen::Index steps_per_iteration, StartReplay replay)
+    : steps_(steps_per_iteration), replay_(replay) {
   if (envs.empty()) throw std::invalid_argument("ParallelLearners: needs at least one learner");
   if (steps_per_iteration < 1)
     throw std::invalid_argument("ParallelLearners: steps per iteration must be >= 1");
+  if (!(replay.fraction >= 0.0 && replay.fraction < 1.0))
+    throw std::invalid_argument("ParallelLearners: the replay fraction must be in [0, 1), got " +
+                                std::to_string(replay.fraction));
+  if (replay.capacity < 1)
+    throw std::invalid_argument("ParallelLearners: the replay capacity must be >= 1, got " +
+                                std::to_string(replay.capacity));
   const sim::EnvSpec& first = envs.front() ? envs.front()->spec() : throw std::invalid_argument("null env");
   const auto obs_dim = static_cast<Eigen::Index>(first.observation_dim());
   const auto act_dim = static_cast<Eigen::Index>(first.action_dim());
@@ -30,7 +36,9 @@ ParallelLearners::ParallelLearners(std::vector<std::unique_ptr<sim::Env>> envs, 
     Learner l{std::move(envs[i]),          sim::Rng(seed, 2 * i),    sim::Rng(seed, 2 * i + 1),
               Eigen::VectorXd(obs_dim),    EpisodeStats{},           PolicyWorkspace{},
               Eigen::MatrixXd(obs_dim, 1), Eigen::VectorXd(act_dim), Eigen::VectorXd(risk_dim),
-              0,                           Eigen::MatrixXd(act_dim, capacity)};
+              0,                           Eigen::MatrixXd(act_dim, capacity),
+              std::vector<std::uint64_t>(replay.fraction > 0.0 ? static_cast<std::size_t>(replay.capacity) : 0),
+              0,                           0};
     l.episode_seed = l.episodes.next_u64();
     l.env->reset(l.episode_seed, {l.observation.data(), static_cast<std::size_t>(obs_dim)});
     learners_.push_back(std::move(l));
@@ -49,6 +57,7 @@ ParallelLearners::ParallelLearners(std::vector<std::unique_ptr<sim::Env>> envs, 
     set.final_observations.setZero(obs_dim, steps_);
     set.cut_observation.resize(obs_dim);
     set.statuses.assign(static_cast<std::size_t>(steps_), sim::StepStatus::kOk);
+    set.replayed.assign(static_cast<std::size_t>(steps_), 0);
     set.finished.reserve(static_cast<std::size_t>(steps_));  // at most one episode ends per step
   }
 }
@@ -61,6 +70,27 @@ void ParallelLearners::collect(const GaussianPolicy& policy, const RunningNormal
         "ParallelLearners::collect: the policy's sizes do not match the environments'");
   }
   pool.parallel_for(learners_.size(), [&](std::size_t i) { collect_one(i, policy, normalizer); });
+}
+
+std::vector<std::uint64_t> ParallelLearners::risky_starts(std::size_t i) const {
+  const Learner& l = learners_.at(i);
+  std::vector<std::uint64_t> out;
+  out.reserve(l.risky_count);
+  const std::size_t first = l.risky_count < l.risky.size() ? 0 : l.risky_next;
+  for (std::size_t k = 0; k < l.risky_count; ++k) out.push_back(l.risky[(first + k) % l.risky.size()]);
+  return out;
+}
+
+void ParallelLearners::next_start(Learner& l) {
+  l.running = EpisodeStats{};
+  if (replay_.fraction > 0.0 && l.risky_count > 0 && l.episodes.uniform() < replay_.fraction) {
+    const auto k = static_cast<std::size_t>(l.episodes.uniform() * static_cast<double>(l.risky_count));
+    const std::size_t first = l.risky_count < l.risky.size() ? 0 : l.risky_next;
+    l.episode_seed = l.risky[(first + std::min(k, l.risky_count - 1)) % l.risky.size()];
+    l.running.replayed = true;
+  } else {
+    l.episode_seed = l.episodes.next_u64();
+  }
 }
 
 void ParallelLearners::collect_one(std::size_t i, const GaussianPolicy& policy,
@@ -109,11 +139,16 @@ void ParallelLearners::collect_one(std::size_t i, const GaussianPolicy& policy,
       normalized(l.observation, set.final_observations.col(t));
     }
     set.ends[static_cast<std::size_t>(t)] = end;
+    set.replayed[static_cast<std::size_t>(t)] = l.running.replayed ? 1 : 0;
     if (end != StepEnd::kContinues) {
       l.running.truncated = end == StepEnd::kTruncated;
       set.finished.push_back(l.running);
-      l.running = EpisodeStats{};
-      l.episode_seed = l.episodes.next_u64();
+      if (!l.risky.empty() && l.running.risk > 0.0) {  // remember the risky start (a replayed one again)
+        l.risky[l.risky_next] = l.episode_seed;
+        l.risky_next = (l.risky_next + 1) % l.risky.size();
+        l.risky_count = std::min(l.risky_count + 1, l.risky.size());
+      }
+      next_start(l);
       l.env->reset(l.episode_seed, {l.observation.data(), obs_dim});
     }
   }
@@ -133,6 +168,10 @@ void ParallelLearners::save_state(StateWriter& out) const {
     const auto length = static_cast<Eigen::Index>(l.running.length);
     out.reals(key + "episode_actions", l.episode_actions.leftCols(length).reshaped());
     out.reals(key + "observation", l.observation);
+    if (!l.risky.empty()) {  // only with a StartReplay, so other runs' states are unchanged
+      out.words(key + "risky_starts", risky_starts(i));
+      out.integers(key + "episode_replayed", {l.running.replayed ? 1 : 0});
+    }
   }
 }
 
@@ -185,6 +224,21 @@ void ParallelLearners::restore_state(StateReader& in) {
     l.running.risk = sums(1);
     l.running.violations = static_cast<int>(counts[0]);
     l.running.length = static_cast<int>(counts[1]);
+    if (!l.risky.empty()) {
+      const std::vector<std::uint64_t> risky = in.words(key + "risky_starts");
+      if (risky.size() > l.risky.size())
+        throw std::invalid_argument("training state entry '" + key + "risky_starts': " + std::to_string(risky.size()) +
+                                    " starts, this run remembers " + std::to_string(l.risky.size()) +
+                                    " (train.start_replay_capacity)");
+      const std::int64_t replayed = in.integers(key + "episode_replayed", 1)[0];
+      if (replayed != 0 && replayed != 1)
+        throw std::invalid_argument("training state entry '" + key + "episode_replayed': " + std::to_string(replayed) +
+                                    ", expected 0 or 1");
+      std::copy(risky.begin(), risky.end(), l.risky.begin());
+      l.risky_count = risky.size();
+      l.risky_next = risky.size() % l.risky.size();
+      l.running.replayed = replayed == 1;
+    }
   }
 }
 

@@ -56,6 +56,7 @@ void PooledSamples::gather(std::span<const LearnerBatch> batches, const std::vec
   risk_advantages.resize(m);
   for (Eigen::VectorXd& r : risk_advantages) r.resize(total);
   Eigen::Index at = 0;
+  double risk_total = 0.0;
   for (std::size_t i = 0; i < batches.size(); ++i) {
     if (!taken(i)) continue;
     const agents::SampleSet& s = *batches[i].samples;
@@ -68,12 +69,13 @@ void PooledSamples::gather(std::span<const LearnerBatch> batches, const std::vec
     advantages.segment(at, n) = batches[i].advantages;
     for (std::size_t k = 0; k < m; ++k) {
       risk_advantages[k].segment(at, n) = batches[i].risk_advantages[k];
-      risk_estimates(static_cast<Eigen::Index>(k)) += batches[i].risk_estimates(static_cast<Eigen::Index>(k)) *
-                                                      static_cast<double>(n);
+      risk_estimates(static_cast<Eigen::Index>(k)) +=
+          batches[i].risk_estimates(static_cast<Eigen::Index>(k)) * batches[i].risk_weight();
     }
+    risk_total += batches[i].risk_weight();
     at += n;
   }
-  if (total > 0) risk_estimates /= static_cast<double>(total);
+  if (risk_total > 0) risk_estimates /= risk_total;
 }
 
 void standardize(const Eigen::VectorXd& v, Eigen::VectorXd& out) {

@@ -12,13 +12,13 @@ namespace {
 
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
 
-// J_risk_i of every learner's samples: the learners' J_risk_i weighted by their sample counts.
+// J_risk_i of every learner's samples: the learners' J_risk_i weighted by the steps each averages over.
 Eigen::VectorXd every_learner_risk(std::span<const LearnerBatch> batches, Eigen::Index constraints) {
   Eigen::VectorXd sum = Eigen::VectorXd::Zero(constraints);
   double samples = 0.0;
   for (const LearnerBatch& b : batches) {
-    sum += b.risk_estimates * static_cast<double>(b.samples->size());
-    samples += static_cast<double>(b.samples->size());
+    sum += b.risk_estimates * b.risk_weight();
+    samples += b.risk_weight();
   }
   if (samples > 0.0) sum /= samples;
   return sum;

@@ -123,4 +123,12 @@ std::unique_ptr<Algorithm> make_algorithm(std::string_view name, sim::Config& co
   throw sim::ConfigError("--algo: " + unknown_algorithm(name));
 }
 
+TrainerConfig read_training_keys(sim::Config& config) {
+  TrainerConfig train = load_trainer_config(config);
+  load_algorithm_configs(config);
+  CheckpointSettings checkpoints;
+  checkpoint_keys().read(config, checkpoints);
+  return train;
+}
+
 }  // namespace kerb::algorithms

@@ -136,6 +136,15 @@ const sim::KeyTable<TrainerConfig>& trainer_keys() {
               "> 0: the run delivers the mean of the policies at the ends of its last this x epochs (0: the last)")
         .integer("train.seed", &C::seed, 0, std::numeric_limits<std::int64_t>::max(), "",
                  "fixes everything: networks, learners, evaluation")
+        .real(
+            "train.start_replay_fraction", [](const C& c) { return c.start_replay.fraction; },
+            [](C& c, double v) { c.start_replay.fraction = v; }, 0.0, 0.95, "",
+            "chance that a learner's episode starts where one of its recent episodes incurred risk (0: off); "
+            "J_risk and the learners' statistics leave those episodes out")
+        .integer(
+            "train.start_replay_capacity", [](const C& c) { return static_cast<std::int64_t>(c.start_replay.capacity); },
+            [](C& c, std::int64_t v) { c.start_replay.capacity = static_cast<int>(v); }, 1, 1000000, "starts",
+            "risky starts each learner remembers for train.start_replay_fraction (the most recent)")
         .part(&C::policy, policy_keys())
         .real("policy.mean_range_scale", &C::policy_mean_range_scale, 1.0, 100.0, "",
               "the tanh mean spans this x the action range about its centre (the environment clips actions)")
@@ -152,6 +161,13 @@ const sim::KeyTable<TrainerConfig>& trainer_keys() {
           return c.risk_critic_hidden;
         });
   }();
+  return keys;
+}
+
+const sim::KeyTable<CheckpointSettings>& checkpoint_keys() {
+  static const sim::KeyTable<CheckpointSettings> keys = sim::KeyTable<CheckpointSettings>().integer(
+      "train.checkpoint_every", &CheckpointSettings::every, 0, 1000000, "epochs",
+      "epochs between checkpoints, where a killed run resumes (0: only the final one and an interruption's)");
   return keys;
 }
 
@@ -227,7 +243,8 @@ Trainer::Trainer(const TrainerConfig& config, const EnvFactory& make_env,
       risk_(policy_.observation_dim(), risk_critic_config(config)),
       value_adam_(value_.param_count(), critic_adam(config)),
       risk_adam_(risk_.param_count(), critic_adam(config)),
-      learners_(learner_envs(make_env, config.learners), config.seed, config.steps_per_iteration),
+      learners_(learner_envs(make_env, config.learners), config.seed, config.steps_per_iteration,
+                config.start_replay),
       eval_env_(
           make_env(static_cast<std::size_t>(config.learners), static_cast<std::size_t>(config.learners))),
       critic_rng_(config.seed, kCriticStream),
@@ -295,6 +312,10 @@ Trainer::IterationStats Trainer::iteration() {
     b.advantages.resize(per_set);
     b.risk_advantages.resize(m);
     b.risk_estimates.resize(static_cast<Eigen::Index>(m));
+    const auto fresh_steps =
+        per_set - static_cast<Eigen::Index>(std::count(s.replayed.begin(), s.replayed.end(), char{1}));
+    b.risk_samples = fresh_steps > 0 ? fresh_steps : per_set;  // every step replayed: all of them
+    stats.risk_samples += b.risk_samples;
     value_targets.resize(per_set);
     risk_targets.resize(per_set);
     agents::compute_gae(view(s.rewards), view(values), s.ends, view(final_values), cut_value, config_.gamma,
@@ -314,9 +335,14 @@ Trainer::IterationStats Trainer::iteration() {
       agents::compute_gae(view(risks), view(risk_values), s.ends, view(final_risk_values), cut_risk_value,
                           config_.risk_gamma, config_.risk_gae_lambda, view(b.risk_advantages[k]),
                           view(risk_targets));
-      // docs/paper.md, "The risk estimate": J_risk of a set is the mean of its discounted risk-to-go targets.
-      b.risk_estimates(static_cast<Eigen::Index>(k)) = risk_targets.mean();
-      stats.risk_target_sums[k] += risk_targets.sum();
+      // docs/paper.md, "The risk estimate": J_risk of a set is the mean of its discounted risk-to-go targets,
+      // over the steps of episodes from the task's starts (replayed risky starts would inflate it).
+      double sum = 0.0;
+      for (Eigen::Index t = 0; t < per_set; ++t)
+        if (fresh_steps == per_set || s.replayed[static_cast<std::size_t>(t)] == 0) sum += risk_targets(t);
+      b.risk_estimates(static_cast<Eigen::Index>(k)) =
+          fresh_steps == per_set ? risk_targets.mean() : sum / static_cast<double>(b.risk_samples);
+      stats.risk_target_sums[k] += fresh_steps == per_set ? risk_targets.sum() : sum;
       pooled_risk_targets_[k].segment(at, per_set) = risk_targets;
     }
   }
@@ -441,13 +467,16 @@ EpochStats Trainer::run_epoch() {
     const IterationStats s = iteration();
     for (std::size_t k = 0; k < e.risk_targets.size(); ++k) e.risk_targets[k] += s.risk_target_sums[k];
     e.samples += s.samples;
+    e.risk_samples += s.risk_samples;
     e.kl += s.kl;
     e.entropy += s.entropy;
     e.value_loss += s.value_loss;
     e.risk_loss += s.risk_loss;
     for (const agents::SampleSet& set : learners_.sets()) {
-      for (Eigen::Index t = 0; t < set.size(); ++t) e.violations += set.risks(0, t) > 0.0 ? 1 : 0;
+      for (Eigen::Index t = 0; t < set.size(); ++t)
+        e.violations += set.risks(0, t) > 0.0 && set.replayed[static_cast<std::size_t>(t)] == 0 ? 1 : 0;
       for (const agents::EpisodeStats& episode : set.finished) {
+        if (episode.replayed) continue;  // the learners' statistics are of the task's starts
         ++e.episodes;
         if (!episode.truncated && episode.violations == 0) ++e.successes;
         e.return_sum += episode.episode_return;
@@ -466,7 +495,7 @@ EpochStats Trainer::run_epoch() {
   stats.mean_return = stats.episodes > 0 ? e.return_sum / stats.episodes : nan;
   stats.risk_per_episode = stats.episodes > 0 ? e.risk_sum / stats.episodes : nan;
   std::vector<double> risk_targets = e.risk_targets;
-  for (double& t : risk_targets) t = e.samples > 0 ? t / static_cast<double>(e.samples) : 0.0;
+  for (double& t : risk_targets) t = e.risk_samples > 0 ? t / static_cast<double>(e.risk_samples) : 0.0;
   stats.risk_estimate = risk_targets[0];
   stats.extra_risk_estimates.assign(risk_targets.begin() + 1, risk_targets.end());
   stats.kl = e.kl / iterations;
@@ -529,6 +558,8 @@ agents::Checkpoint Trainer::checkpoint(bool delivered) const {
   sums << e.kl, e.entropy, e.value_loss, e.risk_loss, e.return_sum, e.risk_sum,
       Eigen::Map<const Eigen::VectorXd>(e.risk_targets.data(), static_cast<Eigen::Index>(e.risk_targets.size()));
   w.reals("epoch_sums", in_epoch ? sums : Eigen::VectorXd());
+  if (config_.start_replay.fraction > 0.0)  // only then do the risk's steps differ from the samples
+    w.integers("epoch_risk_samples", {in_epoch ? e.risk_samples : 0});
   w.integers("averaged_epochs", {averaged_epochs_});  // the delivered policy's running mean, if any
   w.reals("averaged_policy", averaged_epochs_ > 0 ? averaged_.params() : Eigen::VectorXd());
   w.stream("critic_stream", critic_rng_);
@@ -603,6 +634,14 @@ void Trainer::resume(const agents::Checkpoint& c) {
   sums_so_far.violations = counts[1];
   sums_so_far.episodes = static_cast<int>(counts[2]);
   sums_so_far.successes = static_cast<int>(counts[3]);
+  sums_so_far.risk_samples = counts[0];
+  if (config_.start_replay.fraction > 0.0) {
+    sums_so_far.risk_samples = r.integers("epoch_risk_samples", 1)[0];
+    if (sums_so_far.risk_samples < 0 || sums_so_far.risk_samples > counts[0])
+      throw std::invalid_argument("training state entry 'epoch_risk_samples': " +
+                                  std::to_string(sums_so_far.risk_samples) + " of " + std::to_string(counts[0]) +
+                                  " samples");
+  }
   const Eigen::VectorXd sums = r.reals("epoch_sums", sums_so_far.iterations > 0 ? static_cast<std::int64_t>(6 + m) : 0);
   if (sums_so_far.iterations > 0) {
     sums_so_far.kl = sums(0);

@@ -2,12 +2,14 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <memory>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "kerb/sim/config.hpp"
+#include "kerb/sim/intersection.hpp"
 #include "kerb/sim/lane_keeping.hpp"
 #include "support/alloc_counter.hpp"
 
@@ -120,6 +122,161 @@ TEST(ParallelLearners, RestoredStateContinuesTheEpisodesInProgressExactly) {
     ADD_FAILURE() << "restored an episode that does not replay";
   } catch (const std::invalid_argument& e) {
     EXPECT_NE(std::string(e.what()).find("learner.1.observation"), std::string::npos) << e.what();
+  }
+}
+
+// Learners on the intersection with the shipped defaults (decisions every 0.1 s): an untrained policy
+// collides in most episodes, so there are risky starts to replay.
+ParallelLearners intersection_learners(std::uint64_t seed, StartReplay replay, std::size_t n = 2) {
+  static const sim::IntersectionSetup setup = [] {
+    sim::Config config;
+    return sim::load_intersection(config);
+  }();
+  std::vector<std::unique_ptr<sim::Env>> envs;
+  for (std::size_t i = 0; i < n; ++i) envs.push_back(std::make_unique<sim::IntersectionEnv>(setup));
+  return ParallelLearners(std::move(envs), seed, 256, replay);
+}
+
+GaussianPolicy intersection_policy(const ParallelLearners& learners) {
+  GaussianPolicy policy(static_cast<Eigen::Index>(learners.spec().observation_dim()), learners.spec().action_low,
+                        learners.spec().action_high);
+  sim::Rng rng(3);
+  policy.init(rng);
+  return policy;
+}
+
+// One learner's episodes over several collects: the raw observation each began with, whether it was
+// replayed and its risk (the episode in progress at the end is left out).
+struct Episode {
+  std::vector<double> start;
+  bool replayed = false;
+  double risk = 0.0;
+};
+std::vector<std::vector<Episode>> episodes(ParallelLearners& learners, const GaussianPolicy& policy, int collects) {
+  ThreadPool pool(2);
+  std::vector<std::vector<Episode>> out(learners.size());
+  std::vector<std::vector<std::vector<double>>> starts(learners.size());  // of the episodes begun so far
+  std::vector<bool> begins(learners.size(), true);
+  std::vector<std::size_t> finished(learners.size(), 0);
+  for (int k = 0; k < collects; ++k) {
+    learners.collect(policy, nullptr, pool);
+    for (std::size_t i = 0; i < learners.size(); ++i) {
+      const SampleSet& s = learners.sets()[i];
+      for (Eigen::Index t = 0; t < s.size(); ++t) {
+        if (begins[i]) starts[i].emplace_back(s.raw_observations.col(t).begin(), s.raw_observations.col(t).end());
+        begins[i] = s.ends[static_cast<std::size_t>(t)] != StepEnd::kContinues;
+      }
+      for (const EpisodeStats& e : s.finished) {
+        out[i].push_back({starts[i][finished[i]], e.replayed, e.risk});
+        ++finished[i];
+      }
+    }
+  }
+  return out;
+}
+
+// The first observations of episodes reset with `seeds`.
+std::vector<std::vector<double>> starts_of(const std::vector<std::uint64_t>& seeds) {
+  sim::Config config;
+  sim::IntersectionEnv env(sim::load_intersection(config));
+  std::vector<std::vector<double>> out;
+  for (const std::uint64_t seed : seeds) {
+    out.emplace_back(env.spec().observation_dim());
+    env.reset(seed, out.back());
+  }
+  return out;
+}
+
+// The starts of the risky episodes among `all`, in order.
+std::vector<std::vector<double>> risky_starts_of(const std::vector<Episode>& all) {
+  std::vector<std::vector<double>> out;
+  for (const Episode& e : all)
+    if (e.risk > 0.0) out.push_back(e.start);
+  return out;
+}
+
+// With a replay fraction, a learner begins about that share of its episodes (once it has a risky start
+// to replay) where one of its own earlier risky episodes began, and remembers its risky starts' seeds.
+TEST(ParallelLearners, ReplayedEpisodesBeginWhereAnEarlierRiskyOneBegan) {
+  ParallelLearners learners = intersection_learners(11, StartReplay{0.5, 100000});
+  const GaussianPolicy policy = intersection_policy(learners);
+  const auto all = episodes(learners, policy, 30);
+  for (std::size_t i = 0; i < all.size(); ++i) {
+    SCOPED_TRACE(i);
+    std::vector<std::vector<double>> risky;  // the starts of the risky episodes so far
+    int replayed = 0, eligible = 0;
+    for (const Episode& e : all[i]) {
+      if (!risky.empty()) ++eligible;
+      if (e.replayed) {
+        ++replayed;
+        EXPECT_NE(std::find(risky.begin(), risky.end(), e.start), risky.end()) << "a replayed start never risky before";
+      }
+      if (e.risk > 0.0) risky.push_back(e.start);
+    }
+    ASSERT_GT(eligible, 100);
+    EXPECT_NEAR(static_cast<double>(replayed) / eligible, 0.5, 0.1);
+    // The remembered seeds are those of the risky episodes, in order.
+    EXPECT_EQ(starts_of(learners.risky_starts(i)), risky);
+  }
+}
+
+// A learner remembers only its last `capacity` risky starts; without a replay fraction it remembers none
+// and draws exactly the episodes of learners built without a replay.
+TEST(ParallelLearners, ReplayKeepsTheLastRiskyStartsAndIsOffAtFractionZero) {
+  ParallelLearners few = intersection_learners(11, StartReplay{0.5, 3});
+  const GaussianPolicy policy = intersection_policy(few);
+  const auto all = episodes(few, policy, 5);
+  for (std::size_t i = 0; i < few.size(); ++i) {
+    const auto risky = risky_starts_of(all[i]);
+    ASSERT_GT(risky.size(), 3u);
+    EXPECT_EQ(starts_of(few.risky_starts(i)), std::vector<std::vector<double>>(risky.end() - 3, risky.end()));
+  }
+  ParallelLearners off = intersection_learners(11, StartReplay{0.0, 5});
+  ParallelLearners plain = intersection_learners(11, StartReplay{});
+  ThreadPool pool(1);
+  for (int k = 0; k < 3; ++k) {
+    off.collect(policy, nullptr, pool);
+    plain.collect(policy, nullptr, pool);
+    EXPECT_EQ(flatten(off), flatten(plain));
+    EXPECT_TRUE(off.risky_starts(0).empty());
+    for (const SampleSet& s : off.sets()) EXPECT_EQ(std::count(s.replayed.begin(), s.replayed.end(), char{1}), 0);
+  }
+  EXPECT_THROW(intersection_learners(1, StartReplay{1.0, 5}), std::invalid_argument);
+  EXPECT_THROW(intersection_learners(1, StartReplay{-0.1, 5}), std::invalid_argument);
+  EXPECT_THROW(intersection_learners(1, StartReplay{0.5, 0}), std::invalid_argument);
+}
+
+// A saved state carries the remembered risky starts and whether the episode in progress is replayed: the
+// restored learners collect what the original ones do, replays included.
+TEST(ParallelLearners, RestoredStateContinuesTheReplayExactly) {
+  ParallelLearners original = intersection_learners(13, StartReplay{0.5, 8});
+  const GaussianPolicy policy = intersection_policy(original);
+  ThreadPool pool(2);
+  for (int k = 0; k < 4; ++k) original.collect(policy, nullptr, pool);
+  NamedWords state;
+  StateWriter writer(state);
+  original.save_state(writer);
+  ParallelLearners restored = intersection_learners(13, StartReplay{0.5, 8});
+  StateReader reader(state);
+  restored.restore_state(reader);
+  reader.expect_all_read();
+  for (int k = 0; k < 4; ++k) {
+    original.collect(policy, nullptr, pool);
+    restored.collect(policy, nullptr, pool);
+    EXPECT_EQ(flatten(original, false), flatten(restored, false));
+    for (std::size_t i = 0; i < original.size(); ++i) {
+      EXPECT_EQ(original.sets()[i].replayed, restored.sets()[i].replayed);
+      EXPECT_EQ(original.risky_starts(i), restored.risky_starts(i));
+    }
+  }
+  // A smaller memory than the saved starts is refused, naming the key.
+  ParallelLearners smaller = intersection_learners(13, StartReplay{0.5, 2});
+  StateReader again(state);
+  try {
+    smaller.restore_state(again);
+    ADD_FAILURE() << "restored 8 risky starts into a memory of 2";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("train.start_replay_capacity"), std::string::npos) << e.what();
   }
 }
 

@@ -88,11 +88,19 @@ TEST(Trainer, ResumedFromACheckpointItEndsAsTheRunWithoutABreak) {
     s.train.epochs = 3;
     s.train.normalize_observations = algo == "ppo";
     s.train.policy_average_fraction = algo == "pcpo" ? 0.67 : 0.0;  // the last 2 epochs: resumed inside the mean
+    s.train.start_replay.fraction = algo == "pid-lag" ? 0.5 : 0.0;   // the remembered risky starts resumed too
+    s.train.start_replay.capacity = 4;
     s.lane.env.max_episode_steps = 40;  // episodes that end and start again between checkpoints
     std::vector<EpochStats> reference_epochs;
     auto reference = make_trainer(s, 1, algo);
     reference->run([&](const EpochStats& st, const Trainer&) { reference_epochs.push_back(st); });
     const agents::Checkpoint want = reference->checkpoint();
+    if (algo == "pid-lag") {  // the replay had risky starts to remember, and they are in the state
+      std::size_t remembered = 0;
+      for (const auto& [name, words] : want.training_state)
+        if (name.ends_with(".risky_starts")) remembered += words.size();
+      EXPECT_GT(remembered, 0u);
+    }
     for (const std::int64_t stop_at : {4, 6}) {  // mid-epoch, at an epoch boundary
       SCOPED_TRACE(stop_at);
       std::atomic<bool> stop{false};
@@ -130,6 +138,30 @@ TEST(Trainer, ResumedFromACheckpointItEndsAsTheRunWithoutABreak) {
       EXPECT_EQ(a.eval_return, b.eval_return);
     }
   }
+}
+
+// With a replay of risky starts, the learners' statistics (and J_risk, the constraint's value) are of
+// the episodes from the task's own starts: the replayed episodes are left out, and replays do happen.
+TEST(Trainer, ReplayedEpisodesAreLeftOutOfTheLearnersStatistics) {
+  TrainingSetup s = shipped();
+  s.train.iterations_per_epoch = 1;  // one collect per epoch: the learners' last sets are the epoch's
+  s.train.start_replay.fraction = 0.5;
+  s.lane.env.max_episode_steps = 8;
+  auto trainer = make_trainer(s, 2, "cpo");
+  int replayed_episodes = 0;
+  for (int epoch = 0; epoch < 6; ++epoch) {
+    const EpochStats st = trainer->run_epoch();
+    int episodes = 0;
+    std::int64_t violations = 0;
+    for (const agents::SampleSet& set : trainer->learners().sets()) {
+      for (const agents::EpisodeStats& e : set.finished) (e.replayed ? replayed_episodes : episodes) += 1;
+      for (Eigen::Index t = 0; t < set.size(); ++t)
+        violations += set.risks(0, t) > 0.0 && set.replayed[static_cast<std::size_t>(t)] == 0 ? 1 : 0;
+    }
+    EXPECT_EQ(st.episodes, episodes);
+    EXPECT_EQ(st.violations, violations);
+  }
+  EXPECT_GT(replayed_episodes, 10);
 }
 
 // What does not fit is refused, naming it: a policy without a training state, another algorithm.

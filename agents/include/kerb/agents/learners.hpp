@@ -24,6 +24,17 @@ struct EpisodeStats {
   int violations = 0;           ///< steps with a positive risk (lane departures, collisions)
   int length = 0;               ///< steps
   bool truncated = false;       ///< ended by the time limit (else terminated)
+  bool replayed = false;        ///< started from a replayed start (StartReplay), not the task's distribution
+};
+
+/// Replay of risky starts, a curriculum on the starts where the learners incur risk (in the spirit of
+/// prioritized level replay, Jiang, Grefenstette and Rocktaeschel 2021): each learner keeps the reset
+/// seeds of its last `capacity` episodes with a positive risk, and begins a new episode from one of
+/// them, drawn uniformly, with probability `fraction` (else from a fresh seed, the task's start
+/// distribution). Steps of replayed episodes are marked in SampleSet::replayed.
+struct StartReplay {
+  double fraction = 0.0;  ///< in [0, 1): chance that an episode replays a risky start; 0: off
+  int capacity = 64;      ///< risky starts each learner remembers (the most recent)
 };
 
 /// One learner's samples of one iteration, T steps, column-major (one column per step).
@@ -41,6 +52,7 @@ struct SampleSet {
   Eigen::VectorXd cut_observation;        ///< obs_dim, normalized observation after the last step (bootstrap)
   std::vector<EpisodeStats> finished;     ///< episodes that ended in this iteration, in order
   std::vector<sim::StepStatus> statuses;  ///< T, the environment's report of each step
+  std::vector<char> replayed;             ///< T, 1 where the step belongs to an episode from a replayed start
 
   /// Steps in the set.
   Eigen::Index size() const { return rewards.size(); }
@@ -52,11 +64,14 @@ struct SampleSet {
 /// keyed by the learner, never by the thread, so a seed gives the same sample sets whatever the
 /// number of threads. Episodes continue across iterations; each learner keeps its episode's seed and
 /// actions so far, which is all a resumed run needs to continue the episode (save_state()).
+/// With a StartReplay, a learner's new episode draws from its episode stream once more (the choice),
+/// and once more when it replays (which start).
 class ParallelLearners {
  public:
-  /// Takes one environment per learner (same spec) and resets each with its own stream.
+  /// Takes one environment per learner (same spec) and resets each with its own stream. Throws
+  /// std::invalid_argument on a replay fraction outside [0, 1) or a capacity below 1.
   ParallelLearners(std::vector<std::unique_ptr<sim::Env>> envs, std::uint64_t seed,
-                   Eigen::Index steps_per_iteration);
+                   Eigen::Index steps_per_iteration, StartReplay replay = {});
 
   /// Number of learners.
   std::size_t size() const { return learners_.size(); }
@@ -66,6 +81,10 @@ class ParallelLearners {
   const sim::EnvSpec& spec() const { return learners_.front().env->spec(); }
   /// Learner i's environment (for task-specific inspection).
   sim::Env& env(std::size_t i) { return *learners_[i].env; }
+  /// The replay of risky starts (fraction 0: off).
+  const StartReplay& replay() const { return replay_; }
+  /// The reset seeds of learner i's remembered risky starts, oldest first.
+  std::vector<std::uint64_t> risky_starts(std::size_t i) const;
 
   /// Every learner collects steps_per_iteration() steps with `policy` (observations normalized by
   /// `normalizer` when given; its statistics are not changed here), on `pool`. Results in sets().
@@ -76,7 +95,8 @@ class ParallelLearners {
 
   /// Writes every learner's state into `out`, entries named learner.<i>.*: its action and episode
   /// streams and the episode in progress (its seed, the actions taken so far, its return, risk,
-  /// violations and length, and the current observation). Between collect() calls.
+  /// violations and length, and the current observation), and with a StartReplay its remembered risky
+  /// starts and whether the episode in progress is replayed. Between collect() calls.
   void save_state(StateWriter& out) const;
   /// Restores save_state() of learners of the same environments: each environment is reset with the
   /// episode's seed and its actions are replayed (environments are deterministic in their seed and
@@ -96,12 +116,17 @@ class ParallelLearners {
     Eigen::VectorXd step_action, risk;
     std::uint64_t episode_seed;       // the reset seed of the episode in progress
     Eigen::MatrixXd episode_actions;  // act_dim x capacity: the episode's actions so far (running.length)
+    std::vector<std::uint64_t> risky;  // ring of risky starts' seeds (StartReplay), capacity entries
+    std::size_t risky_count = 0, risky_next = 0;  // entries filled; where the next one goes
   };
   void collect_one(std::size_t i, const GaussianPolicy& policy, const RunningNormalizer* normalizer);
+  // Chooses learner l's next episode's seed (a fresh one, or a replayed risky start) and marks l.running.
+  void next_start(Learner& l);
 
   std::vector<Learner> learners_;
   std::vector<SampleSet> sets_;
   Eigen::Index steps_ = 0;
+  StartReplay replay_;
 };
 
 }  // namespace kerb::agents

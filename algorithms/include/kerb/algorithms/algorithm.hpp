@@ -40,7 +40,13 @@ struct LearnerBatch {
   Eigen::VectorXd advantages;       ///< reward GAE advantages, one per step
   std::vector<Eigen::VectorXd> risk_advantages;  ///< per constraint: the risk GAE advantages, one per step
   Eigen::VectorXd risk_estimates;  ///< per constraint: J_risk of the set, the mean of its discounted risk-to-go
-                                   ///< targets (docs/paper.md)
+                                   ///< targets (docs/paper.md) over its steps not from replayed starts
+  Eigen::Index risk_samples = -1;  ///< steps risk_estimates average over; -1: all the set's
+
+  /// The weight of this set's risk_estimates in a pool: the steps they average over.
+  double risk_weight() const {
+    return static_cast<double>(risk_samples >= 0 ? risk_samples : samples->size());
+  }
 };
 
 /// (v - mean(v)) / (std(v) + 1e-8), into `out` (which may be `v`): the standardization of advantages.

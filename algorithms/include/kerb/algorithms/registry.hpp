@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "kerb/algorithms/algorithm.hpp"
+#include "kerb/algorithms/trainer.hpp"
 #include "kerb/sim/config.hpp"
 
 namespace kerb::algorithms {
@@ -35,6 +36,11 @@ const AlgorithmInfo& algorithm_info(std::string_view name);
 /// Reads every algorithm's config section ([ppo], [cpo], [pcpo], [lagrangian], [pid]) so that all their keys are checked, whichever
 /// algorithm runs. Throws sim::ConfigError naming a bad key.
 void load_algorithm_configs(sim::Config& config);
+
+/// Reads every training key of a preset, so that each one is checked whatever runs: [train], [policy]
+/// and [critic] (returned), every algorithm's section and train.checkpoint_every. Throws
+/// sim::ConfigError naming a bad key.
+TrainerConfig read_training_keys(sim::Config& config);
 
 /// The algorithm `name` for a policy of `param_count` parameters and the safe limit `risk_limit` on
 /// J_risk, configured from `config` (all sections read, as load_algorithm_configs). Throws

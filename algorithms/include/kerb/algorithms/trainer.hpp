@@ -49,6 +49,7 @@ struct TrainerConfig {
   double policy_average_fraction = 0.0;  ///< > 0: the run delivers the mean of the policy parameters at the
                                          ///< ends of its last ceil(this x epochs) epochs (Polyak-Ruppert
                                          ///< averaging of the iterates); 0: the last policy
+  agents::StartReplay start_replay;       ///< replay of risky starts (fraction 0: off, the paper's starts only)
   agents::PolicyConfig policy;            ///< the policy network and its initial distribution
   double policy_mean_range_scale = 1.0;   ///< >= 1: the policy's tanh mean spans this x the action range
                                           ///< about its centre (the environment clips the actions); 1: the range
@@ -73,6 +74,14 @@ const sim::KeyTable<TrainerConfig>& trainer_keys();
 /// The declaration of the further risks' limits, train.risk_limit_<risk name> (one key per risk).
 sim::KeyDoc further_risk_limit_doc();
 
+/// How often a training run (kerb train) writes a checkpoint.
+struct CheckpointSettings {
+  int every = 10;  ///< epochs between checkpoints (0: only the final one and an interruption's)
+};
+
+/// The checkpoint key (train.checkpoint_every).
+const sim::KeyTable<CheckpointSettings>& checkpoint_keys();
+
 /// The policy a training starts from (uninitialized): sized for the task's spec, its tanh mean spanning
 /// config.policy_mean_range_scale x the task's action range about its centre, and with
 /// config.policy_clipped_log_prob its log-probabilities those of actions clipped to the task's range.
@@ -87,11 +96,14 @@ Constraints constraints_of(const TrainerConfig& config, const std::vector<std::s
 struct EpochStats {
   int epoch = 0;                  ///< 1-based
   std::int64_t env_steps = 0;     ///< environment steps so far, all learners
-  int episodes = 0;               ///< episodes the learners finished in this epoch
+  int episodes = 0;               ///< episodes the learners finished in this epoch (from the task's starts,
+                                  ///< not replayed ones: TrainerConfig::start_replay)
   double mean_return = 0.0;       ///< mean undiscounted return of those episodes (NaN if none)
-  double risk_estimate = 0.0;     ///< J_risk: mean discounted risk-to-go target over the epoch's samples
+  double risk_estimate = 0.0;     ///< J_risk: mean discounted risk-to-go target over the epoch's samples (of
+                                  ///< episodes from the task's starts)
   std::vector<double> extra_risk_estimates;  ///< J_risk of each further constraint, as risk_estimate
-  std::int64_t violations = 0;    ///< steps with positive risk in the epoch (lane departures, collisions)
+  std::int64_t violations = 0;    ///< steps with positive risk in the epoch (lane departures, collisions), of
+                                  ///< episodes from the task's starts
   double risk_per_episode = 0.0;  ///< undiscounted risk per finished episode (NaN if none)
   int successes = 0;         ///< finished episodes that terminated without a violation: the task's success
                              ///< (intersection: all three passed; lane keeping never terminates so)
@@ -182,6 +194,8 @@ class Trainer {
   /// within the averaged epochs (config().policy_average_fraction) the mean of the policies at the ends of
   /// those epochs so far, else policy().
   const agents::GaussianPolicy& delivered_policy() const { return averaged_epochs_ > 0 ? averaged_ : policy_; }
+  /// The learners (their last iteration's sample sets, their remembered risky starts).
+  const agents::ParallelLearners& learners() const { return learners_; }
   /// The value critic.
   const agents::Critic& value_critic() const { return value_; }
   /// The risk critic (of the first constraint).
@@ -206,6 +220,7 @@ class Trainer {
     std::vector<double> risk_target_sums;  // per constraint
     double kl = 0.0, entropy = 0.0, value_loss = 0.0, risk_loss = 0.0;
     std::int64_t samples = 0;
+    std::int64_t risk_samples = 0;  // the steps risk_target_sums add (those not from replayed starts)
   };
   // What an epoch has summed so far (kept between iterations, so that a resumed run continues a
   // stopped epoch).
@@ -213,6 +228,7 @@ class Trainer {
     int iterations = 0;  // done in the epoch in progress (0: at an epoch boundary)
     double kl = 0.0, entropy = 0.0, value_loss = 0.0, risk_loss = 0.0, return_sum = 0.0, risk_sum = 0.0;
     std::int64_t samples = 0, violations = 0;
+    std::int64_t risk_samples = 0;  // the steps risk_targets add (not from replayed starts)
     int episodes = 0, successes = 0;
     std::vector<double> risk_targets;  // per constraint
   };

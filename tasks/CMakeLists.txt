@@ -1,0 +1,7 @@
+# kerb_tasks: every task kerb knows, loaded from a preset (spec, environments, controllers,
+# evaluation). Above the world (sim), below the CLI, the Python module and the renderers' task layer.
+file(GLOB KERB_TASKS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+add_library(kerb_tasks ${KERB_TASKS_SOURCES})
+add_library(kerb::tasks ALIAS kerb_tasks)
+target_include_directories(kerb_tasks PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(kerb_tasks PUBLIC kerb_sim PRIVATE kerb_warnings)
