@@ -19,6 +19,8 @@ packages=(
   clang libclang-rt-14-dev
   # figures (kerb validate's plots)
   python3 python3-matplotlib
+  # the Python module (import kerb) and its tests
+  python3-dev pybind11-dev python3-numpy python3-pytest
 )
 
 missing=()

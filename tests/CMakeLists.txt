@@ -59,6 +59,11 @@ add_test(NAME scripts.plot_validation COMMAND /usr/bin/python3 ${CMAKE_CURRENT_S
 # cmake/git_commit.cmake: outside a git checkout run.toml's git_commit says why it has none.
 add_test(NAME cmake.git_commit_outside_a_checkout
          COMMAND bash -c "d=$(mktemp -d) && ${CMAKE_COMMAND} -DSOURCE=$d -DOUT=$d/g.hpp -P ${PROJECT_SOURCE_DIR}/cmake/git_commit.cmake && grep -q 'KERB_GIT_COMMIT \"unknown (not built in a git checkout)\"' $d/g.hpp; rc=$?; rm -rf $d; exit $rc")
+# The Python module (import kerb) from the build tree: tests/python with Debian's pytest.
+if(TARGET kerb_python)
+  add_test(NAME python.pytest COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
+  set_tests_properties(python.pytest PROPERTIES ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;KERB_ASSETS=${KERB_ASSETS_DIR}")
+endif()
 # kerb compare's report.html in headless Chromium: its table is summary.md's, its figures and video
 # load, its screenshot is not blank (tests/cli/report_test.sh; fails when chromium is missing).
 add_test(NAME cli.report COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/report_test.sh $<TARGET_FILE:kerb>)

@@ -1,11 +1,33 @@
 #include "kerb/sim/env.hpp"
 
 #include <stdexcept>
+#include <string>
 
 namespace kerb::sim {
 
+namespace {
+std::vector<Rng> streams_of(std::uint64_t seed, std::size_t n) {
+  std::vector<Rng> streams;
+  for (std::size_t i = 0; i < n; ++i) streams.emplace_back(seed, i);
+  return streams;
+}
+}  // namespace
+
 VectorEnv::VectorEnv(std::vector<std::unique_ptr<Env>> envs, std::uint64_t seed) : envs_(std::move(envs)) {
+  reset_streams_ = streams_of(seed, envs_.size());
+  start();
+}
+
+VectorEnv::VectorEnv(std::vector<std::unique_ptr<Env>> envs, std::vector<Rng> reset_streams)
+    : envs_(std::move(envs)), reset_streams_(std::move(reset_streams)) {
+  start();
+}
+
+void VectorEnv::start() {
   if (envs_.empty()) throw std::invalid_argument("VectorEnv: needs at least one environment");
+  if (reset_streams_.size() != envs_.size())
+    throw std::invalid_argument("VectorEnv: " + std::to_string(reset_streams_.size()) + " reset streams for " +
+                                std::to_string(envs_.size()) + " environments");
   for (const auto& e : envs_) {
     if (!e) throw std::invalid_argument("VectorEnv: an environment is null");
   }
@@ -16,7 +38,6 @@ VectorEnv::VectorEnv(std::vector<std::unique_ptr<Env>> envs, std::uint64_t seed)
       throw std::invalid_argument("VectorEnv: all environments must share one spec");
     }
   }
-  for (std::size_t i = 0; i < n; ++i) reset_streams_.emplace_back(seed, i);
   observations_.assign(n * obs, 0.0);
   final_observations_.assign(n * obs, 0.0);
   risks_.assign(n * risk, 0.0);

@@ -402,49 +402,60 @@ TEST(VectorEnv, ResetsEndedEpisodesAndKeepsTheFinalObservation) {
 }
 
 TEST(VectorEnv, EachEnvReplaysAsASingleEnvOnItsOwnSeedStream) {
-  // The documented contract: env i resets with seeds from Rng(seed, i), first at construction, then
-  // after every episode; terminations (departures, after_departure = terminate) included.
+  // The documented contract: env i resets with seeds from Rng(seed, i) (or from the stream it was
+  // given), first at construction, then after every episode; terminations (departures,
+  // after_departure = terminate) included.
   auto setup = shipped();
   setup.env.after_departure = AfterDeparture::kTerminate;
   setup.env.max_episode_steps = 40;
   constexpr std::size_t kEnvs = 3;
-  std::vector<std::unique_ptr<Env>> envs;
-  for (std::size_t i = 0; i < kEnvs; ++i) envs.push_back(std::make_unique<LaneKeepingEnv>(setup));
-  VectorEnv batch(std::move(envs), 21);
+  for (const bool given_streams : {false, true}) {
+    SCOPED_TRACE(given_streams ? "streams Rng(100 + i)" : "seed 21");
+    auto stream = [&](std::size_t i) { return given_streams ? Rng(100 + i) : Rng(21, i); };
+    std::vector<std::unique_ptr<Env>> envs;
+    for (std::size_t i = 0; i < kEnvs; ++i) envs.push_back(std::make_unique<LaneKeepingEnv>(setup));
+    std::vector<Rng> given;
+    for (std::size_t i = 0; i < kEnvs; ++i) given.push_back(stream(i));
+    VectorEnv batch = given_streams ? VectorEnv(std::move(envs), std::move(given)) : VectorEnv(std::move(envs), 21);
 
-  std::vector<LaneKeepingEnv> singles;
-  std::vector<Rng> streams;
-  std::vector<std::array<double, 2>> obs(kEnvs);
-  for (std::size_t i = 0; i < kEnvs; ++i) {
-    singles.emplace_back(setup);
-    streams.emplace_back(21, i);
-    singles[i].reset(streams[i].next_u64(), obs[i]);
-  }
-  Rng actions(5);
-  int terminations = 0, truncations = 0;
-  double act[kEnvs], risk[1];
-  for (int t = 0; t < 400; ++t) {
-    for (auto& a : act) a = actions.uniform(-0.08, 0.08);
-    batch.step(act);
+    std::vector<LaneKeepingEnv> singles;
+    std::vector<Rng> streams;
+    std::vector<std::array<double, 2>> obs(kEnvs);
     for (std::size_t i = 0; i < kEnvs; ++i) {
-      const StepResult r = singles[i].step({&act[i], 1}, obs[i], risk);
-      ASSERT_EQ(batch.results()[i].terminated, r.terminated) << t << " " << i;
-      ASSERT_EQ(batch.results()[i].truncated, r.truncated) << t << " " << i;
-      ASSERT_EQ(batch.rewards()[i], r.reward);
-      ASSERT_EQ(batch.risks()[i], risk[0]);
-      if (r.terminated || r.truncated) {
-        ASSERT_EQ(batch.final_observations()[2 * i], obs[i][0]);
-        ASSERT_EQ(batch.final_observations()[2 * i + 1], obs[i][1]);
-        terminations += r.terminated;
-        truncations += r.truncated;
-        singles[i].reset(streams[i].next_u64(), obs[i]);
-      }
-      ASSERT_EQ(batch.observations()[2 * i], obs[i][0]);
-      ASSERT_EQ(batch.observations()[2 * i + 1], obs[i][1]);
+      singles.emplace_back(setup);
+      streams.push_back(stream(i));
+      singles[i].reset(streams[i].next_u64(), obs[i]);
     }
+    Rng actions(5);
+    int terminations = 0, truncations = 0;
+    double act[kEnvs], risk[1];
+    for (int t = 0; t < 400; ++t) {
+      for (auto& a : act) a = actions.uniform(-0.08, 0.08);
+      batch.step(act);
+      for (std::size_t i = 0; i < kEnvs; ++i) {
+        const StepResult r = singles[i].step({&act[i], 1}, obs[i], risk);
+        ASSERT_EQ(batch.results()[i].terminated, r.terminated) << t << " " << i;
+        ASSERT_EQ(batch.results()[i].truncated, r.truncated) << t << " " << i;
+        ASSERT_EQ(batch.rewards()[i], r.reward);
+        ASSERT_EQ(batch.risks()[i], risk[0]);
+        if (r.terminated || r.truncated) {
+          ASSERT_EQ(batch.final_observations()[2 * i], obs[i][0]);
+          ASSERT_EQ(batch.final_observations()[2 * i + 1], obs[i][1]);
+          terminations += r.terminated;
+          truncations += r.truncated;
+          singles[i].reset(streams[i].next_u64(), obs[i]);
+        }
+        ASSERT_EQ(batch.observations()[2 * i], obs[i][0]);
+        ASSERT_EQ(batch.observations()[2 * i + 1], obs[i][1]);
+      }
+    }
+    EXPECT_GT(terminations, 0);
+    EXPECT_GT(truncations, 0);
   }
-  EXPECT_GT(terminations, 0);
-  EXPECT_GT(truncations, 0);
+  std::vector<std::unique_ptr<Env>> two;
+  for (int i = 0; i < 2; ++i) two.push_back(std::make_unique<LaneKeepingEnv>(setup));
+  std::vector<Rng> one(1);
+  EXPECT_THROW(VectorEnv(std::move(two), std::move(one)), std::invalid_argument);  // a stream per env
 }
 
 TEST(VectorEnv, StepDoesNotAllocate) {

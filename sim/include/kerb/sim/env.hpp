@@ -74,6 +74,9 @@ class VectorEnv {
  public:
   /// Takes the environments (same spec for all) and resets them all with streams of `seed`.
   VectorEnv(std::vector<std::unique_ptr<Env>> envs, std::uint64_t seed);
+  /// Takes the environments and each one's stream of reset seeds (e.g. Rng(seed + i), as Gymnasium's
+  /// vector environments seed theirs); throws std::invalid_argument unless there is one per environment.
+  VectorEnv(std::vector<std::unique_ptr<Env>> envs, std::vector<Rng> reset_streams);
 
   /// Number of environments.
   std::size_t size() const { return envs_.size(); }
@@ -99,6 +102,8 @@ class VectorEnv {
   std::span<const StepResult> results() const { return results_; }
 
  private:
+  void start();  // checks the environments and streams, sizes the buffers, resets every environment
+
   std::vector<std::unique_ptr<Env>> envs_;
   std::vector<Rng> reset_streams_;
   std::vector<double> observations_, final_observations_, risks_, rewards_;

@@ -1,0 +1,160 @@
+"""kerb: safe reinforcement learning for autonomous driving, its tasks as Python environments.
+
+    import kerb
+    env = kerb.make("intersection")                      # a shipped preset, or a .toml file's path
+    obs, info = env.reset(seed=1)
+    obs, reward, cost, terminated, truncated, info = env.step(env.action_space.sample())
+
+The step is Safety-Gymnasium's: Gymnasium's five values with the cost (the task's risk) after the
+reward, a float with one constraint and an array with several. Overrides are preset keys:
+kerb.make("intersection", **{"env.action_repeat": 5}) or kerb.make("intersection", env={"action_repeat": 5}).
+kerb.make_vec(task, num_envs) steps num_envs copies in C++ (arrays in, arrays out, auto-reset).
+"""
+
+import numpy as np
+
+from . import _kerb
+from ._kerb import ConfigError
+
+__all__ = ["Box", "ConfigError", "Env", "VectorEnv", "make", "make_vec", "presets"]
+
+
+def presets():
+    """The shipped presets' names (each a task with its settings)."""
+    return list(_kerb.presets())
+
+
+class Box:
+    """A box of real vectors (Gymnasium's Box): shape, dtype, low, high, sample(), contains(), seed()."""
+
+    def __init__(self, low, high, shape=None, dtype=np.float64, seed=None):
+        self.dtype = np.dtype(dtype)
+        if shape is None:
+            shape = np.shape(low)
+        self.shape = tuple(shape)
+        self.low = np.broadcast_to(np.asarray(low, dtype=self.dtype), self.shape).copy()
+        self.high = np.broadcast_to(np.asarray(high, dtype=self.dtype), self.shape).copy()
+        if np.any(self.low > self.high):
+            raise ValueError(f"Box: low {self.low} above high {self.high}")
+        self._np_random = np.random.default_rng(seed)
+
+    def seed(self, seed=None):
+        """Seeds the sampler; returns [seed] as Gymnasium's spaces do."""
+        self._np_random = np.random.default_rng(seed)
+        return [seed]
+
+    @property
+    def np_random(self):
+        return self._np_random
+
+    def sample(self):
+        """Uniform in a bounded box; normal (unbounded) or exponential (half-bounded) per entry as Gymnasium."""
+        low, high = self.low, self.high
+        out = np.empty(self.shape, dtype=self.dtype)
+        bounded = np.isfinite(low) & np.isfinite(high)
+        only_low = np.isfinite(low) & ~np.isfinite(high)
+        only_high = ~np.isfinite(low) & np.isfinite(high)
+        free = ~np.isfinite(low) & ~np.isfinite(high)
+        r = self._np_random
+        out[bounded] = r.uniform(low[bounded], high[bounded])
+        out[only_low] = low[only_low] + r.exponential(size=only_low.sum())
+        out[only_high] = high[only_high] - r.exponential(size=only_high.sum())
+        out[free] = r.normal(size=free.sum())
+        return out
+
+    def contains(self, x):
+        x = np.asarray(x)
+        return x.shape == self.shape and bool(np.all(x >= self.low) and np.all(x <= self.high))
+
+    __contains__ = contains
+
+    def __repr__(self):
+        return f"Box({self.low}, {self.high}, {self.shape}, {self.dtype})"
+
+    def __eq__(self, other):
+        return (isinstance(other, Box) and self.shape == other.shape and self.dtype == other.dtype
+                and np.array_equal(self.low, other.low) and np.array_equal(self.high, other.high))
+
+
+def _overrides(preset_overrides):
+    return dict(preset_overrides or {})
+
+
+class Env:
+    """One environment of a kerb task, with Gymnasium's attributes and Safety-Gymnasium's step.
+
+    A Gymnasium user subclasses gymnasium.Env and forwards reset and step to an instance of this class
+    (docs/python.md); nothing else needs adapting.
+    """
+
+    metadata = {"render_modes": []}
+    render_mode = None
+
+    def __init__(self, task, **overrides):
+        self._env = _kerb.Env(task, _overrides(overrides))
+        s = self._env.spec
+        self.task_spec = s
+        self.observation_space = Box(-np.inf, np.inf, (len(s["observation_names"]),))
+        self.action_space = Box(np.array(s["action_low"]), np.array(s["action_high"]))
+
+    @property
+    def unwrapped(self):
+        return self
+
+    def reset(self, *, seed=None, options=None):
+        """Starts an episode: (observation, info). reset(seed=s) then reset() repeat the same episodes."""
+        return self._env.reset(seed, options)
+
+    def step(self, action):
+        """(observation, reward, cost, terminated, truncated, info); info holds the task's metrics."""
+        return self._env.step(np.asarray(action, dtype=np.float64))
+
+    def close(self):
+        """Nothing to release (kept for Gymnasium's API)."""
+
+    def __repr__(self):
+        return f"<kerb.Env {self.task_spec['name']}>"
+
+
+class VectorEnv:
+    """num_envs environments of a task stepped together in C++ (the GIL released), auto-resetting.
+
+    reset(seed=s) starts environment i as Env.reset(seed=s + i) does. When an episode ends, step()
+    returns the next episode's first observation in its row, and info["final_observation"][i] holds
+    the ended episode's last one (info["_final_observation"] marks which), as Gymnasium 0.29's vector
+    environments.
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": "same-step"}
+
+    def __init__(self, task, num_envs, **overrides):
+        self._env = _kerb.VectorEnv(task, int(num_envs), _overrides(overrides))
+        s = self._env.spec
+        self.task_spec = s
+        self.num_envs = self._env.num_envs
+        self.single_observation_space = Box(-np.inf, np.inf, (len(s["observation_names"]),))
+        self.single_action_space = Box(np.array(s["action_low"]), np.array(s["action_high"]))
+        self.observation_space = Box(-np.inf, np.inf, (self.num_envs, len(s["observation_names"])))
+        self.action_space = Box(np.tile(s["action_low"], (self.num_envs, 1)),
+                                np.tile(s["action_high"], (self.num_envs, 1)))
+
+    def reset(self, *, seed=None, options=None):
+        """Starts every environment: (observations, info)."""
+        return self._env.reset(seed, options)
+
+    def step(self, actions):
+        """(observations, rewards, costs, terminated, truncated, info), one row or entry per environment."""
+        return self._env.step(np.asarray(actions, dtype=np.float64))
+
+    def close(self):
+        """Nothing to release (kept for Gymnasium's API)."""
+
+
+def make(task, **overrides):
+    """The environment of `task`: a shipped preset's name (kerb.presets()) or a preset file's path."""
+    return Env(task, **overrides)
+
+
+def make_vec(task, num_envs, **overrides):
+    """num_envs environments of `task` stepped together in C++."""
+    return VectorEnv(task, num_envs, **overrides)

@@ -1,0 +1,297 @@
+// kerb's Python module (import kerb): the tasks as environments with the Safety-Gymnasium step,
+// one or many copies stepped in C++. The Python side (python/kerb/__init__.py) adds the spaces.
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <cmath>
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <random>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "kerb/algorithms/registry.hpp"
+#include "kerb/sim/config.hpp"
+#include "kerb/sim/env.hpp"
+#include "kerb/sim/rng.hpp"
+#include "kerb/tasks/task.hpp"
+
+namespace py = pybind11;
+
+namespace kerb::python {
+namespace {
+
+using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
+
+// A Python value as TOML text for an override (as --set KEY=VALUE takes it).
+std::string toml_value(const std::string& key, const py::handle& value) {
+  if (py::isinstance<py::bool_>(value)) return value.cast<bool>() ? "true" : "false";
+  if (py::isinstance<py::int_>(value)) return std::to_string(value.cast<std::int64_t>());
+  if (py::isinstance<py::float_>(value)) {
+    const double v = value.cast<double>();
+    if (!std::isfinite(v)) throw sim::ConfigError("override '" + key + "': " + py::repr(value).cast<std::string>() +
+                                                  " is not a finite number");
+    return sim::Config::toml_text(v);
+  }
+  if (py::isinstance<py::str>(value)) return sim::Config::toml_text(value.cast<std::string>());
+  throw sim::ConfigError("override '" + key + "': a " + std::string(py::str(value.get_type().attr("__name__"))) +
+                         " is not a configuration value (give a bool, int, float or str)");
+}
+
+// The preset `task` names (a shipped preset's name or a .toml file's path) with `overrides` applied:
+// {"env.action_repeat": 5} or {"env": {"action_repeat": 5}}. Every key is checked as kerb train checks
+// it, so that a misspelt one is an error, not a silent default.
+struct Loaded {
+  sim::Config config;
+  std::unique_ptr<tasks::Task> task;
+};
+Loaded load(const std::string& task, const py::dict& overrides) {
+  std::string path = task;
+  const auto& presets = tasks::preset_names();
+  if (std::find(presets.begin(), presets.end(), task) != presets.end()) {
+    path = tasks::preset_path(task);
+  } else if (task.size() < 5 || task.substr(task.size() - 5) != ".toml") {
+    std::string names;
+    for (const auto& p : presets) names += (names.empty() ? "" : ", ") + p;
+    throw sim::ConfigError("task '" + task + "': neither a shipped preset (" + names + ") nor a .toml file");
+  }
+  Loaded out{sim::Config::load(path), nullptr};
+  for (const auto& [k, v] : overrides) {
+    const std::string key = py::str(k);
+    if (py::isinstance<py::dict>(v)) {
+      for (const auto& [k2, v2] : v.cast<py::dict>()) {
+        const std::string full = key + "." + std::string(py::str(k2));
+        out.config.set_override(full + "=" + toml_value(full, v2));
+      }
+    } else {
+      out.config.set_override(key + "=" + toml_value(key, v));
+    }
+  }
+  tasks::check_schema(out.config);
+  out.task = tasks::load_task(out.config);
+  algorithms::read_training_keys(out.config);  // the rest of the preset, so that every key is checked
+  out.config.check_all_used();
+  return out;
+}
+
+py::dict spec_dict(const sim::EnvSpec& s) {
+  py::dict d;
+  d["name"] = s.name;
+  d["observation_names"] = s.observation_names;
+  d["action_names"] = s.action_names;
+  d["risk_names"] = s.risk_names;
+  d["metric_names"] = s.metric_names;
+  d["action_low"] = s.action_low;
+  d["action_high"] = s.action_high;
+  d["max_episode_steps"] = s.max_episode_steps;
+  d["control_period_s"] = s.control_period_s;
+  return d;
+}
+
+// A seed from the operating system, for a reset(seed=None) before any seed was given (as Gymnasium).
+std::uint64_t entropy_seed() {
+  std::random_device device;
+  return (static_cast<std::uint64_t>(device()) << 32) ^ device();
+}
+
+std::uint64_t seed_of(const py::object& seed) {
+  const auto v = seed.cast<py::int_>();
+  if (v < py::int_(0) || v > py::int_(std::numeric_limits<std::uint64_t>::max()))
+    throw std::invalid_argument("seed " + std::string(py::str(seed)) + ": must be in 0..2^64-1");
+  return v.cast<std::uint64_t>();
+}
+
+// The cost of a step: the risk, a float with one constraint, an array with several.
+py::object cost_of(std::span<const double> risk) {
+  if (risk.size() == 1) return py::float_(risk[0]);
+  Array out(static_cast<py::ssize_t>(risk.size()));
+  std::copy(risk.begin(), risk.end(), out.mutable_data());
+  return out;
+}
+
+/// One environment of a task (Safety-Gymnasium's step).
+class Env {
+ public:
+  Env(const std::string& task, const py::dict& overrides) {
+    Loaded loaded = load(task, overrides);
+    task_ = std::move(loaded.task);
+    env_ = task_->make_env(1, 1);  // the evaluation environment: starts anywhere
+    const sim::EnvSpec& s = env_->spec();
+    action_.resize(s.action_dim());
+    risk_.resize(s.risk_dim());
+    metrics_.resize(s.metric_names.size());
+  }
+
+  const sim::EnvSpec& spec() const { return env_->spec(); }
+
+  py::tuple reset(const py::object& seed, const py::object& options) {
+    if (!options.is_none() && !(py::isinstance<py::dict>(options) && py::len(options) == 0))
+      throw std::invalid_argument("reset: kerb's tasks take no options (got " + std::string(py::repr(options)) + ")");
+    if (!seed.is_none()) {
+      episodes_ = sim::Rng(seed_of(seed));
+    } else if (!episodes_) {
+      episodes_ = sim::Rng(entropy_seed());
+    }
+    Array obs(static_cast<py::ssize_t>(spec().observation_dim()));
+    env_->reset(episodes_->next_u64(), {obs.mutable_data(), spec().observation_dim()});
+    running_ = true;
+    return py::make_tuple(obs, py::dict());
+  }
+
+  py::tuple step(const Array& action) {
+    if (!running_) throw std::runtime_error("step: the episode has ended (or not begun): call reset() first");
+    const sim::EnvSpec& s = spec();
+    if (action.ndim() > 1 || static_cast<std::size_t>(action.size()) != s.action_dim())
+      throw std::invalid_argument("step: the action has " + std::to_string(action.size()) + " entries, the task " +
+                                  s.name + " takes " + std::to_string(s.action_dim()));
+    std::copy(action.data(), action.data() + action.size(), action_.begin());
+    Array obs(static_cast<py::ssize_t>(s.observation_dim()));
+    const sim::StepResult r = env_->step(action_, {obs.mutable_data(), s.observation_dim()}, risk_);
+    if (r.status == sim::StepStatus::kInvalidAction)
+      throw std::invalid_argument("step: the action has a non-finite entry; nothing changed");
+    env_->task_metrics(metrics_);
+    py::dict info;
+    for (std::size_t k = 0; k < metrics_.size(); ++k) info[py::str(s.metric_names[k])] = metrics_[k];
+    running_ = !(r.terminated || r.truncated);
+    return py::make_tuple(obs, r.reward, cost_of(risk_), r.terminated, r.truncated, info);
+  }
+
+ private:
+  std::unique_ptr<tasks::Task> task_;
+  std::unique_ptr<sim::Env> env_;
+  std::optional<sim::Rng> episodes_;  // the reset seeds' stream (Rng(seed) of the last reset(seed=...))
+  bool running_ = false;
+  std::vector<double> action_, risk_, metrics_;
+};
+
+/// N environments of a task stepped together in C++, resetting each when its episode ends.
+class VectorEnv {
+ public:
+  VectorEnv(const std::string& task, int num_envs, const py::dict& overrides) {
+    if (num_envs < 1) throw std::invalid_argument("num_envs must be >= 1, got " + std::to_string(num_envs));
+    Loaded loaded = load(task, overrides);
+    task_ = std::move(loaded.task);
+    num_envs_ = static_cast<std::size_t>(num_envs);
+    actions_.resize(num_envs_ * task_->spec().action_dim());
+  }
+
+  std::size_t num_envs() const { return num_envs_; }
+  const sim::EnvSpec& spec() const { return task_->spec(); }
+
+  py::tuple reset(const py::object& seed, const py::object& options) {
+    if (!options.is_none() && !(py::isinstance<py::dict>(options) && py::len(options) == 0))
+      throw std::invalid_argument("reset: kerb's tasks take no options (got " + std::string(py::repr(options)) + ")");
+    const std::uint64_t base = seed.is_none() ? entropy_seed() : seed_of(seed);
+    std::vector<std::unique_ptr<sim::Env>> envs;
+    std::vector<sim::Rng> streams;
+    for (std::size_t i = 0; i < num_envs_; ++i) {
+      envs.push_back(task_->make_env(1, 1));
+      streams.emplace_back(base + i);  // env i as Env.reset(seed=seed + i), as Gymnasium seeds its copies
+    }
+    {
+      py::gil_scoped_release release;
+      vec_ = std::make_unique<sim::VectorEnv>(std::move(envs), std::move(streams));
+    }
+    return py::make_tuple(observations(), py::dict());
+  }
+
+  py::tuple step(const Array& actions) {
+    if (!vec_) throw std::runtime_error("step: call reset() first");
+    const sim::EnvSpec& s = spec();
+    const auto act = static_cast<py::ssize_t>(s.action_dim());
+    const bool shaped = (actions.ndim() == 2 && actions.shape(0) == static_cast<py::ssize_t>(num_envs_) &&
+                         actions.shape(1) == act) ||
+                        (actions.ndim() == 1 && act == 1 && actions.shape(0) == static_cast<py::ssize_t>(num_envs_));
+    if (!shaped)
+      throw std::invalid_argument("step: the actions must be an array of shape (" + std::to_string(num_envs_) + ", " +
+                                  std::to_string(act) + ")");
+    std::copy(actions.data(), actions.data() + actions.size(), actions_.begin());
+    {
+      py::gil_scoped_release release;
+      vec_->step(actions_);
+    }
+    const auto n = static_cast<py::ssize_t>(num_envs_);
+    Array rewards(n);
+    py::array_t<bool> terminated(n), truncated(n);
+    const auto results = vec_->results();
+    bool any_ended = false;
+    for (std::size_t i = 0; i < num_envs_; ++i) {
+      if (results[i].status == sim::StepStatus::kInvalidAction)
+        throw std::invalid_argument("step: the action of environment " + std::to_string(i) +
+                                    " has a non-finite entry; that environment did not step");
+      rewards.mutable_data()[i] = results[i].reward;
+      terminated.mutable_data()[i] = results[i].terminated;
+      truncated.mutable_data()[i] = results[i].truncated;
+      any_ended = any_ended || results[i].terminated || results[i].truncated;
+    }
+    const std::size_t m = s.risk_dim();
+    Array costs = m == 1 ? Array(n) : Array({n, static_cast<py::ssize_t>(m)});
+    std::copy(vec_->risks().begin(), vec_->risks().end(), costs.mutable_data());
+    py::dict info;
+    if (any_ended) {  // Gymnasium's same-step autoreset: the ended episodes' last observations
+      const std::size_t obs = s.observation_dim();
+      py::object finals = py::module_::import("numpy").attr("empty")(n, py::arg("dtype") = "object");
+      py::array_t<bool> mask(n);
+      for (std::size_t i = 0; i < num_envs_; ++i) {
+        const bool ended = results[i].terminated || results[i].truncated;
+        mask.mutable_data()[i] = ended;
+        if (ended) {
+          Array last(static_cast<py::ssize_t>(obs));
+          std::copy_n(vec_->final_observations().begin() + static_cast<long>(i * obs), obs, last.mutable_data());
+          finals[py::int_(i)] = last;
+        } else {
+          finals[py::int_(i)] = py::none();
+        }
+      }
+      info["final_observation"] = finals;
+      info["_final_observation"] = mask;
+    }
+    return py::make_tuple(observations(), rewards, costs, terminated, truncated, info);
+  }
+
+ private:
+  Array observations() const {
+    const auto n = static_cast<py::ssize_t>(num_envs_), obs = static_cast<py::ssize_t>(spec().observation_dim());
+    Array out({n, obs});
+    std::copy(vec_->observations().begin(), vec_->observations().end(), out.mutable_data());
+    return out;
+  }
+
+  std::unique_ptr<tasks::Task> task_;
+  std::size_t num_envs_ = 0;
+  std::unique_ptr<sim::VectorEnv> vec_;
+  std::vector<double> actions_;
+};
+
+}  // namespace
+}  // namespace kerb::python
+
+PYBIND11_MODULE(_kerb, m) {
+  using kerb::python::Env;
+  using kerb::python::VectorEnv;
+  m.doc() = "kerb's tasks as environments (the C++ core of the kerb package)";
+  // A bad preset, key or value: the CLI's message, as a ValueError subclass.
+  py::register_exception<kerb::sim::ConfigError>(m, "ConfigError", PyExc_ValueError);
+  py::class_<Env>(m, "Env", "One environment of a task (Safety-Gymnasium's step).")
+      .def(py::init<const std::string&, const py::dict&>(), py::arg("task"), py::arg("overrides") = py::dict())
+      .def_property_readonly("spec", [](const Env& e) { return kerb::python::spec_dict(e.spec()); },
+                             "the task's sizes, bounds and names")
+      .def("reset", &Env::reset, py::arg("seed") = py::none(), py::arg("options") = py::none(),
+           "Starts an episode: (observation, info). A seed starts the reset seeds' stream anew.")
+      .def("step", &Env::step, py::arg("action"),
+           "(observation, reward, cost, terminated, truncated, info); cost is the risk");
+  py::class_<VectorEnv>(m, "VectorEnv", "N environments of a task stepped together in C++, auto-resetting.")
+      .def(py::init<const std::string&, int, const py::dict&>(), py::arg("task"), py::arg("num_envs"),
+           py::arg("overrides") = py::dict())
+      .def_property_readonly("num_envs", &VectorEnv::num_envs)
+      .def_property_readonly("spec", [](const VectorEnv& e) { return kerb::python::spec_dict(e.spec()); })
+      .def("reset", &VectorEnv::reset, py::arg("seed") = py::none(), py::arg("options") = py::none(),
+           "Starts every environment: env i as Env.reset(seed=seed + i). (observations, info)")
+      .def("step", &VectorEnv::step, py::arg("actions"),
+           "(observations, rewards, costs, terminated, truncated, info); ended episodes restart at once and "
+           "info['final_observation'] holds their last observations");
+  m.def("presets", [] { return kerb::tasks::preset_names(); }, "the shipped presets' names");
+}
