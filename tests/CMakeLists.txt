@@ -62,7 +62,8 @@ add_test(NAME cmake.git_commit_outside_a_checkout
 # The Python module (import kerb) from the build tree: tests/python with Debian's pytest.
 if(TARGET kerb_python)
   add_test(NAME python.pytest COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
-  set_tests_properties(python.pytest PROPERTIES ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;KERB_ASSETS=${KERB_ASSETS_DIR}")
+  set_tests_properties(python.pytest PROPERTIES ENVIRONMENT
+                       "PYTHONPATH=${CMAKE_BINARY_DIR}/python;KERB_ASSETS=${KERB_ASSETS_DIR};KERB_BIN=$<TARGET_FILE:kerb>")
 endif()
 # kerb compare's report.html in headless Chromium: its table is summary.md's, its figures and video
 # load, its screenshot is not blank (tests/cli/report_test.sh; fails when chromium is missing).

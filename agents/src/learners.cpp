@@ -72,12 +72,21 @@ void ParallelLearners::collect(const GaussianPolicy& policy, const RunningNormal
   pool.parallel_for(learners_.size(), [&](std::size_t i) { collect_one(i, policy, normalizer); });
 }
 
+namespace {
+// The k-th oldest of the risky starts a learner remembers (a ring: once full, the oldest is where the
+// next one goes).
+template <class L>
+std::uint64_t risky_start(const L& l, std::size_t k) {
+  const std::size_t oldest = l.risky_count < l.risky.size() ? 0 : l.risky_next;
+  return l.risky[(oldest + k) % l.risky.size()];
+}
+}  // namespace
+
 std::vector<std::uint64_t> ParallelLearners::risky_starts(std::size_t i) const {
   const Learner& l = learners_.at(i);
   std::vector<std::uint64_t> out;
   out.reserve(l.risky_count);
-  const std::size_t first = l.risky_count < l.risky.size() ? 0 : l.risky_next;
-  for (std::size_t k = 0; k < l.risky_count; ++k) out.push_back(l.risky[(first + k) % l.risky.size()]);
+  for (std::size_t k = 0; k < l.risky_count; ++k) out.push_back(risky_start(l, k));
   return out;
 }
 
@@ -85,8 +94,7 @@ void ParallelLearners::next_start(Learner& l) {
   l.running = EpisodeStats{};
   if (replay_.fraction > 0.0 && l.risky_count > 0 && l.episodes.uniform() < replay_.fraction) {
     const auto k = static_cast<std::size_t>(l.episodes.uniform() * static_cast<double>(l.risky_count));
-    const std::size_t first = l.risky_count < l.risky.size() ? 0 : l.risky_next;
-    l.episode_seed = l.risky[(first + std::min(k, l.risky_count - 1)) % l.risky.size()];
+    l.episode_seed = risky_start(l, std::min(k, l.risky_count - 1));
     l.running.replayed = true;
   } else {
     l.episode_seed = l.episodes.next_u64();

@@ -14,9 +14,9 @@ kerb.make_vec(task, num_envs) steps num_envs copies in C++ (arrays in, arrays ou
 import numpy as np
 
 from . import _kerb
-from ._kerb import ConfigError
+from ._kerb import ConfigError, Policy
 
-__all__ = ["Box", "ConfigError", "Env", "VectorEnv", "make", "make_vec", "presets"]
+__all__ = ["Box", "ConfigError", "Env", "Policy", "VectorEnv", "load_policy", "make", "make_vec", "presets"]
 
 
 def presets():
@@ -158,3 +158,9 @@ def make(task, **overrides):
 def make_vec(task, num_envs, **overrides):
     """num_envs environments of `task` stepped together in C++."""
     return VectorEnv(task, num_envs, **overrides)
+
+
+def load_policy(checkpoint):
+    """A trained policy (a kerb train checkpoint, checkpoints/*.kerbckpt): policy.act(obs) is its mean action,
+    for one observation or a batch, with the run's observation normalizer applied."""
+    return Policy(str(checkpoint))

@@ -13,6 +13,8 @@
 #include <string>
 #include <vector>
 
+#include "kerb/agents/checkpoint.hpp"
+#include "kerb/agents/policy.hpp"
 #include "kerb/algorithms/registry.hpp"
 #include "kerb/sim/config.hpp"
 #include "kerb/sim/env.hpp"
@@ -266,6 +268,42 @@ class VectorEnv {
   std::vector<double> actions_;
 };
 
+/// A trained policy from a checkpoint (kerb train's checkpoints/*.kerbckpt), acting with its mean action.
+class Policy {
+ public:
+  explicit Policy(const std::string& path) : checkpoint_(agents::load_checkpoint(path)) {}
+
+  Eigen::Index observation_dim() const { return checkpoint_.policy.observation_dim(); }
+  Eigen::Index action_dim() const { return checkpoint_.policy.action_dim(); }
+
+  // The mean action of one observation (obs_dim,) or of a batch (N, obs_dim), normalized as in training.
+  Array act(const Array& observations) {
+    const Eigen::Index obs = observation_dim();
+    const bool one = observations.ndim() == 1;
+    if (!((one && observations.shape(0) == obs) || (observations.ndim() == 2 && observations.shape(1) == obs)))
+      throw std::invalid_argument("act: the observations must have shape (" + std::to_string(obs) + ",) or (N, " +
+                                  std::to_string(obs) + ")");
+    const Eigen::Index n = one ? 1 : observations.shape(0);
+    state_.resize(obs, n);  // column k: observation k (the input is row-major N x obs_dim)
+    state_ = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+        observations.data(), n, obs).transpose();
+    if (!state_.allFinite()) throw std::invalid_argument("act: an observation has a non-finite entry");
+    if (checkpoint_.normalizer) checkpoint_.normalizer->normalize(state_, state_);
+    const Eigen::MatrixXd& mean = checkpoint_.policy.mean_action(state_, ws_);
+    const auto a = static_cast<py::ssize_t>(action_dim());
+    Array out = one ? Array(a) : Array({static_cast<py::ssize_t>(n), a});
+    Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(out.mutable_data(), n,
+                                                                                        action_dim()) =
+        mean.transpose();
+    return out;
+  }
+
+ private:
+  agents::Checkpoint checkpoint_;
+  agents::PolicyWorkspace ws_;
+  Eigen::MatrixXd state_;
+};
+
 }  // namespace
 }  // namespace kerb::python
 
@@ -293,5 +331,12 @@ PYBIND11_MODULE(_kerb, m) {
       .def("step", &VectorEnv::step, py::arg("actions"),
            "(observations, rewards, costs, terminated, truncated, info); ended episodes restart at once and "
            "info['final_observation'] holds their last observations");
+  using kerb::python::Policy;
+  py::class_<Policy>(m, "Policy", "A trained policy from a checkpoint, acting with its mean action.")
+      .def(py::init<const std::string&>(), py::arg("checkpoint"))
+      .def_property_readonly("observation_dim", &Policy::observation_dim)
+      .def_property_readonly("action_dim", &Policy::action_dim)
+      .def("act", &Policy::act, py::arg("observations"),
+           "The mean action of an observation (obs_dim,) or of a batch (N, obs_dim), as kerb eval drives it");
   m.def("presets", [] { return kerb::tasks::preset_names(); }, "the shipped presets' names");
 }

@@ -161,3 +161,61 @@ def test_the_vector_env_takes_one_column_for_one_action():
     vec.reset(seed=2)
     b = vec.step(np.zeros(3))
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """A one-epoch kerb train run (lane keeping, the paper's settings) from the CLI of the same build."""
+    kerb_bin = os.environ.get("KERB_BIN")
+    if not kerb_bin:
+        pytest.skip("KERB_BIN (the kerb executable) is not set; ctest sets it")
+    out = tmp_path_factory.mktemp("run")
+    subprocess.run([kerb_bin, "train", "--task", "lane_keeping", "--algo", "ppo", "--epochs", "1",
+                    "--set", "train.normalize_observations=true", "--out", str(out / "ppo")],
+                   check=True, capture_output=True)
+    return kerb_bin, out / "ppo" / "checkpoints" / "final.kerbckpt"
+
+
+def test_a_loaded_policy_acts_as_kerb_inspect_says(trained):
+    kerb_bin, checkpoint = trained
+    policy = kerb.load_policy(checkpoint)
+    assert (policy.observation_dim, policy.action_dim) == (2, 1)
+    observations = np.array([[0.3, 0.0], [-0.25, 0.05]])
+    printed = subprocess.run([kerb_bin, "inspect", "--checkpoint", str(checkpoint),
+                              *[a for o in observations for a in ("--observation", f"{o[0]!r},{o[1]!r}")]],
+                             check=True, capture_output=True, text=True).stdout
+    means = [float(line.split("| mean")[1].split()[0]) for line in printed.splitlines() if "| mean" in line]
+    assert len(means) == 2, printed
+    batch = policy.act(observations)
+    assert batch.shape == (2, 1)
+    for k, o in enumerate(observations):
+        single = policy.act(o)
+        assert single.shape == (1,) and single[0] == batch[k, 0]
+        assert abs(single[0] - means[k]) <= 5e-6, printed  # kerb inspect prints 5 decimals
+    with pytest.raises(ValueError, match="shape"):
+        policy.act(np.zeros(3))
+    with pytest.raises(ValueError, match="non-finite"):
+        policy.act(np.array([np.nan, 0.0]))
+    with pytest.raises(Exception, match="nonexistent"):
+        kerb.load_policy("/nonexistent/final.kerbckpt")
+
+
+def test_a_loaded_policy_drives_the_env_as_kerb_eval_evaluates_it(trained):
+    kerb_bin, checkpoint = trained
+    printed = subprocess.run([kerb_bin, "eval", "--checkpoint", str(checkpoint), "--episodes", "3"],
+                             check=True, capture_output=True, text=True).stdout
+    mean_return = float(printed.split("mean return")[1].split()[0])
+    policy = kerb.load_policy(checkpoint)
+    env = kerb.make(str(checkpoint.parent.parent / "config.toml"))
+    returns = []
+    obs, _ = env.reset(seed=1)  # kerb eval --seed 1: episode k's reset seed is the k-th draw of Rng(1)
+    for _ in range(3):
+        total = 0.0
+        while True:
+            obs, reward, cost, terminated, truncated, _ = env.step(policy.act(obs))
+            total += reward
+            if terminated or truncated:
+                break
+        returns.append(total)
+        obs, _ = env.reset()
+    assert abs(np.mean(returns) - mean_return) < 1e-3 * max(1.0, abs(mean_return))
