@@ -58,6 +58,8 @@ else()
   message(STATUS "kerb: instruction set: the compiler's default (KERB_ARCH=${KERB_ARCH})")
 endif()
 
+include(GNUInstallDirs)  # where `cmake --install` puts headers, libraries, the CLI and the assets
+
 # Every dependency comes from Debian's packages (see install-deps.sh, the one list).
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(fmt REQUIRED)
@@ -88,6 +90,10 @@ option(KERB_PYTHON "Build the Python module (import kerb)" ON)
 if(KERB_PYTHON)
   add_subdirectory(python)
 endif()
+
+# `cmake --install`: the libraries as kerb::sim, kerb::agents, ... for find_package(kerb), the CLI, the
+# assets and the Python package (cmake/install.cmake).
+include(cmake/install.cmake)
 
 if(PROJECT_IS_TOP_LEVEL)
   include(CTest)

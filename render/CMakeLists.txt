@@ -10,8 +10,8 @@ find_package(Threads REQUIRED)
 file(GLOB KERB_RENDER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 add_library(kerb_render ${KERB_RENDER_SOURCES})
 add_library(kerb::render ALIAS kerb_render)
-target_include_directories(kerb_render PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_include_directories(kerb_render PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_include_directories(kerb_render SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 # Only libOSMesa provides the GL entry points: never link libGL into the same program.
 target_link_libraries(kerb_render PUBLIC kerb_sim kerb_tasks ${OpenCV_LIBS} PRIVATE PkgConfig::OSMESA PkgConfig::FFMPEG fmt::fmt Threads::Threads
-                                          kerb_warnings)
+                                          $<BUILD_INTERFACE:kerb_warnings>)

@@ -3,5 +3,5 @@
 file(GLOB KERB_TASKS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 add_library(kerb_tasks ${KERB_TASKS_SOURCES})
 add_library(kerb::tasks ALIAS kerb_tasks)
-target_include_directories(kerb_tasks PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(kerb_tasks PUBLIC kerb_sim PRIVATE kerb_warnings)
+target_include_directories(kerb_tasks PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(kerb_tasks PUBLIC kerb_sim PRIVATE $<BUILD_INTERFACE:kerb_warnings>)

@@ -279,7 +279,10 @@ std::string key_comment(const std::string& doc, const std::string& unit) {
 
 std::string assets_dir() {
   if (const char* env = std::getenv("KERB_ASSETS"); env && *env) return env;
-  return KERB_ASSETS_DIR;
+  // The source tree's assets while it exists, else those `cmake --install` copied.
+  std::error_code error;
+  if (std::filesystem::is_directory(KERB_ASSETS_DIR, error)) return KERB_ASSETS_DIR;
+  return KERB_INSTALLED_ASSETS_DIR;
 }
 
 }  // namespace kerb::sim

@@ -102,7 +102,8 @@ class Config {
   std::string source_ = "<defaults>";
 };
 
-/// The directory of kerb's shipped assets: $KERB_ASSETS if set, else the one the build recorded.
+/// The directory of kerb's shipped assets: $KERB_ASSETS if set, else the source tree's the build recorded,
+/// else (that tree gone) the installed copy, <prefix>/share/kerb/assets.
 std::string assets_dir();
 
 }  // namespace kerb::sim
