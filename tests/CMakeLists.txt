@@ -66,7 +66,9 @@ if(TARGET kerb_python)
                        "PYTHONPATH=${CMAKE_BINARY_DIR}/python;KERB_ASSETS=${KERB_ASSETS_DIR};KERB_BIN=$<TARGET_FILE:kerb>")
 endif()
 # cmake --install into a fresh prefix and an outside project built with find_package(kerb) against it.
-add_test(NAME cmake.install COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/install_test.sh ${CMAKE_BINARY_DIR})
+# The outside project is compiled and linked with this build's flags (the sanitizers' under asan).
+add_test(NAME cmake.install COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/install_test.sh ${CMAKE_BINARY_DIR}
+                                    "${CMAKE_CXX_FLAGS}" "${CMAKE_EXE_LINKER_FLAGS}")
 # kerb compare's report.html in headless Chromium: its table is summary.md's, its figures and video
 # load, its screenshot is not blank (tests/cli/report_test.sh; fails when chromium is missing).
 add_test(NAME cli.report COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/report_test.sh $<TARGET_FILE:kerb>)

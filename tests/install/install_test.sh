@@ -1,9 +1,12 @@
 #!/usr/bin/env bash
 # cmake --install of a kerb build into a fresh prefix, then an outside project (tests/install/consumer)
 # configured with find_package(kerb), built against the installed tree alone and run; and the installed
-# CLI and Python package. Usage: install_test.sh BUILD_DIR
+# CLI and Python package. Usage: install_test.sh BUILD_DIR [CXX_FLAGS [EXE_LINKER_FLAGS]] (the build's own,
+# e.g. the sanitizers', which an outside project linking its static libraries needs too).
 set -euo pipefail
 build=$1
+cxx_flags=${2:-}
+linker_flags=${3:-}
 here=$(cd "$(dirname "$0")" && pwd)
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
@@ -12,7 +15,8 @@ test -f "$work/prefix/lib/cmake/kerb/kerbConfig.cmake" || { echo "no kerbConfig.
 test -f "$work/prefix/include/kerb/tasks/task.hpp" || { echo "no headers installed"; exit 1; }
 test -f "$work/prefix/share/kerb/assets/presets/intersection.toml" || { echo "no assets installed"; exit 1; }
 cmake -S "$here/consumer" -B "$work/consumer" -G Ninja -DCMAKE_PREFIX_PATH="$work/prefix" -DCMAKE_BUILD_TYPE=Release \
-  > "$work/configure.log" || { cat "$work/configure.log"; exit 1; }
+  -DCMAKE_CXX_FLAGS="$cxx_flags" -DCMAKE_EXE_LINKER_FLAGS="$linker_flags" > "$work/configure.log" ||
+  { cat "$work/configure.log"; exit 1; }
 cmake --build "$work/consumer" > "$work/build.log" || { cat "$work/build.log"; exit 1; }
 # The installed tree's own assets (the variable set, as an installed kerb uses them once the source is gone).
 out=$(KERB_ASSETS="$work/prefix/share/kerb/assets" "$work/consumer/consumer")
