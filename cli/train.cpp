@@ -342,15 +342,10 @@ int run_train(const TrainOptions& o) {
 
   std::ofstream progress(dir / "progress.csv", resuming ? std::ios::app : std::ios::trunc);
   if (!progress) throw std::runtime_error(fmt::format("cannot write '{}'", (dir / "progress.csv").string()));
+  const std::vector<algorithms::ProgressColumn> columns =
+      algorithms::progress_columns(trainer.metric_names(), trainer.risk_names());
   if (!resuming) {  // a resumed run appends to the header and rows it keeps
-    progress << "epoch,env_steps,episodes,mean_return,risk_estimate,violations,risk_per_episode,successes,eval_"
-                "return,"
-                "eval_risk_estimate,eval_violations,eval_return_se,eval_success_rate,kl,entropy,value_loss,"
-                "risk_loss,"
-                "seconds,steps_per_s";
-    for (const auto& name : trainer.metric_names()) progress << ",eval_" << name;  // task-specific columns
-    for (std::size_t k = 1; k < trainer.risk_names().size(); ++k)  // the further constraints' J_risk
-      progress << ",risk_estimate_" << trainer.risk_names()[k] << ",eval_risk_estimate_" << trainer.risk_names()[k];
+    for (std::size_t k = 0; k < columns.size(); ++k) progress << (k ? "," : "") << columns[k].name;
     progress << "\n";
   }
   fmt::print(
@@ -386,17 +381,10 @@ int run_train(const TrainOptions& o) {
   const auto run_start = std::chrono::steady_clock::now();
   const std::int64_t epochs_before = trainer.epochs_done();
   trainer.run([&](const algorithms::EpochStats& s, const algorithms::Trainer& t) {
-    progress << fmt::format("{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}", s.epoch, s.env_steps,
-                            s.episodes, format_number(s.mean_return), format_number(s.risk_estimate),
-                            s.violations, format_number(s.risk_per_episode), s.successes,
-                            format_number(s.eval_return), format_number(s.eval_risk_estimate),
-                            format_number(s.eval_violations), format_number(s.eval_return_se),
-                            format_number(s.eval_success_rate), format_number(s.kl), format_number(s.entropy),
-                            format_number(s.value_loss), format_number(s.risk_loss), format_number(s.seconds),
-                            format_number(s.steps_per_second));
-    for (const double v : s.eval_metrics) progress << "," << format_number(v);  // the task's own columns
-    for (std::size_t k = 0; k < s.extra_risk_estimates.size(); ++k)
-      progress << "," << format_number(s.extra_risk_estimates[k]) << "," << format_number(s.extra_eval_risk_estimates[k]);
+    for (std::size_t k = 0; k < columns.size(); ++k) {
+      const double v = columns[k].value(s);
+      progress << (k ? "," : "") << (columns[k].integer ? fmt::format("{}", static_cast<std::int64_t>(v)) : format_number(v));
+    }
     progress << "\n";
     progress.flush();
     iterations.flush();

@@ -171,6 +171,47 @@ const sim::KeyTable<CheckpointSettings>& checkpoint_keys() {
   return keys;
 }
 
+std::vector<ProgressColumn> progress_columns(const std::vector<std::string>& metric_names,
+                                             const std::vector<std::string>& risk_names) {
+  using S = EpochStats;
+  auto count = [](std::string name, auto get) {
+    return ProgressColumn{std::move(name), [get](const S& s) { return static_cast<double>(get(s)); }, true};
+  };
+  auto real = [](std::string name, double S::*member) {
+    return ProgressColumn{std::move(name), [member](const S& s) { return s.*member; }, false};
+  };
+  std::vector<ProgressColumn> columns{
+      count("epoch", [](const S& s) { return s.epoch; }),
+      count("env_steps", [](const S& s) { return s.env_steps; }),
+      count("episodes", [](const S& s) { return s.episodes; }),
+      real("mean_return", &S::mean_return),
+      real("risk_estimate", &S::risk_estimate),
+      count("violations", [](const S& s) { return s.violations; }),
+      real("risk_per_episode", &S::risk_per_episode),
+      count("successes", [](const S& s) { return s.successes; }),
+      real("eval_return", &S::eval_return),
+      real("eval_risk_estimate", &S::eval_risk_estimate),
+      real("eval_violations", &S::eval_violations),
+      real("eval_return_se", &S::eval_return_se),
+      real("eval_success_rate", &S::eval_success_rate),
+      real("kl", &S::kl),
+      real("entropy", &S::entropy),
+      real("value_loss", &S::value_loss),
+      real("risk_loss", &S::risk_loss),
+      real("seconds", &S::seconds),
+      real("steps_per_s", &S::steps_per_second),
+  };
+  for (std::size_t k = 0; k < metric_names.size(); ++k)  // the task's own columns
+    columns.push_back({"eval_" + metric_names[k], [k](const S& s) { return s.eval_metrics.at(k); }, false});
+  for (std::size_t k = 1; k < risk_names.size(); ++k) {  // the further constraints' J_risk
+    columns.push_back(
+        {"risk_estimate_" + risk_names[k], [k](const S& s) { return s.extra_risk_estimates.at(k - 1); }, false});
+    columns.push_back({"eval_risk_estimate_" + risk_names[k],
+                       [k](const S& s) { return s.extra_eval_risk_estimates.at(k - 1); }, false});
+  }
+  return columns;
+}
+
 TrainerConfig load_trainer_config(sim::Config& cfg) {
   TrainerConfig c;
   trainer_keys().read(cfg, c);

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <memory>
@@ -316,6 +317,44 @@ TEST(Trainer, ClippedLogProbTakesTheTasksActionBounds) {
   sim::Config c = sim::Config::load(sim::assets_dir() + "/presets/lane_keeping.toml");
   c.set_override("policy.log_prob=censored");
   EXPECT_THROW(load_trainer_config(c), sim::ConfigError);
+}
+
+// progress.csv's one declaration: the fixed columns, then the task's metrics, then each further risk's
+// pair, every name once, each column reading its own field of the epoch's statistics.
+TEST(ProgressColumns, NameEveryFieldOnceInTheFilesOrder) {
+  const auto columns = progress_columns({"collision", "success"}, {"collision", "lateral_acceleration"});
+  std::vector<std::string> names;
+  for (const auto& c : columns) names.push_back(c.name);
+  ASSERT_EQ(names.size(), 19u + 2u + 2u);
+  EXPECT_EQ(names.front(), "epoch");
+  EXPECT_EQ(names[18], "steps_per_s");
+  EXPECT_EQ((std::vector<std::string>(names.begin() + 19, names.end())),
+            (std::vector<std::string>{"eval_collision", "eval_success", "risk_estimate_lateral_acceleration",
+                                      "eval_risk_estimate_lateral_acceleration"}));
+  std::vector<std::string> sorted = names;
+  std::sort(sorted.begin(), sorted.end());
+  EXPECT_EQ(std::adjacent_find(sorted.begin(), sorted.end()), sorted.end()) << "a column named twice";
+  EpochStats s;
+  s.epoch = 7;
+  s.env_steps = 123456789012;
+  s.mean_return = -4.5;
+  s.eval_metrics = {0.25, 0.75};
+  s.extra_risk_estimates = {1.5};
+  s.extra_eval_risk_estimates = {2.5};
+  s.steps_per_second = 99.0;
+  auto value = [&](const std::string& name) {
+    const auto it = std::find(names.begin(), names.end(), name);
+    return columns[static_cast<std::size_t>(it - names.begin())].value(s);
+  };
+  EXPECT_EQ(value("epoch"), 7.0);
+  EXPECT_EQ(value("env_steps"), 123456789012.0);
+  EXPECT_EQ(value("mean_return"), -4.5);
+  EXPECT_EQ(value("steps_per_s"), 99.0);
+  EXPECT_EQ(value("eval_success"), 0.75);
+  EXPECT_EQ(value("risk_estimate_lateral_acceleration"), 1.5);
+  EXPECT_EQ(value("eval_risk_estimate_lateral_acceleration"), 2.5);
+  EXPECT_TRUE(columns[0].integer);
+  EXPECT_FALSE(columns[3].integer);
 }
 
 TEST(Trainer, RejectsSettingsOutOfRange) {

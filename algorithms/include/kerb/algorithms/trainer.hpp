@@ -125,6 +125,19 @@ struct EpochStats {
 /// Makes the environment of learner `index` of `count` (index == count: the evaluation environment).
 using EnvFactory = std::function<std::unique_ptr<sim::Env>(std::size_t index, std::size_t count)>;
 
+/// One column of progress.csv: its name and its value in an epoch's statistics.
+struct ProgressColumn {
+  std::string name;                                ///< the header's entry
+  std::function<double(const EpochStats&)> value;  ///< the row's entry
+  bool integer = false;                            ///< written as an integer (counts), else as a real
+};
+
+/// progress.csv's columns in order, the one declaration the header and every row follow: the fixed
+/// columns, then eval_<metric> for each task metric (`metric_names`), then risk_estimate_<name> and
+/// eval_risk_estimate_<name> for each further risk (`risk_names` after the first).
+std::vector<ProgressColumn> progress_columns(const std::vector<std::string>& metric_names,
+                                             const std::vector<std::string>& risk_names);
+
 /// Trains a policy with an Algorithm on environments from a factory.
 class Trainer {
  public:
