@@ -1,6 +1,6 @@
 # kerb_agents: the Actor-Critic-Risk networks (MLP, Gaussian policy, value and risk critics), the
 # observation normalizer, Adam, checkpoints, GAE and the synchronized parallel car-learners on a
-# thread pool (issue 3). Dependency direction sim <- agents.
+# thread pool. Dependency direction sim <- agents.
 find_package(Threads REQUIRED)
 file(GLOB KERB_AGENTS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 add_library(kerb_agents ${KERB_AGENTS_SOURCES})

@@ -1,4 +1,5 @@
-# kerb_algorithms: the algorithm interface and PPO (issue 3); CPO and Parallel CPO follow (issue 4).
+# kerb_algorithms: the algorithm interface, PPO, CPO, Parallel CPO, TRPO, the Lagrangian methods,
+# behaviour cloning and the trainer.
 # Dependency direction agents <- algorithms; nothing here knows about rendering.
 file(GLOB KERB_ALGORITHMS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 add_library(kerb_algorithms ${KERB_ALGORITHMS_SOURCES})

@@ -1,4 +1,4 @@
-// The optimal return of the intersection task (issue 5, part 3), by an exact search over a restricted
+// The optimal return of the intersection task, by an exact search over a restricted
 // class of open-loop plans run through the real IntersectionEnv (so collisions, clamps and rewards are
 // exactly the task's).
 //
