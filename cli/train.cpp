@@ -210,7 +210,7 @@ sim::Config load_preset(const PresetOptions& o, const std::string& default_path)
   if (!path.empty() && !o.task.empty()) throw sim::ConfigError("give either --config or --task, not both");
   if (path.empty() && o.task.empty() && !default_path.empty()) path = default_path;
   if (path.empty())
-    path = sim::assets_dir() + "/presets/" + (o.task.empty() ? "lane_keeping" : o.task) + ".toml";
+    path = tasks::preset_path(o.task.empty() ? "lane_keeping" : o.task);
   sim::Config config = sim::Config::load(path);
   for (const auto& assignment : o.overrides) config.set_override(assignment);
   return config;

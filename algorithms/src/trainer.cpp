@@ -379,11 +379,15 @@ Trainer::IterationStats Trainer::iteration() {
       // docs/paper.md, "The risk estimate": J_risk of a set is the mean of its discounted risk-to-go targets,
       // over the steps of episodes from the task's starts (replayed risky starts would inflate it).
       double sum = 0.0;
-      for (Eigen::Index t = 0; t < per_set; ++t)
-        if (fresh_steps == per_set || s.replayed[static_cast<std::size_t>(t)] == 0) sum += risk_targets(t);
+      if (b.risk_samples == per_set) {
+        sum = risk_targets.sum();
+      } else {
+        for (Eigen::Index t = 0; t < per_set; ++t)
+          if (s.replayed[static_cast<std::size_t>(t)] == 0) sum += risk_targets(t);
+      }
       b.risk_estimates(static_cast<Eigen::Index>(k)) =
-          fresh_steps == per_set ? risk_targets.mean() : sum / static_cast<double>(b.risk_samples);
-      stats.risk_target_sums[k] += fresh_steps == per_set ? risk_targets.sum() : sum;
+          b.risk_samples == per_set ? risk_targets.mean() : sum / static_cast<double>(b.risk_samples);
+      stats.risk_target_sums[k] += sum;
       pooled_risk_targets_[k].segment(at, per_set) = risk_targets;
     }
   }

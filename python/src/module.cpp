@@ -46,37 +46,39 @@ std::string toml_value(const std::string& key, const py::handle& value) {
 // The preset `task` names (a shipped preset's name or a .toml file's path) with `overrides` applied:
 // {"env.action_repeat": 5} or {"env": {"action_repeat": 5}}. Every key is checked as kerb train checks
 // it, so that a misspelt one is an error, not a silent default.
-struct Loaded {
-  sim::Config config;
-  std::unique_ptr<tasks::Task> task;
-};
-Loaded load(const std::string& task, const py::dict& overrides) {
+std::unique_ptr<tasks::Task> load(const std::string& task, const py::dict& overrides) {
   std::string path = task;
   const auto& presets = tasks::preset_names();
   if (std::find(presets.begin(), presets.end(), task) != presets.end()) {
     path = tasks::preset_path(task);
-  } else if (task.size() < 5 || task.substr(task.size() - 5) != ".toml") {
+  } else if (!task.ends_with(".toml")) {
     std::string names;
     for (const auto& p : presets) names += (names.empty() ? "" : ", ") + p;
     throw sim::ConfigError("task '" + task + "': neither a shipped preset (" + names + ") nor a .toml file");
   }
-  Loaded out{sim::Config::load(path), nullptr};
+  sim::Config config = sim::Config::load(path);
   for (const auto& [k, v] : overrides) {
     const std::string key = py::str(k);
     if (py::isinstance<py::dict>(v)) {
       for (const auto& [k2, v2] : v.cast<py::dict>()) {
         const std::string full = key + "." + std::string(py::str(k2));
-        out.config.set_override(full + "=" + toml_value(full, v2));
+        config.set_override(full + "=" + toml_value(full, v2));
       }
     } else {
-      out.config.set_override(key + "=" + toml_value(key, v));
+      config.set_override(key + "=" + toml_value(key, v));
     }
   }
-  tasks::check_schema(out.config);
-  out.task = tasks::load_task(out.config);
-  algorithms::read_training_keys(out.config);  // the rest of the preset, so that every key is checked
-  out.config.check_all_used();
-  return out;
+  tasks::check_schema(config);
+  std::unique_ptr<tasks::Task> loaded = tasks::load_task(config);
+  algorithms::read_training_keys(config);  // the rest of the preset, so that every key is checked
+  config.check_all_used();
+  return loaded;
+}
+
+// reset()'s options: kerb's tasks take none (None or an empty dict).
+void refuse_options(const py::object& options) {
+  if (!options.is_none() && !(py::isinstance<py::dict>(options) && py::len(options) == 0))
+    throw std::invalid_argument("reset: kerb's tasks take no options (got " + std::string(py::repr(options)) + ")");
 }
 
 py::dict spec_dict(const sim::EnvSpec& s) {
@@ -118,8 +120,7 @@ py::object cost_of(std::span<const double> risk) {
 class Env {
  public:
   Env(const std::string& task, const py::dict& overrides) {
-    Loaded loaded = load(task, overrides);
-    task_ = std::move(loaded.task);
+    task_ = load(task, overrides);
     env_ = task_->make_env(1, 1);  // the evaluation environment: starts anywhere
     const sim::EnvSpec& s = env_->spec();
     action_.resize(s.action_dim());
@@ -130,8 +131,7 @@ class Env {
   const sim::EnvSpec& spec() const { return env_->spec(); }
 
   py::tuple reset(const py::object& seed, const py::object& options) {
-    if (!options.is_none() && !(py::isinstance<py::dict>(options) && py::len(options) == 0))
-      throw std::invalid_argument("reset: kerb's tasks take no options (got " + std::string(py::repr(options)) + ")");
+    refuse_options(options);
     if (!seed.is_none()) {
       episodes_ = sim::Rng(seed_of(seed));
     } else if (!episodes_) {
@@ -174,8 +174,7 @@ class VectorEnv {
  public:
   VectorEnv(const std::string& task, int num_envs, const py::dict& overrides) {
     if (num_envs < 1) throw std::invalid_argument("num_envs must be >= 1, got " + std::to_string(num_envs));
-    Loaded loaded = load(task, overrides);
-    task_ = std::move(loaded.task);
+    task_ = load(task, overrides);
     num_envs_ = static_cast<std::size_t>(num_envs);
     actions_.resize(num_envs_ * task_->spec().action_dim());
   }
@@ -184,8 +183,7 @@ class VectorEnv {
   const sim::EnvSpec& spec() const { return task_->spec(); }
 
   py::tuple reset(const py::object& seed, const py::object& options) {
-    if (!options.is_none() && !(py::isinstance<py::dict>(options) && py::len(options) == 0))
-      throw std::invalid_argument("reset: kerb's tasks take no options (got " + std::string(py::repr(options)) + ")");
+    refuse_options(options);
     const std::uint64_t base = seed.is_none() ? entropy_seed() : seed_of(seed);
     std::vector<std::unique_ptr<sim::Env>> envs;
     std::vector<sim::Rng> streams;
