@@ -1,9 +1,12 @@
 // The Actor-Critic-Risk networks at the paper's sizes (lane keeping: 2 inputs, 2 x 100 ELU; the policy
 // has 2 outputs, mu and sigma of the steer, the critics 1): MLP forward and forward + backward at
-// batch 1, 64 and 4096, and the policy's Fisher-vector product at batch 64 (4 learners x 16 steps).
+// batch 1, 64 and 4096, and the policy's Fisher-vector product at batch 64 (4 learners x 16 steps); the
+// products of a conjugate-gradient solve on one forward pass, by forward mode and through the Jacobian
+// factors, for lane keeping's policy and the intersection's (6 inputs, 3 accelerations).
 #include <benchmark/benchmark.h>
 
 #include <Eigen/Core>
+#include <vector>
 
 #include "kerb/agents/mlp.hpp"
 #include "kerb/agents/policy.hpp"
@@ -92,5 +95,36 @@ void BM_PolicyFisherVectorProduct(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * batch);
 }
 BENCHMARK(BM_PolicyFisherVectorProduct)->ArgNames({"batch", "float"})->ArgsProduct({{64}, {0, 1}});
+
+// One (F + 0.01 I) v after a forward pass, as conjugate gradient takes them: state.range(0) the batch,
+// range(1) the actions (1: lane keeping's steer, 2 inputs; 3: the intersection's accelerations, 6
+// inputs), range(2) 1 through the Jacobian factors (built before the timing, as CG's first product does
+// once per solve), 0 by forward mode.
+void BM_PolicyFisherProductAfterForward(benchmark::State& state) {
+  const Eigen::Index batch = state.range(0), actions = state.range(1);
+  const Eigen::Index inputs = actions == 1 ? 2 : 6;
+  const std::vector<double> low(static_cast<std::size_t>(actions), -3.0), high(static_cast<std::size_t>(actions), 3.0);
+  kerb::agents::PolicyConfig config;
+  config.output_scale = 1.0;
+  kerb::agents::GaussianPolicy policy(inputs, low, high, config);
+  kerb::sim::Rng rng(5);
+  policy.init(rng);
+  const MatrixXd states = random_matrix(inputs, batch, rng);
+  const VectorXd v = random_matrix(policy.param_count(), 1, rng);
+  VectorXd out(policy.param_count());
+  kerb::agents::PolicyWorkspace ws;
+  ws.factored_fisher = state.range(2) != 0;
+  policy.forward(states, ws);
+  policy.fisher_vector_product_after_forward(v, 0.01, ws, out);
+  for (auto _ : state) {
+    policy.fisher_vector_product_after_forward(v, 0.01, ws, out);
+    benchmark::DoNotOptimize(out.data());
+    benchmark::ClobberMemory();
+  }
+  state.SetItemsProcessed(state.iterations() * batch);
+}
+BENCHMARK(BM_PolicyFisherProductAfterForward)
+    ->ArgNames({"batch", "actions", "factored"})
+    ->ArgsProduct({{64, 256}, {1, 3}, {0, 1}});
 
 }  // namespace

@@ -156,6 +156,7 @@ struct MlpPasses {
   static void forward(const Mlp& net, const S* params, MlpBuffers<S>& b) {
     const Index batch = b.input.cols();
     const Index layers = net.layer_count();
+    b.jacobian_ready = false;
     for (Index l = 0; l < layers; ++l) {
       const auto u = static_cast<std::size_t>(l);
       const Matrix& in = l == 0 ? b.input : b.act[u - 1];
@@ -222,6 +223,117 @@ struct MlpPasses {
       }
       t.colwise() += dot_b;
       if (l + 1 < net.layer_count()) t.array() *= elu_derivative(b.pre[u], b.act[u]);
+    }
+  }
+
+  // The Jacobian factors G_l = d out_k / d pre_l of the hidden layers below the last, output k in
+  // column block k: with E_l = ELU'(pre_l) and the last hidden layer's G_{H-1}(k) = E_{H-1} .* W_out(k,
+  // :)^T (not stored), G_{l-1} = E_{l-1} .* (W_l^T G_l): the backward sweep of every output's unit seed.
+  static void build_jacobian(const Mlp& net, const S* params, MlpBuffers<S>& b) {
+    const Index batch = b.input.cols(), outputs = net.out_dim(), hidden = net.layer_count() - 1;
+    const Index stored = std::max<Index>(hidden - 1, 0);
+    b.jacobian.resize(static_cast<std::size_t>(stored));
+    for (Index l = stored - 1; l >= 0; --l) {
+      const auto u = static_cast<std::size_t>(l);
+      Matrix& g = b.jacobian[u];
+      g.resize(net.sizes_[u + 1], outputs * batch);  // no-op when already sized
+      const auto w = weights(net, params, l + 1);    // sizes[l+2] x sizes[l+1]
+      const Index chunk = chunk_columns(net, l + 1);
+      for (Index k = 0; k < outputs; ++k) {
+        if (l == hidden - 2) {  // G_{H-1}(k), in the last hidden layer's delta buffer
+          Matrix& top = b.delta[u + 1];
+          top.array() = elu_derivative(b.pre[u + 1], b.act[u + 1]).colwise() *
+                        weights(net, params, hidden).row(k).transpose().array();
+          for (Index c = 0; c < batch; c += chunk) {
+            const Index n = std::min(chunk, batch - c);
+            g.middleCols(k * batch + c, n).noalias() = w.transpose() * top.middleCols(c, n);
+          }
+        } else {
+          const Matrix& above = b.jacobian[u + 1];
+          for (Index c = 0; c < batch; c += chunk) {
+            const Index n = std::min(chunk, batch - c);
+            g.middleCols(k * batch + c, n).noalias() = w.transpose() * above.middleCols(k * batch + c, n);
+          }
+        }
+        g.middleCols(k * batch, batch).array() *= elu_derivative(b.pre[u], b.act[u]);
+      }
+    }
+    b.jacobian_ready = true;
+  }
+
+  // J v through the factors: each hidden layer l below the last contributes, to output k, the sum over
+  // its units of G_l(k) .* U_l with U_l = dot W_l a_{l-1} + dot b_l (one matrix product); the last hidden
+  // layer and the output layer by forward mode on their own tangents, out = dot W_out a_{H-1} + dot b_out
+  // + W_out (E_{H-1} .* U_{H-1}).
+  static void jacobian_product(const Mlp& net, const S* params, const S* v, MlpBuffers<S>& b) {
+    const Index batch = b.input.cols(), outputs = net.out_dim(), last = net.layer_count() - 1;
+    Matrix& out = b.tangent[static_cast<std::size_t>(last)];
+    for (Index l = last; l >= 0; --l) {
+      const auto u = static_cast<std::size_t>(l);
+      const Index rows = net.sizes_[u + 1], cols = net.sizes_[u];
+      const Matrix& in = l == 0 ? b.input : b.act[u - 1];
+      const ConstMap dot_w(v + net.offsets_[u], rows, cols);
+      const ConstVectorMap dot_b(v + net.offsets_[u] + rows * cols, rows);
+      Matrix& t = b.tangent[u];  // U_l
+      const Index chunk = chunk_columns(net, l);
+      for (Index c = 0; c < batch; c += chunk) {
+        const Index n = std::min(chunk, batch - c);
+        t.middleCols(c, n).noalias() = dot_w * in.middleCols(c, n);
+      }
+      t.colwise() += dot_b;
+      if (l == last) continue;
+      if (l == last - 1) {  // the last hidden layer: out += W_out (E .* U)
+        t.array() *= elu_derivative(b.pre[u], b.act[u]);
+        const auto w = weights(net, params, last);
+        const Index out_chunk = chunk_columns(net, last);
+        for (Index c = 0; c < batch; c += out_chunk) {
+          const Index n = std::min(out_chunk, batch - c);
+          out.middleCols(c, n).noalias() += w * t.middleCols(c, n);
+        }
+        continue;
+      }
+      const Matrix& g = b.jacobian[u];
+      for (Index k = 0; k < outputs; ++k)
+        out.row(k) += (g.middleCols(k * batch, batch).array() * t.array()).colwise().sum().matrix();
+    }
+  }
+
+  // J^T u through the factors: D_l = dL/dpre_l is u for the output layer, E_{H-1} .* (W_out^T u) for the
+  // last hidden layer and sum_k G_l(k) .* u(k) (broadcast over the units) below it; then dL/dW_l = D_l
+  // a_{l-1}^T and dL/db_l = D_l 1.
+  static void jacobian_transpose_product(const Mlp& net, const S* params, const Eigen::Ref<const Matrix>& seed,
+                                         MlpBuffers<S>& b, S* grad) {
+    const Index batch = b.input.cols(), outputs = net.out_dim(), last = net.layer_count() - 1;
+    for (Index l = last; l >= 0; --l) {
+      const auto u = static_cast<std::size_t>(l);
+      const Index rows = net.sizes_[u + 1], cols = net.sizes_[u];
+      const Matrix& in = l == 0 ? b.input : b.act[u - 1];
+      if (l == last - 1) {
+        Matrix& d = b.delta[u];
+        const auto w = weights(net, params, last);
+        const Index chunk = chunk_columns(net, last);
+        for (Index c = 0; c < batch; c += chunk) {
+          const Index n = std::min(chunk, batch - c);
+          d.middleCols(c, n).noalias() = w.transpose() * seed.middleCols(c, n);
+        }
+        d.array() *= elu_derivative(b.pre[u], b.act[u]);
+      } else if (l < last - 1) {
+        const Matrix& g = b.jacobian[u];
+        Matrix& d = b.delta[u];
+        d.array() = g.leftCols(batch).array().rowwise() * seed.row(0).array();
+        for (Index k = 1; k < outputs; ++k)
+          d.array() += g.middleCols(k * batch, batch).array().rowwise() * seed.row(k).array();
+      }
+      using ConstRef = Eigen::Ref<const Matrix>;
+      const ConstRef delta = l == last ? ConstRef(seed) : ConstRef(b.delta[u]);
+      Eigen::Map<Matrix> grad_w(grad + net.offsets_[u], rows, cols);
+      Eigen::Map<Vector> grad_b(grad + net.offsets_[u] + rows * cols, rows);
+      const Index chunk = chunk_columns(net, l);
+      for (Index c = 0; c < batch; c += chunk) {
+        const Index n = std::min(chunk, batch - c);
+        grad_w.noalias() += delta.middleCols(c, n) * in.middleCols(c, n).transpose();
+      }
+      grad_b.noalias() += delta.rowwise().sum();
     }
   }
 };
@@ -321,13 +433,7 @@ const Eigen::MatrixXd& Mlp::jvp_after_forward(const Eigen::Ref<const Eigen::Vect
                                               MlpWorkspace& ws) const {
   if (v.size() != param_count())
     throw std::invalid_argument("Mlp::jvp: direction must be param_count() long");
-  const bool has_forward = ws.precision == precision_ &&
-                           (precision_ == Precision::kDouble
-                                ? ws.f64.input.rows() == in_dim() && ws.f64.pre.size() == sizes_.size() - 1
-                                : ws.f32.input.rows() == in_dim() && ws.f32.pre.size() == sizes_.size() - 1);
-  if (!has_forward)
-    throw std::invalid_argument(
-        "Mlp::jvp_after_forward: the workspace holds no forward pass of this network");
+  require_forward(ws, "jvp_after_forward");
   if (precision_ == Precision::kDouble) {
     MlpPasses<double>::jvp(*this, params_.data(), v.data(), ws.f64);
     return ws.f64.tangent.back();
@@ -337,6 +443,61 @@ const Eigen::MatrixXd& Mlp::jvp_after_forward(const Eigen::Ref<const Eigen::Vect
   MlpPasses<float>::jvp(*this, b.params.data(), b.direction.data(), b);
   ws.tangent_f32 = b.tangent.back().cast<double>();
   return ws.tangent_f32;
+}
+
+void Mlp::require_forward(const MlpWorkspace& ws, const char* caller) const {
+  const bool has_forward = ws.precision == precision_ &&
+                           (precision_ == Precision::kDouble
+                                ? ws.f64.input.rows() == in_dim() && ws.f64.pre.size() == sizes_.size() - 1
+                                : ws.f32.input.rows() == in_dim() && ws.f32.pre.size() == sizes_.size() - 1);
+  if (!has_forward)
+    throw std::invalid_argument(std::string("Mlp::") + caller +
+                                ": the workspace holds no forward pass of this network");
+}
+
+std::size_t Mlp::jacobian_factor_bytes(Index batch) const {
+  Index hidden_units = 0;  // of the hidden layers below the last
+  for (std::size_t l = 1; l + 2 < sizes_.size(); ++l) hidden_units += sizes_[l];
+  const std::size_t scalar = precision_ == Precision::kDouble ? sizeof(double) : sizeof(float);
+  return scalar * static_cast<std::size_t>(out_dim()) * static_cast<std::size_t>(batch) *
+         static_cast<std::size_t>(hidden_units);
+}
+
+const Eigen::MatrixXd& Mlp::jacobian_product(const Eigen::Ref<const Eigen::VectorXd>& v, MlpWorkspace& ws) const {
+  if (v.size() != param_count())
+    throw std::invalid_argument("Mlp::jacobian_product: direction must be param_count() long");
+  require_forward(ws, "jacobian_product");
+  if (precision_ == Precision::kDouble) {
+    if (!ws.f64.jacobian_ready) MlpPasses<double>::build_jacobian(*this, params_.data(), ws.f64);
+    MlpPasses<double>::jacobian_product(*this, params_.data(), v.data(), ws.f64);
+    return ws.f64.tangent.back();
+  }
+  MlpBuffers<float>& b = ws.f32;
+  if (!b.jacobian_ready) MlpPasses<float>::build_jacobian(*this, b.params.data(), b);
+  b.direction = v.cast<float>();
+  MlpPasses<float>::jacobian_product(*this, b.params.data(), b.direction.data(), b);
+  ws.tangent_f32 = b.tangent.back().cast<double>();
+  return ws.tangent_f32;
+}
+
+void Mlp::jacobian_transpose_product(const Eigen::Ref<const Eigen::MatrixXd>& u, MlpWorkspace& ws,
+                                     Eigen::Ref<Eigen::VectorXd> grad_params) const {
+  require_forward(ws, "jacobian_transpose_product");
+  if (u.rows() != out_dim() || u.cols() != ws.batch_size() || grad_params.size() != param_count())
+    throw std::invalid_argument(
+        "Mlp::jacobian_transpose_product: u must be out_dim x B of the last forward() and grad_params "
+        "param_count() long");
+  if (precision_ == Precision::kDouble) {
+    if (!ws.f64.jacobian_ready) MlpPasses<double>::build_jacobian(*this, params_.data(), ws.f64);
+    MlpPasses<double>::jacobian_transpose_product(*this, params_.data(), u, ws.f64, grad_params.data());
+    return;
+  }
+  MlpBuffers<float>& b = ws.f32;
+  if (!b.jacobian_ready) MlpPasses<float>::build_jacobian(*this, b.params.data(), b);
+  b.d_out = u.cast<float>();
+  b.grad.setZero(param_count());
+  MlpPasses<float>::jacobian_transpose_product(*this, b.params.data(), b.d_out, b, b.grad.data());
+  grad_params += b.grad.cast<double>();
 }
 
 }  // namespace kerb::agents

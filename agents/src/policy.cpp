@@ -356,17 +356,24 @@ void GaussianPolicy::fisher_vector_product(const Eigen::Ref<const Eigen::MatrixX
   if (out.size() != param_count())
     throw std::invalid_argument("GaussianPolicy::fisher_vector_product: out size");
   forward(states, ws);
-  fisher_vector_product_after_forward(v, damping, ws, out);
+  fisher_product(v, damping, ws, out, false);  // one product: forward mode (the factors pay over many)
 }
 
 void GaussianPolicy::fisher_vector_product_after_forward(const Eigen::Ref<const Eigen::VectorXd>& v,
                                                          double damping, PolicyWorkspace& ws,
                                                          Eigen::Ref<Eigen::VectorXd> out) const {
+  fisher_product(v, damping, ws, out,
+                 ws.factored_fisher && net_.jacobian_factor_bytes(ws.net.batch_size()) <= kFisherFactorBytes);
+}
+
+void GaussianPolicy::fisher_product(const Eigen::Ref<const Eigen::VectorXd>& v, double damping,
+                                    PolicyWorkspace& ws, Eigen::Ref<Eigen::VectorXd> out, bool factored) const {
   if (out.size() != param_count() || v.size() != param_count())
     throw std::invalid_argument(
         "GaussianPolicy::fisher_vector_product: v and out must have param_count() entries");
-  // J_z v by forward mode (z the network outputs), on the forward pass ws holds (mean, std, D).
-  const Eigen::MatrixXd& jz_v = net_.jvp_after_forward(v, ws.net);
+  // J_z v (z the network outputs) on the forward pass ws holds (mean, std, D): through the Jacobian
+  // factors, or by forward mode.
+  const Eigen::MatrixXd& jz_v = factored ? net_.jacobian_product(v, ws.net) : net_.jvp_after_forward(v, ws.net);
   // J v = D J_z v with D = diag(dmean/dz_mu, dstd/dz_sigma); then M (J v) / B, and J^T of that is
   // J_z^T (D M D J_z v) / B: one reverse pass with seed D M D J_z v / B (backward_from_distribution
   // applies the last D).
@@ -380,7 +387,13 @@ void GaussianPolicy::fisher_vector_product_after_forward(const Eigen::Ref<const 
     }
   }
   ws.scratch.setZero(param_count());
-  backward_from_distribution(ws, ws.scratch);
+  if (factored) {
+    ws.d_out.topRows(a).array() *= ws.dmean_dz.array();  // the last D, as backward_from_distribution()
+    ws.d_out.bottomRows(a).array() *= ws.dstd_dz.array();
+    net_.jacobian_transpose_product(ws.d_out, ws.net, ws.scratch);
+  } else {
+    backward_from_distribution(ws, ws.scratch);
+  }
   out = ws.scratch + damping * v;  // elementwise, so out may be v itself
 }
 

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <initializer_list>
 #include <limits>
 #include <stdexcept>
 
@@ -232,6 +233,59 @@ TEST(Mlp, BatchedPassesEqualPerSamplePassesAcrossProductChunks) {
   EXPECT_LT(relative_error(grad, grad_sum), 1e-12);
 }
 
+// The Jacobian factors give forward mode's J v and reverse mode's J^T u, on nets with three, two, one and
+// no hidden layers, across product chunks (400 samples of the 100-unit net), and are rebuilt after the next
+// forward pass (stale factors would give the previous input's products).
+TEST(Mlp, JacobianProductsAgreeWithForwardAndReverseMode) {
+  sim::Rng rng(19);
+  Mlp wide({2, 100, 100, 6});
+  wide.init(rng, 1.0);
+  Mlp one_hidden({4, 9, 3});
+  one_hidden.init(rng, 1.0);
+  const Mlp linear({3, 2});
+  const Mlp deep = odd_net(rng);  // 3 -> 7 -> 5 -> 4 -> 2: factors of two layers
+  for (const Mlp* net : std::initializer_list<const Mlp*>{&wide, &one_hidden, &linear, &deep}) {
+    const Eigen::Index batch = net == &wide ? 400 : 7;
+    SCOPED_TRACE(net->layer_count());
+    const VectorXd v = random_matrix(net->param_count(), 1, rng);
+    MlpWorkspace factored, reference;
+    for (int pass = 0; pass < 2; ++pass) {
+      const MatrixXd x = random_matrix(net->in_dim(), batch, rng, 1.5);
+      const MatrixXd u = random_matrix(net->out_dim(), batch, rng);
+      net->forward(x, factored);
+      const MatrixXd jv = net->jacobian_product(v, factored);
+      EXPECT_LT(relative_error(jv, net->jvp(x, v, reference)), 1e-13) << "pass " << pass;
+      VectorXd jtu = VectorXd::Ones(net->param_count()), expected = jtu;  // both add
+      net->jacobian_transpose_product(u, factored, jtu);
+      net->backward(u, reference, expected);
+      EXPECT_LT(relative_error(jtu, expected), 1e-13) << "pass " << pass;
+    }
+  }
+  // Single precision: the same products to float's rounding.
+  Mlp single = wide;
+  single.set_precision(Precision::kFloat);
+  const MatrixXd x = random_matrix(2, 37, rng);
+  const MatrixXd u = random_matrix(6, 37, rng);
+  const VectorXd v = random_matrix(wide.param_count(), 1, rng);
+  MlpWorkspace wd, wf;
+  const MatrixXd jd = wide.jvp(x, v, wd);
+  single.forward(x, wf);
+  EXPECT_LT(relative_error(single.jacobian_product(v, wf), jd), 1e-5);
+  VectorXd gd = VectorXd::Zero(wide.param_count()), gf = gd;
+  wide.backward(u, wd, gd);
+  single.jacobian_transpose_product(u, wf, gf);
+  EXPECT_LT(relative_error(gf, gd), 1e-5);
+  EXPECT_EQ(single.jacobian_factor_bytes(37), 4u * 6u * 37u * 100u);  // the first hidden layer's
+  EXPECT_EQ(wide.jacobian_factor_bytes(37), 8u * 6u * 37u * 100u);
+  // Without a forward pass there are no factors to take.
+  MlpWorkspace empty;
+  VectorXd grad = VectorXd::Zero(wide.param_count());
+  EXPECT_THROW(wide.jacobian_product(v, empty), std::invalid_argument);
+  EXPECT_THROW(wide.jacobian_transpose_product(u, empty, grad), std::invalid_argument);
+  wide.forward(x, wd);
+  EXPECT_THROW(wide.jacobian_transpose_product(u.leftCols(5), wd, grad), std::invalid_argument);
+}
+
 TEST(Mlp, InitDrawsHeScaledHiddenWeightsScaledOutputWeightsAndZeroBiases) {
   sim::Rng rng(17);
   Mlp net({300, 200, 50});
@@ -263,7 +317,7 @@ TEST(Mlp, RejectsBadSizesAndInputs) {
   EXPECT_THROW(net.jvp(MatrixXd::Zero(3, 5), VectorXd::Zero(3), ws), std::invalid_argument);
 }
 
-TEST(Mlp, ForwardBackwardAndJvpDoNotAllocateOnceTheWorkspaceIsSized) {
+TEST(Mlp, PassesAndJacobianProductsDoNotAllocateOnceTheWorkspaceIsSized) {
   if (!kerb::test::allocation_counting_enabled())
     GTEST_SKIP() << "allocation counting is off (sanitizer build)";
   sim::Rng rng(18);
@@ -278,11 +332,14 @@ TEST(Mlp, ForwardBackwardAndJvpDoNotAllocateOnceTheWorkspaceIsSized) {
     MlpWorkspace ws;
     net.forward(x, ws);  // sizes the workspace
     net.backward(c, ws, grad, &d_input);
+    net.jacobian_product(v, ws);  // sizes the Jacobian factors
     kerb::test::AllocationGuard guard;
     net.forward(x, ws);
     net.backward(c, ws, grad, &d_input);
     net.jvp(x, v, ws);
     net.backward(c, ws, grad);
+    net.jacobian_product(v, ws);  // rebuilds the factors of this forward pass
+    net.jacobian_transpose_product(c, ws, grad);
     EXPECT_EQ(guard.count(), 0u) << "batch " << batch;
   }
 }

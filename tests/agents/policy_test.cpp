@@ -403,6 +403,42 @@ TEST(GaussianPolicy, FisherVectorProductMatchesTheExplicitFisherMatrix) {
   EXPECT_LT(relative_error(out, fisher * v + 0.1 * v), 1e-7);
 }
 
+// The products of a solve (after one forward pass) go through the network's Jacobian factors: the same F v
+// as forward mode to rounding, on the small policy's explicit matrix and on the paper's 2 x 100 net with
+// three actions over 300 samples; with ws.factored_fisher off, forward mode itself.
+TEST(GaussianPolicy, FisherProductsAfterAForwardPassAgreeWithForwardMode) {
+  sim::Rng rng(34);
+  GaussianPolicy small = small_policy(rng, {3});
+  const MatrixXd small_states = random_matrix(3, 4, rng);
+  const MatrixXd fisher = explicit_fisher(small, small_states);
+  PolicyWorkspace ws;
+  small.forward(small_states, ws);
+  const VectorXd u = random_matrix(small.param_count(), 1, rng);
+  VectorXd out(small.param_count());
+  small.fisher_vector_product_after_forward(u, 0.1, ws, out);
+  EXPECT_LT(relative_error(out, fisher * u + 0.1 * u), 1e-7);
+
+  PolicyConfig config;
+  config.output_scale = 1.0;
+  GaussianPolicy policy(6, {-3.0, -3.0, -3.0}, {3.0, 3.0, 3.0}, config);
+  policy.init(rng);
+  const MatrixXd states = random_matrix(6, 300, rng);
+  PolicyWorkspace factored, forward_mode;
+  forward_mode.factored_fisher = false;
+  policy.forward(states, factored);
+  policy.forward(states, forward_mode);
+  VectorXd a(policy.param_count()), b(policy.param_count()), c(policy.param_count());
+  for (int k = 0; k < 3; ++k) {
+    const VectorXd v = random_matrix(policy.param_count(), 1, rng);
+    policy.fisher_vector_product_after_forward(v, 0.01, factored, a);
+    policy.fisher_vector_product_after_forward(v, 0.01, forward_mode, b);
+    policy.fisher_vector_product(states, v, 0.01, forward_mode, c);  // one product: forward mode
+    EXPECT_LT(relative_error(a, b), 1e-12) << "direction " << k;
+    EXPECT_EQ(b, c) << "direction " << k;
+    EXPECT_NE(a, b) << "direction " << k;  // the factored product sums in another order
+  }
+}
+
 TEST(GaussianPolicy, FisherIsTheHessianOfTheMeanKlAtTheOldPolicy) {
   sim::Rng rng(30);
   GaussianPolicy policy = small_policy(rng);
@@ -481,6 +517,7 @@ TEST(GaussianPolicy, BatchOperationsDoNotAllocateOnceTheWorkspaceIsSized) {
   const MatrixXd old_mean = ws.mean, old_std = ws.stddev;
   VectorXd grad = VectorXd::Zero(policy.param_count()), fv(policy.param_count());
   policy.fisher_vector_product(states, v, 0.1, ws, fv);  // sizes the Fisher scratch
+  policy.fisher_vector_product_after_forward(v, 0.1, ws, fv);  // and the Jacobian factors
   kerb::test::AllocationGuard guard;
   policy.sample(states, rng, ws);
   policy.log_prob(states, actions, ws);
@@ -490,6 +527,7 @@ TEST(GaussianPolicy, BatchOperationsDoNotAllocateOnceTheWorkspaceIsSized) {
   policy.kl_gradient(states, old_mean, old_std, ws, grad);
   policy.entropy_gradient(states, ws, grad);
   policy.fisher_vector_product(states, v, 0.1, ws, fv);
+  policy.fisher_vector_product_after_forward(v, 0.1, ws, fv);
   EXPECT_EQ(guard.count(), 0u);
 }
 

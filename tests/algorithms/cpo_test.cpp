@@ -162,20 +162,27 @@ TEST(Pcpo, WithNoLearnerFeasibleTakesTheRecoveryStep) {
   agents::PolicyWorkspace ws;
   Eigen::VectorXd b = Eigen::VectorXd::Zero(f.policy.param_count());
   f.policy.log_prob_gradient(states, actions, risk_adv / 64.0, ws, b);
+  // The algorithm's products, in its arithmetic: the pool's 64 samples are one chunk, whose product
+  // through the Jacobian factors of one forward pass the damping is added to. Rounding matters: 15 CG
+  // iterations on this Fisher (damping 0.1) turn a last-bit difference in the products into ~1e-4 in s
+  // (forward-mode products here would differ by 1.5e-4), so the reference follows the same sums.
+  f.policy.forward(states, ws);
+  Eigen::VectorXd product(f.policy.param_count());
   CgWorkspace cg;
   Eigen::VectorXd p;
   conjugate_gradient(
       [&](const Eigen::VectorXd& v, Eigen::VectorXd& out) {
-        f.policy.fisher_vector_product(states, v, config.damping, ws, out);
+        f.policy.fisher_vector_product_after_forward(v, 0.0, ws, product);
+        out = config.damping * v;
+        out.noalias() += 1.0 * product;
       },
       b, config.cg_iterations, config.cg_tolerance, p, cg);
   const double s = b.dot(p);
-  // The algorithm sums its Fisher-vector products in another order (by chunks of the pool); 15 CG
-  // iterations on a Fisher matrix of condition ~1e3 (damping 0.1) turn rounding into ~1e-7.
-  EXPECT_NEAR(extra(d, "s"), s, 1e-6 * s);
+  EXPECT_NEAR(extra(d, "s"), s, 1e-12 * s);
   const Eigen::VectorXd expected = -extra(d, "line_search_fraction") * std::sqrt(2.0 * config.max_kl / s) * p;
   const Eigen::VectorXd taken = policy.params() - f.policy.params();
-  EXPECT_LT((taken - expected).norm(), 1e-6 * expected.norm())
+  // (1e-10: the step is read back as new minus old parameters, which rounds at the parameters' scale.)
+  EXPECT_LT((taken - expected).norm(), 1e-10 * expected.norm())
       << "fraction " << extra(d, "line_search_fraction") << " |taken| " << taken.norm() << " |p| "
       << p.norm();
   EXPECT_LT(extra(d, "risk_surrogate_change"), 0.0);  // it lowers the risk surrogate

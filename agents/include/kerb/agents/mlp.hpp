@@ -36,6 +36,9 @@ struct MlpBuffers {
   Vector params;                ///< float: the parameters of the last forward(), converted
   Vector grad, direction;       ///< float: backward's gradient and jvp's direction, converted
   Matrix d_out, d_input;        ///< float: backward's seed and input gradient, converted
+  std::vector<Matrix> jacobian;  ///< Jacobian factors: d out_k / d pre[l] for the hidden layers l below the
+                                 ///< last, sizes[l+1] x (out_dim B), column block k (B columns) for output k
+  bool jacobian_ready = false;   ///< the factors belong to the last forward()
 };
 
 /// Per-call scratch of an Mlp: the last input, per-layer pre-activations and activations, and the
@@ -124,9 +127,31 @@ class Mlp {
   const Eigen::MatrixXd& jvp_after_forward(const Eigen::Ref<const Eigen::VectorXd>& v,
                                            MlpWorkspace& ws) const;
 
+  /// Bytes of the Jacobian factors for a batch of `batch` samples: 8 (double) or 4 (float) x out_dim x
+  /// batch x the units of the hidden layers below the last.
+  std::size_t jacobian_factor_bytes(Eigen::Index batch) const;
+
+  /// J v (out_dim x B) like jvp_after_forward(), through the Jacobian factors of the forward pass ws
+  /// holds: d out_k / d pre[l] per hidden layer below the last, output and sample, built by the first
+  /// call after a forward() (out_dim backward sweeps, one matrix product per layer) and kept in ws. No
+  /// tangent then crosses a hidden-to-hidden layer: each call saves jvp_after_forward()'s product of
+  /// every such layer's weights with the tangent below, and agrees with it to rounding. For many
+  /// products on one forward pass (conjugate gradient).
+  const Eigen::MatrixXd& jacobian_product(const Eigen::Ref<const Eigen::VectorXd>& v, MlpWorkspace& ws) const;
+
+  /// ADDS J^T u into grad_params (param_count()) for u (out_dim x B): backward(u, ws, grad_params)
+  /// through the Jacobian factors (built if the forward pass ws holds has none yet), without backward()'s
+  /// product of each hidden-to-hidden layer's transposed weights with the delta above; agrees with it to
+  /// rounding.
+  void jacobian_transpose_product(const Eigen::Ref<const Eigen::MatrixXd>& u, MlpWorkspace& ws,
+                                  Eigen::Ref<Eigen::VectorXd> grad_params) const;
+
  private:
   template <typename S>
   friend struct MlpPasses;
+
+  // Whether ws holds a forward pass of this network in its precision; throws naming `caller` if not.
+  void require_forward(const MlpWorkspace& ws, const char* caller) const;
 
   std::vector<Eigen::Index> sizes_;
   Precision precision_ = Precision::kDouble;

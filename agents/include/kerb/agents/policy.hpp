@@ -39,7 +39,13 @@ struct PolicyWorkspace {
   Eigen::MatrixXd actions;     ///< actions of the last sample(), act_dim x B
   Eigen::VectorXd per_sample;  ///< per-sample results (log-prob, entropy, KL), B
   Eigen::VectorXd scratch;     ///< param_count() scratch of the Fisher-vector product
+  bool factored_fisher = true;  ///< fisher_vector_product_after_forward() through the network's Jacobian
+                                ///< factors when they take at most kFisherFactorBytes (false: forward mode)
 };
+
+/// The most memory a workspace's Jacobian factors may take (Mlp::jacobian_factor_bytes); larger batches
+/// take the forward-mode Fisher-vector product.
+inline constexpr std::size_t kFisherFactorBytes = std::size_t{64} << 20;
 
 /// Diagonal Gaussian policy pi(a | s) = N(mean(s), diag(std(s)^2)) on a network with 2 act_dim
 /// outputs z = (z_mu, z_sigma): mean = centre + half_range tanh(z_mu), std = floor + softplus(z_sigma
@@ -148,12 +154,17 @@ class GaussianPolicy {
   /// Writes (F + damping I) v into out (both param_count()), F the exact Fisher information of the
   /// policy averaged over states: F = mean_s J_s^T M_s J_s, J_s the Jacobian of (mean, std) with respect
   /// to the parameters and M_s = diag(1/std^2, 2/std^2). It is also the Hessian of the mean KL(old ||
-  /// new) at new = old. One forward-mode and one reverse pass, no matrix: F v = mean_s J_s^T (M_s (J_s v)).
+  /// new) at new = old. A forward pass, then one forward-mode and one reverse pass, no matrix: F v =
+  /// mean_s J_s^T (M_s (J_s v)).
   void fisher_vector_product(const Eigen::Ref<const Eigen::MatrixXd>& states,
                              const Eigen::Ref<const Eigen::VectorXd>& v, double damping, PolicyWorkspace& ws,
                              Eigen::Ref<Eigen::VectorXd> out) const;
   /// fisher_vector_product() for the states of the forward() call ws holds (forward(states, ws) once,
   /// then many products, as conjugate gradient does): skips the forward pass. Parameters unchanged since.
+  /// Through the network's Jacobian factors (Mlp::jacobian_product, built by the first product after a
+  /// forward) when ws.factored_fisher and they fit kFisherFactorBytes: no tangent or delta then crosses
+  /// a hidden-to-hidden layer, two of a product's four matrix products per such layer (1.5 to 1.7 x
+  /// faster on a 2 x 100 net, bench BM_PolicyFisherProductAfterForward). The same F v to rounding.
   void fisher_vector_product_after_forward(const Eigen::Ref<const Eigen::VectorXd>& v, double damping,
                                            PolicyWorkspace& ws, Eigen::Ref<Eigen::VectorXd> out) const;
 
@@ -162,6 +173,9 @@ class GaussianPolicy {
   void prepare(PolicyWorkspace& ws, Eigen::Index batch) const;
   // Mean, std and their derivatives from the network outputs already in ws.net.
   void distribution_from_outputs(PolicyWorkspace& ws) const;
+  // (F + damping I) v on the forward pass ws holds, through the Jacobian factors or by forward mode.
+  void fisher_product(const Eigen::Ref<const Eigen::VectorXd>& v, double damping, PolicyWorkspace& ws,
+                      Eigen::Ref<Eigen::VectorXd> out, bool factored) const;
   // Backward pass with d_mean, d_std (dL/dmean, dL/dstd) already in ws.d_out's two halves.
   void backward_from_distribution(PolicyWorkspace& ws, Eigen::Ref<Eigen::VectorXd> grad) const;
 
