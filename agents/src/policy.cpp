@@ -158,10 +158,19 @@ const Eigen::VectorXd& GaussianPolicy::log_prob(const Eigen::Ref<const Eigen::Ma
     throw std::invalid_argument("GaussianPolicy::log_prob: actions must be act_dim x B");
   }
   forward(states, ws);
+  return log_prob_after_forward(actions, ws);
+}
+
+const Eigen::VectorXd& GaussianPolicy::log_prob_after_forward(const Eigen::Ref<const Eigen::MatrixXd>& actions,
+                                                              PolicyWorkspace& ws) const {
+  const Index batch = ws.mean.cols();
+  if (actions.rows() != action_dim() || actions.cols() != batch || ws.mean.rows() != action_dim()) {
+    throw std::invalid_argument("GaussianPolicy::log_prob_after_forward: actions must be act_dim x B of the last forward()");
+  }
   // log N(a; m, s^2) = -0.5 ((a - m) / s)^2 - log s - 0.5 log(2 pi), summed over the entries; with
   // clip bounds, log Phi((low - m) / s) at or below low and log Phi((m - high) / s) at or above high.
   const bool clipped = !config_.clip_low.empty();
-  for (Index i = 0; i < states.cols(); ++i) {
+  for (Index i = 0; i < batch; ++i) {
     double sum = 0.0;
     for (Index k = 0; k < action_dim(); ++k) {
       const double a = actions(k, i), m = ws.mean(k, i), s = ws.stddev(k, i);
@@ -183,8 +192,12 @@ const Eigen::VectorXd& GaussianPolicy::log_prob(const Eigen::Ref<const Eigen::Ma
 const Eigen::VectorXd& GaussianPolicy::entropy(const Eigen::Ref<const Eigen::MatrixXd>& states,
                                                PolicyWorkspace& ws) const {
   forward(states, ws);
+  return entropy_after_forward(ws);
+}
+
+const Eigen::VectorXd& GaussianPolicy::entropy_after_forward(PolicyWorkspace& ws) const {
   // H(N(m, s^2)) = log s + 0.5 (1 + log(2 pi)) per entry.
-  for (Index i = 0; i < states.cols(); ++i) {
+  for (Index i = 0; i < ws.stddev.cols(); ++i) {
     double sum = 0.0;
     for (Index k = 0; k < action_dim(); ++k) sum += std::log(ws.stddev(k, i)) + 0.5 + kHalfLogTwoPi;
     ws.per_sample(i) = sum;

@@ -38,6 +38,20 @@ PpoConfig load_ppo_config(sim::Config& cfg) {
   return c;
 }
 
+double clipped_surrogate_value(const Eigen::Ref<const Eigen::VectorXd>& log_probs,
+                               const Eigen::Ref<const Eigen::VectorXd>& old_log_probs,
+                               const Eigen::Ref<const Eigen::VectorXd>& advantages, double clip) {
+  const Eigen::Index n = log_probs.size();
+  double surrogate = 0.0;
+  for (Eigen::Index i = 0; i < n; ++i) {  // the sum of clipped_surrogate(), term for term
+    const double ratio = std::exp(log_probs(i) - old_log_probs(i));
+    const double a = advantages(i);
+    const bool clip_binds = (a > 0.0 && ratio > 1.0 + clip) || (a < 0.0 && ratio < 1.0 - clip);
+    surrogate += clip_binds ? std::clamp(ratio, 1.0 - clip, 1.0 + clip) * a : ratio * a;
+  }
+  return n > 0 ? surrogate / static_cast<double>(n) : 0.0;
+}
+
 double clipped_surrogate(const agents::GaussianPolicy& policy,
                          const Eigen::Ref<const Eigen::MatrixXd>& states,
                          const Eigen::Ref<const Eigen::MatrixXd>& actions,
@@ -88,6 +102,7 @@ UpdateDiagnostics Ppo::update(std::span<const LearnerBatch> batches, agents::Gau
   const Eigen::Index obs_dim = policy.observation_dim(), act_dim = policy.action_dim();
 
   UpdateDiagnostics out;
+  double kl = 0.0;  // the mean KL at the current parameters, whose forward pass pool_ws_ then holds
   grad_.resize(policy.param_count());
   order_.resize(static_cast<std::size_t>(total));
   const Eigen::Index mb = std::min(config_.minibatch, total);
@@ -125,17 +140,18 @@ UpdateDiagnostics Ppo::update(std::span<const LearnerBatch> batches, agents::Gau
       grad_ = -grad_;  // Adam minimizes; the surrogate is maximized
       if (adam_.step(policy.params(), grad_)) ++out.gradient_steps;
     }
-    if (config_.target_kl > 0.0 && policy.mean_kl(samples_.states, samples_.old_mean, samples_.old_std,
-                                                  pool_ws_) > 1.5 * config_.target_kl)
-      break;
+    if (config_.target_kl > 0.0) {
+      kl = policy.mean_kl(samples_.states, samples_.old_mean, samples_.old_std, pool_ws_);
+      if (kl > 1.5 * config_.target_kl) break;
+    }
   }
-  out.kl = policy.mean_kl(samples_.states, samples_.old_mean, samples_.old_std, pool_ws_);
-  out.entropy = policy.entropy(samples_.states, pool_ws_).mean();
-  double unused_fraction = 0.0;
-  entropy_grad_.setZero(policy.param_count());  // scratch: the gradient is not needed here
-  const double surrogate = clipped_surrogate(policy, samples_.states, samples_.actions,
-                                             samples_.old_log_probs, samples_.advantages, config_.clip,
-                                             pool_ws_, weights_, entropy_grad_, unused_fraction);
+  // The diagnostics at the final parameters share one forward pass over the pool: the last KL check's,
+  // which follows every epoch's last step, or a new one without target_kl.
+  if (!(config_.target_kl > 0.0)) kl = policy.mean_kl(samples_.states, samples_.old_mean, samples_.old_std, pool_ws_);
+  out.kl = kl;
+  out.entropy = policy.entropy_after_forward(pool_ws_).mean();
+  const double surrogate = clipped_surrogate_value(policy.log_prob_after_forward(samples_.actions, pool_ws_),
+                                                   samples_.old_log_probs, samples_.advantages, config_.clip);
   out.surrogate_before =
       samples_.advantages.mean();  // ratio 1 everywhere: the mean standardized advantage, ~0
   out.surrogate_after = surrogate;

@@ -112,6 +112,53 @@ TEST(Ppo, SameSeedSameUpdate) {
   EXPECT_NE(run(9), run(10));
 }
 
+// The update's diagnostics are those of the final policy, taken from one forward pass (the last KL
+// check's when target_kl is on): the same numbers, to the bit, as computing them afresh; with and without
+// target_kl and with an update that stops early.
+TEST(Ppo, DiagnosticsAreTheFinalPolicysToTheBit) {
+  for (const double target_kl : {0.0, 1e-4, 1e3}) {
+    SCOPED_TRACE(target_kl);
+    agents::GaussianPolicy policy = small_policy(3);
+    Bandit bandit = make_bandit(policy, 4);
+    sim::Rng draw(6);
+    for (double& x : bandit.set.observations.reshaped()) x = 0.1 * draw.normal();
+    agents::PolicyWorkspace ws;
+    bandit.set.log_probs = policy.log_prob(bandit.set.observations, bandit.set.actions, ws);
+    bandit.set.old_mean = ws.mean;
+    bandit.set.old_std = ws.stddev;
+    PpoConfig config;
+    config.learning_rate = 3e-4;
+    config.target_kl = target_kl;
+    Ppo ppo(policy.param_count(), config);
+    sim::Rng rng(5);
+    const UpdateDiagnostics d = ppo.update({&bandit.batch, 1}, policy, rng);
+    if (target_kl == 1e-4) {
+      EXPECT_LT(d.gradient_steps, 10);  // stopped early
+    }
+    if (target_kl == 1e3) {
+      EXPECT_EQ(d.gradient_steps, 10);
+    }
+    agents::PolicyWorkspace fresh;
+    EXPECT_EQ(d.kl, policy.mean_kl(bandit.set.observations, bandit.set.old_mean, bandit.set.old_std, fresh));
+    EXPECT_EQ(d.entropy, policy.entropy(bandit.set.observations, fresh).mean());
+  }
+  // The surrogate's value without its gradient is clipped_surrogate()'s, to the bit.
+  agents::GaussianPolicy policy = small_policy(3);
+  const Bandit bandit = make_bandit(policy, 7);
+  agents::GaussianPolicy moved = policy;
+  moved.params().array() += 0.05;
+  agents::PolicyWorkspace ws;
+  Eigen::VectorXd weights, grad = Eigen::VectorXd::Zero(policy.param_count());
+  double fraction = 0.0;
+  const double with_gradient = clipped_surrogate(moved, bandit.set.observations, bandit.set.actions,
+                                                 bandit.set.log_probs, bandit.batch.advantages, 0.2, ws, weights,
+                                                 grad, fraction);
+  EXPECT_GT(fraction, 0.0);  // some terms clipped
+  EXPECT_EQ(clipped_surrogate_value(moved.log_prob(bandit.set.observations, bandit.set.actions, ws),
+                                    bandit.set.log_probs, bandit.batch.advantages, 0.2),
+            with_gradient);
+}
+
 TEST(Ppo, RejectsBadSettings) {
   PpoConfig config;
   config.clip = 0.0;

@@ -101,6 +101,12 @@ class GaussianPolicy {
                                   PolicyWorkspace& ws) const;
   /// Per-sample entropy (B), nats.
   const Eigen::VectorXd& entropy(const Eigen::Ref<const Eigen::MatrixXd>& states, PolicyWorkspace& ws) const;
+  /// log_prob() and entropy() for the states of the forward() (or mean_kl(), log_prob(), entropy()) call
+  /// ws holds, without a new forward pass; the results overwrite ws.per_sample. Parameters unchanged since.
+  const Eigen::VectorXd& log_prob_after_forward(const Eigen::Ref<const Eigen::MatrixXd>& actions,
+                                                PolicyWorkspace& ws) const;
+  /// See log_prob_after_forward().
+  const Eigen::VectorXd& entropy_after_forward(PolicyWorkspace& ws) const;
   /// KL(old || new) of diagonal Gaussians given by their means and stds (act_dim x B each): writes the
   /// per-sample KL into per_sample (B) and returns its mean.
   static double kl(const Eigen::Ref<const Eigen::MatrixXd>& old_mean,

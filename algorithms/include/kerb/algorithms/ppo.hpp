@@ -42,6 +42,11 @@ double clipped_surrogate(const agents::GaussianPolicy& policy,
                          agents::PolicyWorkspace& ws, Eigen::VectorXd& weights,
                          Eigen::Ref<Eigen::VectorXd> grad, double& clip_fraction);
 
+/// The value of clipped_surrogate() from the log-probabilities of the new policy, without its gradient.
+double clipped_surrogate_value(const Eigen::Ref<const Eigen::VectorXd>& log_probs,
+                               const Eigen::Ref<const Eigen::VectorXd>& old_log_probs,
+                               const Eigen::Ref<const Eigen::VectorXd>& advantages, double clip);
+
 /// PPO on the pooled samples of all learners (advantages standardized over the pool). Without a
 /// multiplier it ignores the risk (the paper's unconstrained reference; the trainer still fits and logs
 /// the risk critic). With one it is a Lagrangian method (ppo-lag, pid-lag): each update first moves the
