@@ -171,33 +171,47 @@ struct MlpPasses {
     }
   }
 
+  using ConstRef = Eigen::Ref<const Matrix>;
+
+  // ADDS dL/dW_l = D_l a_{l-1}^T and dL/db_l = D_l 1 into grad, for D_l = dL/dpre_l (sizes[l+1] x B).
+  static void add_layer_gradient(const Mlp& net, Index l, const ConstRef& delta, const MlpBuffers<S>& b, S* grad) {
+    const auto u = static_cast<std::size_t>(l);
+    const Index rows = net.sizes_[u + 1], cols = net.sizes_[u];
+    const Matrix& in = l == 0 ? b.input : b.act[u - 1];
+    Eigen::Map<Matrix> grad_w(grad + net.offsets_[u], rows, cols);
+    Eigen::Map<Vector> grad_b(grad + net.offsets_[u] + rows * cols, rows);
+    const Index chunk = chunk_columns(net, l);
+    for (Index c = 0; c < delta.cols(); c += chunk) {
+      const Index n = std::min(chunk, delta.cols() - c);
+      grad_w.noalias() += delta.middleCols(c, n) * in.middleCols(c, n).transpose();
+    }
+    grad_b.noalias() += delta.rowwise().sum();
+  }
+
+  // below = W_l^T D_l, the delta of layer l carried to the layer under it (before that layer's ELU').
+  static void propagate_delta(const Mlp& net, const S* params, Index l, const ConstRef& delta,
+                              Eigen::Ref<Matrix> below) {
+    const auto w = weights(net, params, l);
+    const Index chunk = chunk_columns(net, l);
+    for (Index c = 0; c < delta.cols(); c += chunk) {
+      const Index n = std::min(chunk, delta.cols() - c);
+      below.middleCols(c, n).noalias() = w.transpose() * delta.middleCols(c, n);
+    }
+  }
+
   // Reverse sweep: with D_l = dL/dpre_l, dL/dW_l = D_l a_{l-1}^T, dL/db_l = D_l 1, and
   // D_{l-1} = ELU'(pre_{l-1}) .* (W_l^T D_l). The output layer is linear, so D_{L-1} = d_out.
-  static void backward(const Mlp& net, const S* params, const Eigen::Ref<const Matrix>& d_out,
-                       MlpBuffers<S>& b, S* grad, Matrix* d_input) {
+  static void backward(const Mlp& net, const S* params, const ConstRef& d_out, MlpBuffers<S>& b, S* grad,
+                       Matrix* d_input) {
     const Index batch = b.input.cols();
     for (Index l = net.layer_count() - 1; l >= 0; --l) {
       const auto u = static_cast<std::size_t>(l);
-      const Index rows = net.sizes_[u + 1], cols = net.sizes_[u];
-      using ConstRef = Eigen::Ref<const Matrix>;
       const ConstRef delta = l == net.layer_count() - 1 ? ConstRef(d_out) : ConstRef(b.delta[u]);
-      const Matrix& in = l == 0 ? b.input : b.act[u - 1];
-      Eigen::Map<Matrix> grad_w(grad + net.offsets_[u], rows, cols);
-      Eigen::Map<Vector> grad_b(grad + net.offsets_[u] + rows * cols, rows);
-      const auto w = weights(net, params, l);
-      const Index chunk = chunk_columns(net, l);
-      for (Index c = 0; c < batch; c += chunk) {
-        const Index n = std::min(chunk, batch - c);
-        grad_w.noalias() += delta.middleCols(c, n) * in.middleCols(c, n).transpose();
-      }
-      grad_b.noalias() += delta.rowwise().sum();
+      add_layer_gradient(net, l, delta, b, grad);
       Matrix* below = l > 0 ? &b.delta[u - 1] : d_input;
       if (below == nullptr) continue;
-      if (l == 0) below->resize(cols, batch);  // no-op when already sized
-      for (Index c = 0; c < batch; c += chunk) {
-        const Index n = std::min(chunk, batch - c);
-        below->middleCols(c, n).noalias() = w.transpose() * delta.middleCols(c, n);
-      }
+      if (l == 0) below->resize(net.sizes_[u], batch);  // no-op when already sized
+      propagate_delta(net, params, l, delta, *below);
       if (l > 0) below->array() *= elu_derivative(b.pre[u - 1], b.act[u - 1]);
     }
   }
@@ -237,23 +251,15 @@ struct MlpPasses {
       const auto u = static_cast<std::size_t>(l);
       Matrix& g = b.jacobian[u];
       g.resize(net.sizes_[u + 1], outputs * batch);  // no-op when already sized
-      const auto w = weights(net, params, l + 1);    // sizes[l+2] x sizes[l+1]
-      const Index chunk = chunk_columns(net, l + 1);
       for (Index k = 0; k < outputs; ++k) {
         if (l == hidden - 2) {  // G_{H-1}(k), in the last hidden layer's delta buffer
           Matrix& top = b.delta[u + 1];
           top.array() = elu_derivative(b.pre[u + 1], b.act[u + 1]).colwise() *
                         weights(net, params, hidden).row(k).transpose().array();
-          for (Index c = 0; c < batch; c += chunk) {
-            const Index n = std::min(chunk, batch - c);
-            g.middleCols(k * batch + c, n).noalias() = w.transpose() * top.middleCols(c, n);
-          }
+          propagate_delta(net, params, l + 1, top, g.middleCols(k * batch, batch));
         } else {
-          const Matrix& above = b.jacobian[u + 1];
-          for (Index c = 0; c < batch; c += chunk) {
-            const Index n = std::min(chunk, batch - c);
-            g.middleCols(k * batch + c, n).noalias() = w.transpose() * above.middleCols(k * batch + c, n);
-          }
+          propagate_delta(net, params, l + 1, b.jacobian[u + 1].middleCols(k * batch, batch),
+                          g.middleCols(k * batch, batch));
         }
         g.middleCols(k * batch, batch).array() *= elu_derivative(b.pre[u], b.act[u]);
       }
@@ -301,22 +307,14 @@ struct MlpPasses {
   // J^T u through the factors: D_l = dL/dpre_l is u for the output layer, E_{H-1} .* (W_out^T u) for the
   // last hidden layer and sum_k G_l(k) .* u(k) (broadcast over the units) below it; then dL/dW_l = D_l
   // a_{l-1}^T and dL/db_l = D_l 1.
-  static void jacobian_transpose_product(const Mlp& net, const S* params, const Eigen::Ref<const Matrix>& seed,
-                                         MlpBuffers<S>& b, S* grad) {
+  static void jacobian_transpose_product(const Mlp& net, const S* params, const ConstRef& seed, MlpBuffers<S>& b,
+                                         S* grad) {
     const Index batch = b.input.cols(), outputs = net.out_dim(), last = net.layer_count() - 1;
     for (Index l = last; l >= 0; --l) {
       const auto u = static_cast<std::size_t>(l);
-      const Index rows = net.sizes_[u + 1], cols = net.sizes_[u];
-      const Matrix& in = l == 0 ? b.input : b.act[u - 1];
       if (l == last - 1) {
-        Matrix& d = b.delta[u];
-        const auto w = weights(net, params, last);
-        const Index chunk = chunk_columns(net, last);
-        for (Index c = 0; c < batch; c += chunk) {
-          const Index n = std::min(chunk, batch - c);
-          d.middleCols(c, n).noalias() = w.transpose() * seed.middleCols(c, n);
-        }
-        d.array() *= elu_derivative(b.pre[u], b.act[u]);
+        propagate_delta(net, params, last, seed, b.delta[u]);
+        b.delta[u].array() *= elu_derivative(b.pre[u], b.act[u]);
       } else if (l < last - 1) {
         const Matrix& g = b.jacobian[u];
         Matrix& d = b.delta[u];
@@ -324,16 +322,7 @@ struct MlpPasses {
         for (Index k = 1; k < outputs; ++k)
           d.array() += g.middleCols(k * batch, batch).array().rowwise() * seed.row(k).array();
       }
-      using ConstRef = Eigen::Ref<const Matrix>;
-      const ConstRef delta = l == last ? ConstRef(seed) : ConstRef(b.delta[u]);
-      Eigen::Map<Matrix> grad_w(grad + net.offsets_[u], rows, cols);
-      Eigen::Map<Vector> grad_b(grad + net.offsets_[u] + rows * cols, rows);
-      const Index chunk = chunk_columns(net, l);
-      for (Index c = 0; c < batch; c += chunk) {
-        const Index n = std::min(chunk, batch - c);
-        grad_w.noalias() += delta.middleCols(c, n) * in.middleCols(c, n).transpose();
-      }
-      grad_b.noalias() += delta.rowwise().sum();
+      add_layer_gradient(net, l, l == last ? seed : ConstRef(b.delta[u]), b, grad);
     }
   }
 };

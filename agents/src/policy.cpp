@@ -138,11 +138,15 @@ void GaussianPolicy::distribution_from_outputs(PolicyWorkspace& ws) const {
   }
 }
 
-void GaussianPolicy::backward_from_distribution(PolicyWorkspace& ws, Eigen::Ref<Eigen::VectorXd> grad) const {
+void GaussianPolicy::chain_to_outputs(PolicyWorkspace& ws) const {
   // Chain rule through the output transforms: dL/dz_mu = dL/dmean dmean/dz_mu, likewise for sigma.
   const Index a = action_dim();
   ws.d_out.topRows(a).array() *= ws.dmean_dz.array();
   ws.d_out.bottomRows(a).array() *= ws.dstd_dz.array();
+}
+
+void GaussianPolicy::backward_from_distribution(PolicyWorkspace& ws, Eigen::Ref<Eigen::VectorXd> grad) const {
+  chain_to_outputs(ws);
   net_.backward(ws.d_out, ws.net, grad);
 }
 
@@ -401,8 +405,7 @@ void GaussianPolicy::fisher_product(const Eigen::Ref<const Eigen::VectorXd>& v, 
   }
   ws.scratch.setZero(param_count());
   if (factored) {
-    ws.d_out.topRows(a).array() *= ws.dmean_dz.array();  // the last D, as backward_from_distribution()
-    ws.d_out.bottomRows(a).array() *= ws.dstd_dz.array();
+    chain_to_outputs(ws);
     net_.jacobian_transpose_product(ws.d_out, ws.net, ws.scratch);
   } else {
     backward_from_distribution(ws, ws.scratch);

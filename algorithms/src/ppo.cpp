@@ -8,6 +8,13 @@
 namespace kerb::algorithms {
 namespace {
 
+// One sample's term of the clipped surrogate, min(rho A, clip(rho) A): the clipped term exactly when the
+// clip binds on the side A favours (then `binds` is set and the term is constant in the parameters).
+double clipped_term(double ratio, double a, double clip, bool& binds) {
+  binds = (a > 0.0 && ratio > 1.0 + clip) || (a < 0.0 && ratio < 1.0 - clip);
+  return binds ? std::clamp(ratio, 1.0 - clip, 1.0 + clip) * a : ratio * a;
+}
+
 agents::AdamConfig adam_config(const PpoConfig& c) {
   agents::AdamConfig a;
   a.learning_rate = c.learning_rate;
@@ -43,12 +50,9 @@ double clipped_surrogate_value(const Eigen::Ref<const Eigen::VectorXd>& log_prob
                                const Eigen::Ref<const Eigen::VectorXd>& advantages, double clip) {
   const Eigen::Index n = log_probs.size();
   double surrogate = 0.0;
-  for (Eigen::Index i = 0; i < n; ++i) {  // the sum of clipped_surrogate(), term for term
-    const double ratio = std::exp(log_probs(i) - old_log_probs(i));
-    const double a = advantages(i);
-    const bool clip_binds = (a > 0.0 && ratio > 1.0 + clip) || (a < 0.0 && ratio < 1.0 - clip);
-    surrogate += clip_binds ? std::clamp(ratio, 1.0 - clip, 1.0 + clip) * a : ratio * a;
-  }
+  bool binds = false;
+  for (Eigen::Index i = 0; i < n; ++i)  // the sum of clipped_surrogate(), term for term
+    surrogate += clipped_term(std::exp(log_probs(i) - old_log_probs(i)), advantages(i), clip, binds);
   return n > 0 ? surrogate / static_cast<double>(n) : 0.0;
 }
 
@@ -66,9 +70,8 @@ double clipped_surrogate(const agents::GaussianPolicy& policy,
   for (Eigen::Index i = 0; i < n; ++i) {
     const double ratio = std::exp(log_probs(i) - old_log_probs(i));
     const double a = advantages(i);
-    // min(rho A, clip(rho) A) is the clipped term exactly when the clip binds on the side A favours.
-    const bool clip_binds = (a > 0.0 && ratio > 1.0 + clip) || (a < 0.0 && ratio < 1.0 - clip);
-    surrogate += clip_binds ? std::clamp(ratio, 1.0 - clip, 1.0 + clip) * a : ratio * a;
+    bool clip_binds = false;
+    surrogate += clipped_term(ratio, a, clip, clip_binds);
     // d(rho A) = rho A dlog pi: log_prob_gradient with weight rho A / n.
     weights(i) = clip_binds ? 0.0 : ratio * a / static_cast<double>(n);
     clipped += clip_binds ? 1.0 : 0.0;
@@ -147,7 +150,7 @@ UpdateDiagnostics Ppo::update(std::span<const LearnerBatch> batches, agents::Gau
   }
   // The diagnostics at the final parameters share one forward pass over the pool: the last KL check's,
   // which follows every epoch's last step, or a new one without target_kl.
-  if (!(config_.target_kl > 0.0)) kl = policy.mean_kl(samples_.states, samples_.old_mean, samples_.old_std, pool_ws_);
+  if (config_.target_kl <= 0.0) kl = policy.mean_kl(samples_.states, samples_.old_mean, samples_.old_std, pool_ws_);
   out.kl = kl;
   out.entropy = policy.entropy_after_forward(pool_ws_).mean();
   const double surrogate = clipped_surrogate_value(policy.log_prob_after_forward(samples_.actions, pool_ws_),

@@ -182,6 +182,8 @@ class GaussianPolicy {
   // (F + damping I) v on the forward pass ws holds, through the Jacobian factors or by forward mode.
   void fisher_product(const Eigen::Ref<const Eigen::VectorXd>& v, double damping, PolicyWorkspace& ws,
                       Eigen::Ref<Eigen::VectorXd> out, bool factored) const;
+  // Turns d_mean, d_std in ws.d_out's two halves into dL/dz_mu, dL/dz_sigma (the output transforms' D).
+  void chain_to_outputs(PolicyWorkspace& ws) const;
   // Backward pass with d_mean, d_std (dL/dmean, dL/dstd) already in ws.d_out's two halves.
   void backward_from_distribution(PolicyWorkspace& ws, Eigen::Ref<Eigen::VectorXd> grad) const;
 
