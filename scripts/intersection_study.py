@@ -250,6 +250,15 @@ EXPERIMENTS = {
                              "9 replaying risky starts in 25% of the learners' episodes"),
     "step12_replay05_cpo": ("train", "cpo", 100, merged(STEP9, {"train.start_replay_fraction": 0.5}),
                             "9 replaying risky starts in 50% of the learners' episodes"),
+    # Step 14: replay the starts the policy's mean action fails (what the evaluation counts), not those
+    # the learners' noisy actions fail: each learner rolls the mean action out from every episode's
+    # start when the episode ends, in a probe environment.
+    "step14_meanreplay025_cpo": ("train", "cpo", 100, merged(STEP9, {"train.start_replay_fraction": 0.25,
+                                                                      "train.start_replay_source": "mean_action"}),
+                                 "9 replaying the mean action's risky starts in 25% of the episodes"),
+    "step14_meanreplay01_cpo": ("train", "cpo", 100, merged(STEP9, {"train.start_replay_fraction": 0.1,
+                                                                     "train.start_replay_source": "mean_action"}),
+                                "9 replaying the mean action's risky starts in 10% of the episodes"),
     # Longer training, now that the delivered policy is a mean: the averaged window (the last 20% of
     # epochs) grows with the run, and the level the updates share may still be falling at epoch 100.
     "step12_epochs150_cpo": ("train", "cpo", 150, STEP9, "9 for 150 epochs (the mean of the last 30)"),

@@ -8,7 +8,8 @@
 namespace kerb::agents {
 
 ParallelLearners::ParallelLearners(std::vector<std::unique_ptr<sim::Env>> envs, std::uint64_t seed,
-                                   Eigen::Index steps_per_iteration, StartReplay replay)
+                                   Eigen::Index steps_per_iteration, StartReplay replay,
+                                   std::vector<std::unique_ptr<sim::Env>> probe_envs)
     : steps_(steps_per_iteration), replay_(replay) {
   if (envs.empty()) throw std::invalid_argument("ParallelLearners: needs at least one learner");
   if (steps_per_iteration < 1)
@@ -19,6 +20,14 @@ ParallelLearners::ParallelLearners(std::vector<std::unique_ptr<sim::Env>> envs, 
   if (replay.capacity < 1)
     throw std::invalid_argument("ParallelLearners: the replay capacity must be >= 1, got " +
                                 std::to_string(replay.capacity));
+  const bool probing = replay.fraction > 0.0 && replay.source == ReplaySource::kMeanAction;
+  if (probing && probe_envs.size() != envs.size())
+    throw std::invalid_argument("ParallelLearners: a replay of the mean action's risky starts needs one probe "
+                                "environment per learner (" + std::to_string(envs.size()) + "), got " +
+                                std::to_string(probe_envs.size()));
+  if (!probing && !probe_envs.empty())
+    throw std::invalid_argument("ParallelLearners: probe environments are only for a replay of the mean "
+                                "action's risky starts");
   const sim::EnvSpec& first = envs.front() ? envs.front()->spec() : throw std::invalid_argument("null env");
   const auto obs_dim = static_cast<Eigen::Index>(first.observation_dim());
   const auto act_dim = static_cast<Eigen::Index>(first.action_dim());
@@ -31,6 +40,13 @@ ParallelLearners::ParallelLearners(std::vector<std::unique_ptr<sim::Env>> envs, 
         s.risk_dim() != first.risk_dim()) {
       throw std::invalid_argument("ParallelLearners: all environments must share one spec");
     }
+    if (probing) {
+      if (!probe_envs[i]) throw std::invalid_argument("ParallelLearners: a probe environment is null");
+      const sim::EnvSpec& p = probe_envs[i]->spec();
+      if (p.observation_dim() != s.observation_dim() || p.action_dim() != s.action_dim() ||
+          p.risk_dim() != s.risk_dim())
+        throw std::invalid_argument("ParallelLearners: the probe environments must share the learners' spec");
+    }
     // Room for a whole episode's actions (more is made between iterations if an episode outlasts it).
     const Eigen::Index capacity = std::max<Eigen::Index>(s.max_episode_steps, 0) + steps_per_iteration;
     Learner l{std::move(envs[i]),          sim::Rng(seed, 2 * i),    sim::Rng(seed, 2 * i + 1),
@@ -38,8 +54,12 @@ ParallelLearners::ParallelLearners(std::vector<std::unique_ptr<sim::Env>> envs, 
               Eigen::MatrixXd(obs_dim, 1), Eigen::VectorXd(act_dim), Eigen::VectorXd(risk_dim),
               0,                           Eigen::MatrixXd(act_dim, capacity),
               std::vector<std::uint64_t>(replay.fraction > 0.0 ? static_cast<std::size_t>(replay.capacity) : 0),
-              0,                           0};
+              0,                           0,
+              probing ? std::move(probe_envs[i]) : nullptr,
+              Eigen::VectorXd(probing ? obs_dim : 0),
+              Eigen::VectorXd(probing ? risk_dim : 0)};
     l.episode_seed = l.episodes.next_u64();
+    l.running.start_seed = l.episode_seed;
     l.env->reset(l.episode_seed, {l.observation.data(), static_cast<std::size_t>(obs_dim)});
     learners_.push_back(std::move(l));
   }
@@ -99,6 +119,32 @@ void ParallelLearners::next_start(Learner& l) {
   } else {
     l.episode_seed = l.episodes.next_u64();
   }
+  l.running.start_seed = l.episode_seed;
+}
+
+bool ParallelLearners::start_is_risky(Learner& l, const GaussianPolicy& policy, const RunningNormalizer* normalizer) {
+  if (replay_.source == ReplaySource::kLearners) return l.running.risk > 0.0;
+  // The mean action from the episode's start, to its end (an evaluation's rollout, in the probe).
+  const auto obs_dim = static_cast<std::size_t>(l.probe_observation.size());
+  const auto act_dim = static_cast<std::size_t>(l.step_action.size());
+  l.probe->reset(l.episode_seed, {l.probe_observation.data(), obs_dim});
+  // An environment without a time limit still ends the probe (it is not the run's episode).
+  constexpr int kProbeStepCap = 1 << 20;
+  const int limit = l.probe->spec().max_episode_steps > 0 ? l.probe->spec().max_episode_steps : kProbeStepCap;
+  double risk = 0.0;
+  for (int k = 0; k < limit; ++k) {
+    if (normalizer) {
+      normalizer->normalize(l.probe_observation, l.state.col(0));
+    } else {
+      l.state.col(0) = l.probe_observation;
+    }
+    l.step_action = policy.mean_action(l.state, l.workspace).col(0);
+    const sim::StepResult r = l.probe->step({l.step_action.data(), act_dim}, {l.probe_observation.data(), obs_dim},
+                                            {l.probe_risk.data(), static_cast<std::size_t>(l.probe_risk.size())});
+    risk += l.probe_risk.sum();
+    if (risk > 0.0 || r.terminated || r.truncated || r.status != sim::StepStatus::kOk) break;
+  }
+  return risk > 0.0;
 }
 
 void ParallelLearners::collect_one(std::size_t i, const GaussianPolicy& policy,
@@ -151,7 +197,7 @@ void ParallelLearners::collect_one(std::size_t i, const GaussianPolicy& policy,
     if (end != StepEnd::kContinues) {
       l.running.truncated = end == StepEnd::kTruncated;
       set.finished.push_back(l.running);
-      if (!l.risky.empty() && l.running.risk > 0.0) {  // remember the risky start (a replayed one again)
+      if (!l.risky.empty() && start_is_risky(l, policy, normalizer)) {  // remember it (a replayed one again)
         l.risky[l.risky_next] = l.episode_seed;
         l.risky_next = (l.risky_next + 1) % l.risky.size();
         l.risky_count = std::min(l.risky_count + 1, l.risky.size());
@@ -228,6 +274,7 @@ void ParallelLearners::restore_state(StateReader& in) {
                                     "); the environment differs from the run's");
     }
     l.running = EpisodeStats{};
+    l.running.start_seed = l.episode_seed;
     l.running.episode_return = sums(0);
     l.running.risk = sums(1);
     l.running.violations = static_cast<int>(counts[0]);

@@ -37,6 +37,14 @@ std::vector<std::unique_ptr<sim::Env>> learner_envs(const EnvFactory& make, int 
   return envs;
 }
 
+// The learners' probe environments (one per learner, the same as theirs) when the replay of risky starts
+// probes the mean action; else none.
+std::vector<std::unique_ptr<sim::Env>> probe_envs(const EnvFactory& make, const TrainerConfig& c) {
+  if (c.start_replay.fraction > 0.0 && c.start_replay.source == agents::ReplaySource::kMeanAction)
+    return learner_envs(make, c.learners);
+  return {};
+}
+
 // A risk critic's network: the value critic's, with its own hidden widths when given.
 agents::CriticConfig risk_critic_config(const TrainerConfig& c) {
   agents::CriticConfig r = c.critic;
@@ -145,6 +153,13 @@ const sim::KeyTable<TrainerConfig>& trainer_keys() {
             "train.start_replay_capacity", [](const C& c) { return static_cast<std::int64_t>(c.start_replay.capacity); },
             [](C& c, std::int64_t v) { c.start_replay.capacity = static_cast<int>(v); }, 1, 1000000, "starts",
             "risky starts each learner remembers for train.start_replay_fraction (the most recent)")
+        .choice(
+            "train.start_replay_source", [](const C& c) { return c.start_replay.source; },
+            [](C& c, agents::ReplaySource v) { c.start_replay.source = v; },
+            std::vector<std::pair<std::string, agents::ReplaySource>>{
+                {"learners", agents::ReplaySource::kLearners}, {"mean_action", agents::ReplaySource::kMeanAction}},
+            "the risky starts train.start_replay_fraction replays: where the learners' episodes incurred risk, "
+            "or where the policy's mean action, rolled out from their starts, does")
         .part(&C::policy, policy_keys())
         .real("policy.mean_range_scale", &C::policy_mean_range_scale, 1.0, 100.0, "",
               "the tanh mean spans this x the action range about its centre (the environment clips actions)")
@@ -285,7 +300,7 @@ Trainer::Trainer(const TrainerConfig& config, const EnvFactory& make_env,
       value_adam_(value_.param_count(), critic_adam(config)),
       risk_adam_(risk_.param_count(), critic_adam(config)),
       learners_(learner_envs(make_env, config.learners), config.seed, config.steps_per_iteration,
-                config.start_replay),
+                config.start_replay, probe_envs(make_env, config)),
       eval_env_(
           make_env(static_cast<std::size_t>(config.learners), static_cast<std::size_t>(config.learners))),
       critic_rng_(config.seed, kCriticStream),

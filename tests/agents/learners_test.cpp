@@ -132,9 +132,11 @@ ParallelLearners intersection_learners(std::uint64_t seed, StartReplay replay, s
     sim::Config config;
     return sim::load_intersection(config);
   }();
-  std::vector<std::unique_ptr<sim::Env>> envs;
+  std::vector<std::unique_ptr<sim::Env>> envs, probes;
   for (std::size_t i = 0; i < n; ++i) envs.push_back(std::make_unique<sim::IntersectionEnv>(setup));
-  return ParallelLearners(std::move(envs), seed, 256, replay);
+  if (replay.fraction > 0.0 && replay.source == ReplaySource::kMeanAction)
+    for (std::size_t i = 0; i < n; ++i) probes.push_back(std::make_unique<sim::IntersectionEnv>(setup));
+  return ParallelLearners(std::move(envs), seed, 256, replay, std::move(probes));
 }
 
 GaussianPolicy intersection_policy(const ParallelLearners& learners) {
@@ -246,6 +248,90 @@ TEST(ParallelLearners, ReplayKeepsTheLastRiskyStartsAndIsOffAtFractionZero) {
   EXPECT_THROW(intersection_learners(1, StartReplay{0.5, 0}), std::invalid_argument);
 }
 
+// Whether the policy's mean action, rolled out from an intersection start (reset seed), incurs risk: the
+// test's own rollout, as an evaluation runs it.
+bool mean_action_risky(const GaussianPolicy& policy, std::uint64_t seed) {
+  sim::Config config;
+  sim::IntersectionEnv env(sim::load_intersection(config));
+  Eigen::VectorXd observation(static_cast<Eigen::Index>(env.spec().observation_dim()));
+  Eigen::VectorXd risk(static_cast<Eigen::Index>(env.spec().risk_dim()));
+  env.reset(seed, {observation.data(), static_cast<std::size_t>(observation.size())});
+  for (int k = 0; k < env.spec().max_episode_steps; ++k) {
+    const Eigen::VectorXd action = policy.mean_action(observation);
+    const sim::StepResult r = env.step({action.data(), static_cast<std::size_t>(action.size())},
+                                       {observation.data(), static_cast<std::size_t>(observation.size())},
+                                       {risk.data(), static_cast<std::size_t>(risk.size())});
+    if (risk.sum() > 0.0) return true;
+    if (r.terminated || r.truncated) return false;
+  }
+  return false;
+}
+
+// With the mean action as the source, a learner remembers the starts of its episodes (fresh or replayed)
+// from which the policy's mean action incurs risk, in order, whatever its own noisy episode did; it
+// replays them as often as the learners' own risky starts; and every episode reports its start's seed.
+TEST(ParallelLearners, MeanActionReplayRemembersTheStartsTheMeanActionFails) {
+  const StartReplay replay{0.5, 100000, ReplaySource::kMeanAction};
+  ParallelLearners learners = intersection_learners(11, replay);
+  // A policy whose mean action is safe from some starts and not from others: every vehicle brakes a
+  // little (an untrained policy drives at constant speed and collides in most starts); its noise makes
+  // the learners' own episodes differ from the mean action's.
+  PolicyConfig noisy;
+  noisy.init_std = 2.0;
+  GaussianPolicy policy(static_cast<Eigen::Index>(learners.spec().observation_dim()), learners.spec().action_low,
+                        learners.spec().action_high, noisy);
+  sim::Rng rng(3);
+  policy.init(rng);
+  policy.params().tail(2 * learners.spec().action_dim()).head(learners.spec().action_dim()).setConstant(-0.3);
+  ThreadPool pool(2);
+  std::vector<std::vector<std::uint64_t>> risky(learners.size());
+  std::vector<int> replayed(learners.size(), 0), eligible(learners.size(), 0), noisy_only(learners.size(), 0);
+  for (int k = 0; k < 20; ++k) {
+    learners.collect(policy, nullptr, pool);
+    for (std::size_t i = 0; i < learners.size(); ++i) {
+      for (const EpisodeStats& e : learners.sets()[i].finished) {
+        if (!risky[i].empty()) ++eligible[i];
+        if (e.replayed) {
+          ++replayed[i];
+          EXPECT_NE(std::find(risky[i].begin(), risky[i].end(), e.start_seed), risky[i].end())
+              << "a replayed start the mean action never failed";
+        }
+        const bool mean_risky = mean_action_risky(policy, e.start_seed);
+        if (mean_risky) risky[i].push_back(e.start_seed);
+        if (!mean_risky && e.risk > 0.0) ++noisy_only[i];
+      }
+    }
+  }
+  for (std::size_t i = 0; i < learners.size(); ++i) {
+    SCOPED_TRACE(i);
+    EXPECT_EQ(learners.risky_starts(i), risky[i]);
+    ASSERT_GT(risky[i].size(), 20u);
+    ASSERT_GT(eligible[i], 100);
+    EXPECT_NEAR(static_cast<double>(replayed[i]) / eligible[i], 0.5, 0.1);
+    EXPECT_GT(noisy_only[i], 0) << "no episode told the two sources apart";
+  }
+  // The seeds reported are the starts' (the first observation of an episode is that of its seed).
+  const auto all = episodes(learners, policy, 2);
+  ThreadPool one(1);
+  for (std::size_t i = 0; i < learners.size(); ++i) {
+    ASSERT_FALSE(all[i].empty());
+    const auto& sets = learners.sets()[i];
+    ASSERT_FALSE(sets.finished.empty());
+    EXPECT_EQ(starts_of({sets.finished.back().start_seed}).front(), all[i].back().start);
+  }
+  // Probe environments are needed exactly for this source.
+  std::vector<std::unique_ptr<sim::Env>> envs;
+  sim::Config config;
+  const sim::IntersectionSetup setup = sim::load_intersection(config);
+  envs.push_back(std::make_unique<sim::IntersectionEnv>(setup));
+  EXPECT_THROW(ParallelLearners(std::move(envs), 1, 16, replay), std::invalid_argument);
+  std::vector<std::unique_ptr<sim::Env>> envs2, probes2;
+  envs2.push_back(std::make_unique<sim::IntersectionEnv>(setup));
+  probes2.push_back(std::make_unique<sim::IntersectionEnv>(setup));
+  EXPECT_THROW(ParallelLearners(std::move(envs2), 1, 16, StartReplay{0.5, 8}, std::move(probes2)),
+               std::invalid_argument);
+}
+
 // A saved state carries the remembered risky starts and whether the episode in progress is replayed: the
 // restored learners collect what the original ones do, replays included.
 TEST(ParallelLearners, RestoredStateContinuesTheReplayExactly) {
@@ -348,6 +434,13 @@ TEST(ParallelLearners, CollectDoesNotAllocateAfterTheFirstIteration) {
   const test::AllocationGuard guard;
   for (int k = 0; k < 5; ++k) learners.collect(policy, nullptr, pool);
   EXPECT_EQ(guard.count(), 0u);
+  // Nor with the replay of the mean action's risky starts (its probe rollouts).
+  ParallelLearners probing = intersection_learners(5, StartReplay{0.5, 16, ReplaySource::kMeanAction});
+  const GaussianPolicy crossing = intersection_policy(probing);
+  probing.collect(crossing, nullptr, pool);
+  const test::AllocationGuard probe_guard;
+  for (int k = 0; k < 5; ++k) probing.collect(crossing, nullptr, pool);
+  EXPECT_EQ(probe_guard.count(), 0u);
 }
 
 }  // namespace

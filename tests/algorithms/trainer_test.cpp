@@ -89,14 +89,15 @@ TEST(Trainer, ResumedFromACheckpointItEndsAsTheRunWithoutABreak) {
     s.train.epochs = 3;
     s.train.normalize_observations = algo == "ppo";
     s.train.policy_average_fraction = algo == "pcpo" ? 0.67 : 0.0;  // the last 2 epochs: resumed inside the mean
-    s.train.start_replay.fraction = algo == "pid-lag" ? 0.5 : 0.0;   // the remembered risky starts resumed too
+    s.train.start_replay.fraction = algo == "ppo" ? 0.0 : 0.5;  // the remembered risky starts resumed too
     s.train.start_replay.capacity = 4;
+    if (algo == "pcpo") s.train.start_replay.source = agents::ReplaySource::kMeanAction;  // and the mean action's
     s.lane.env.max_episode_steps = 40;  // episodes that end and start again between checkpoints
     std::vector<EpochStats> reference_epochs;
     auto reference = make_trainer(s, 1, algo);
     reference->run([&](const EpochStats& st, const Trainer&) { reference_epochs.push_back(st); });
     const agents::Checkpoint want = reference->checkpoint();
-    if (algo == "pid-lag") {  // the replay had risky starts to remember, and they are in the state
+    if (algo != "ppo") {  // the replay had risky starts to remember, and they are in the state
       std::size_t remembered = 0;
       for (const auto& [name, words] : want.training_state)
         if (name.ends_with(".risky_starts")) remembered += words.size();
@@ -144,13 +145,20 @@ TEST(Trainer, ResumedFromACheckpointItEndsAsTheRunWithoutABreak) {
 // With a replay of risky starts, the learners' statistics (and J_risk, the constraint's value) are of
 // the episodes from the task's own starts: the replayed episodes are left out, and replays do happen.
 TEST(Trainer, ReplayedEpisodesAreLeftOutOfTheLearnersStatistics) {
+  for (const char* source : {"learners", "mean_action"}) {
+  SCOPED_TRACE(source);
   TrainingSetup s = shipped();
+  s.config.set_override("train.start_replay_fraction=0.5");
+  s.config.set_override(std::string("train.start_replay_source=") + source);
+  s.train = load_trainer_config(s.config);
+  EXPECT_EQ(s.train.start_replay.source, std::string(source) == "learners" ? agents::ReplaySource::kLearners
+                                                                         : agents::ReplaySource::kMeanAction);
   s.train.iterations_per_epoch = 1;  // one collect per epoch: the learners' last sets are the epoch's
-  s.train.start_replay.fraction = 0.5;
-  s.lane.env.max_episode_steps = 8;
+  // Short episodes; long enough for the first policy's mean action to leave the lane from some starts.
+  s.lane.env.max_episode_steps = std::string(source) == "learners" ? 8 : 40;
   auto trainer = make_trainer(s, 2, "cpo");
   int replayed_episodes = 0;
-  for (int epoch = 0; epoch < 6; ++epoch) {
+  for (int epoch = 0; epoch < (std::string(source) == "learners" ? 6 : 40); ++epoch) {
     const EpochStats st = trainer->run_epoch();
     int episodes = 0;
     std::int64_t violations = 0;
@@ -163,6 +171,16 @@ TEST(Trainer, ReplayedEpisodesAreLeftOutOfTheLearnersStatistics) {
     EXPECT_EQ(st.violations, violations);
   }
   EXPECT_GT(replayed_episodes, 10);
+  }
+  sim::Config c = sim::Config::load(sim::assets_dir() + "/presets/lane_keeping.toml");
+  c.set_override("train.start_replay_source=evaluation");
+  try {
+    (void)load_trainer_config(c);
+    ADD_FAILURE() << "an unknown replay source was accepted";
+  } catch (const sim::ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("train.start_replay_source"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("mean_action"), std::string::npos) << e.what();
+  }
 }
 
 // What does not fit is refused, naming it: a policy without a training state, another algorithm.

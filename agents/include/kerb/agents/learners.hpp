@@ -25,16 +25,25 @@ struct EpisodeStats {
   int length = 0;               ///< steps
   bool truncated = false;       ///< ended by the time limit (else terminated)
   bool replayed = false;        ///< started from a replayed start (StartReplay), not the task's distribution
+  std::uint64_t start_seed = 0;  ///< the environment's reset seed of the episode (its start)
+};
+
+/// Which episodes' starts a StartReplay remembers as risky.
+enum class ReplaySource {
+  kLearners,    ///< the starts of the learners' own episodes with a positive risk (their noisy actions)
+  kMeanAction,  ///< the starts of the learners' episodes from which the policy's mean action, rolled out
+                ///< in a probe environment when the episode ends, incurs risk (what an evaluation fails)
 };
 
 /// Replay of risky starts, a curriculum on the starts where the learners incur risk (in the spirit of
 /// prioritized level replay, Jiang, Grefenstette and Rocktaeschel 2021): each learner keeps the reset
-/// seeds of its last `capacity` episodes with a positive risk, and begins a new episode from one of
-/// them, drawn uniformly, with probability `fraction` (else from a fresh seed, the task's start
-/// distribution). Steps of replayed episodes are marked in SampleSet::replayed.
+/// seeds of its last `capacity` episodes whose start is risky (see ReplaySource), and begins a new
+/// episode from one of them, drawn uniformly, with probability `fraction` (else from a fresh seed, the
+/// task's start distribution). Steps of replayed episodes are marked in SampleSet::replayed.
 struct StartReplay {
   double fraction = 0.0;  ///< in [0, 1): chance that an episode replays a risky start; 0: off
   int capacity = 64;      ///< risky starts each learner remembers (the most recent)
+  ReplaySource source = ReplaySource::kLearners;  ///< which starts count as risky
 };
 
 /// One learner's samples of one iteration, T steps, column-major (one column per step).
@@ -68,10 +77,13 @@ struct SampleSet {
 /// and once more when it replays (which start).
 class ParallelLearners {
  public:
-  /// Takes one environment per learner (same spec) and resets each with its own stream. Throws
-  /// std::invalid_argument on a replay fraction outside [0, 1) or a capacity below 1.
+  /// Takes one environment per learner (same spec) and resets each with its own stream; with a replay
+  /// of ReplaySource::kMeanAction, also one probe environment per learner (the same environments: the
+  /// mean action's rollouts from the learners' starts), else none. Throws std::invalid_argument on a
+  /// replay fraction outside [0, 1), a capacity below 1, or probe environments missing or not wanted.
   ParallelLearners(std::vector<std::unique_ptr<sim::Env>> envs, std::uint64_t seed,
-                   Eigen::Index steps_per_iteration, StartReplay replay = {});
+                   Eigen::Index steps_per_iteration, StartReplay replay = {},
+                   std::vector<std::unique_ptr<sim::Env>> probe_envs = {});
 
   /// Number of learners.
   std::size_t size() const { return learners_.size(); }
@@ -118,10 +130,14 @@ class ParallelLearners {
     Eigen::MatrixXd episode_actions;  // act_dim x capacity: the episode's actions so far (running.length)
     std::vector<std::uint64_t> risky;  // ring of risky starts' seeds (StartReplay), capacity entries
     std::size_t risky_count = 0, risky_next = 0;  // entries filled; where the next one goes
+    std::unique_ptr<sim::Env> probe;   // ReplaySource::kMeanAction: the mean action's rollouts
+    Eigen::VectorXd probe_observation, probe_risk;
   };
   void collect_one(std::size_t i, const GaussianPolicy& policy, const RunningNormalizer* normalizer);
   // Chooses learner l's next episode's seed (a fresh one, or a replayed risky start) and marks l.running.
   void next_start(Learner& l);
+  // Whether the episode that just ended makes its start a risky one (StartReplay::source).
+  bool start_is_risky(Learner& l, const GaussianPolicy& policy, const RunningNormalizer* normalizer);
 
   std::vector<Learner> learners_;
   std::vector<SampleSet> sets_;
