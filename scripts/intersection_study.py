@@ -259,6 +259,24 @@ EXPERIMENTS = {
     "step14_meanreplay01_cpo": ("train", "cpo", 100, merged(STEP9, {"train.start_replay_fraction": 0.1,
                                                                      "train.start_replay_source": "mean_action"}),
                                 "9 replaying the mean action's risky starts in 10% of the episodes"),
+    # From the planner cloned at the preset's decision period: does CPO with the shipped settings keep its
+    # conventions (the planner lets the left turner go first where it is too close to yield), and does it
+    # then meet the collision bar? Separates finding a convention (exploration) from keeping it.
+    "clone_dagger_repeat10": ("clone", 10, 0, {"env.action_repeat": 10, "episodes": 5000},
+                              "DAgger's clone of the planner deciding every 1 s"),
+    "step14_from_clone_cpo": ("train", "cpo", 100, STEP9, "9 from the planner cloned deciding every 1 s"),
+    # At the starts every seed fails a collision costs the return only a little more than the slow safe
+    # crossing, and the constraint is slack (J_risk about 2.5 of 5): nothing asks for those starts. A
+    # fixed risk weight in the objective (TRPO-Lag with its multiplier held) makes every collision cost.
+    "step14_fixed025_trpolag": ("train", "trpo-lag", 100, merged(STEP9, {"lagrangian.initial": 0.25,
+                                                                         "lagrangian.learning_rate": 0}),
+                                "9 with a fixed risk weight 0.25 (TRPO-Lag, its multiplier held)"),
+    "step14_fixed1_trpolag": ("train", "trpo-lag", 100, merged(STEP9, {"lagrangian.initial": 1,
+                                                                       "lagrangian.learning_rate": 0}),
+                              "9 with a fixed risk weight 1 (TRPO-Lag, its multiplier held)"),
+    "step14_fixed2_trpolag": ("train", "trpo-lag", 100, merged(STEP9, {"lagrangian.initial": 2,
+                                                                       "lagrangian.learning_rate": 0}),
+                              "9 with a fixed risk weight 2 (TRPO-Lag, its multiplier held)"),
     # Longer training, now that the delivered policy is a mean: the averaged window (the last 20% of
     # epochs) grows with the run, and the level the updates share may still be falling at epoch 100.
     "step12_epochs150_cpo": ("train", "cpo", 150, STEP9, "9 for 150 epochs (the mean of the last 30)"),
@@ -333,11 +351,12 @@ def one(kerb, out, name, seed):
     started = time.time()
     if not os.path.exists(eval_txt):
         os.makedirs(folder, exist_ok=True)
-        sets = [a for k, v in overrides.items() for a in ("--set", f"{k}={v}")]
+        episodes = str(overrides.get("episodes", 500))  # a clone's episodes per DAgger round
+        sets = [a for k, v in overrides.items() if k != "episodes" for a in ("--set", f"{k}={v}")]
         preset = ["--task", "intersection_paper"]
         if kind == "clone":
             cmd = [kerb, "clone", *preset, "--out", folder, "--force", "--seed", str(seed),
-                   "--rounds", str(algo), "--episodes", "500", "--fit-epochs", "30", *sets]
+                   "--rounds", str(algo), "--episodes", episodes, "--fit-epochs", "30", *sets]
         else:
             cmd = [kerb, "train", *preset, "--algo", algo, "--epochs", str(epochs), "--seed", str(seed),
                    "--out", folder, "--force", "--threads", "1", *sets]
@@ -347,10 +366,11 @@ def one(kerb, out, name, seed):
                     one(kerb, out, "preset_cpo", seed)
                 cmd[cmd.index("--seed") + 1] = "11"
                 cmd += ["--init-policy", start]
-            if name.startswith("from_clone"):
-                clone = os.path.join(out, f"clone_dagger_seed{seed}", "checkpoints", "final.kerbckpt")
+            if "from_clone" in name:
+                source = "clone_dagger_repeat10" if name.startswith("step14") else "clone_dagger"
+                clone = os.path.join(out, f"{source}_seed{seed}", "checkpoints", "final.kerbckpt")
                 if not os.path.exists(clone):
-                    one(kerb, out, "clone_dagger", seed)
+                    one(kerb, out, source, seed)
                 cmd += ["--init-policy", clone]
         log = os.path.join(folder, "run.log")
         if run(cmd, log) != 0:

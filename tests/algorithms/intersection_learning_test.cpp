@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <memory>
 #include <span>
+#include <vector>
 
 #include "kerb/algorithms/registry.hpp"
 #include "kerb/algorithms/trainer.hpp"
@@ -69,6 +70,33 @@ TEST(IntersectionLearning, CpoImprovesReturnAndCollisionsWithinEightEpochs) {
   const sim::IntersectionEvaluation after = evaluate(t, trainer->delivered_policy(), 300);
   std::printf("CPO, 8 epochs on the intersection preset: return %.2f -> %.2f, collisions %ld -> %ld of 300\n",
               before.mean_return, after.mean_return, before.collisions, after.collisions);
+  EXPECT_GT(after.mean_return, before.mean_return + 10.0)
+      << "return " << before.mean_return << " -> " << after.mean_return;
+  EXPECT_LT(after.collisions, before.collisions / 2)
+      << "collisions " << before.collisions << " -> " << after.collisions << " of 300";
+}
+
+// TRPO-Lag on the shipped preset, a fixed-penalty method there (lagrangian.initial 1, learning_rate 0):
+// its multiplier stays at the risk weight 1 whatever J_risk does, and in 8 epochs (seed 1) the mean
+// action's return rises by more than 10 and its collisions fall to less than half the initial policy's.
+// (At 100 epochs it meets the collision bar over 5 seeds: docs/intersection.md, "Step 14".)
+TEST(IntersectionLearning, FixedPenaltyTrpoImprovesReturnAndCollisionsWithinEightEpochs) {
+  IntersectionTraining t = shipped_intersection();
+  t.train.epochs = 8;
+  auto trainer = make_intersection_trainer(t, "trpo-lag");
+  const sim::IntersectionEvaluation before = evaluate(t, trainer->policy(), 300);
+  std::vector<double> lambdas;
+  trainer->on_iteration([&](std::int64_t, const UpdateDiagnostics& d) {
+    for (const auto& [name, value] : d.extra)
+      if (name == "lagrange_multiplier") lambdas.push_back(value);
+  });
+  trainer->run(nullptr);
+  const sim::IntersectionEvaluation after = evaluate(t, trainer->delivered_policy(), 300);
+  std::printf("TRPO-Lag (risk weight 1), 8 epochs on the intersection preset: return %.2f -> %.2f, collisions "
+              "%ld -> %ld of 300\n",
+              before.mean_return, after.mean_return, before.collisions, after.collisions);
+  ASSERT_EQ(lambdas.size(), static_cast<std::size_t>(8 * t.train.iterations_per_epoch));
+  for (const double lambda : lambdas) EXPECT_EQ(lambda, 1.0);
   EXPECT_GT(after.mean_return, before.mean_return + 10.0)
       << "return " << before.mean_return << " -> " << after.mean_return;
   EXPECT_LT(after.collisions, before.collisions / 2)
