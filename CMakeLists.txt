@@ -73,7 +73,8 @@ pkg_check_modules(BULLET REQUIRED IMPORTED_TARGET bullet)
 set(KERB_ASSETS_DIR "${PROJECT_SOURCE_DIR}/assets" CACHE PATH "Directory of kerb's shipped assets")
 
 # One library target per folder; dependency direction sim <- agents <- algorithms, sim <- tasks (the tasks
-# loaded from presets), render reads sim and tasks; the CLI is on top of all.
+# loaded from presets), algorithms and tasks <- training (a run and its folder), render reads sim and
+# tasks; the CLI is on top of all, the Python module on top of training.
 add_subdirectory(sim)
 add_subdirectory(agents)
 add_subdirectory(algorithms)
@@ -84,6 +85,7 @@ if(KERB_FUZZ)
   add_subdirectory(tests/fuzz)
   return()
 endif()
+add_subdirectory(training)
 add_subdirectory(render)
 add_subdirectory(cli)
 option(KERB_PYTHON "Build the Python module (import kerb)" ON)

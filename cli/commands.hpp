@@ -11,19 +11,14 @@
 #include "kerb/algorithms/registry.hpp"
 #include "kerb/algorithms/trainer.hpp"
 #include "kerb/sim/config.hpp"
+#include "kerb/training/preset.hpp"
+#include "kerb/training/run.hpp"
 #include "tasks.hpp"
 
 namespace kerb::cli {
 
-/// Options every verb that reads a preset shares.
-struct PresetOptions {
-  std::string config_path;             ///< --config
-  std::string task;                    ///< --task (shorthand for the task's preset)
-  std::vector<std::string> overrides;  ///< --set key=value, in order
-};
-
-/// Loads the preset named by --config/--task (default: lane keeping) and applies the overrides.
-sim::Config load_preset(const PresetOptions& options, const std::string& default_path = "");
+using training::load_preset;    // the preset of --config/--task (default: lane keeping) with the overrides
+using training::PresetOptions;  // --config, --task and --set, which every verb that reads a preset shares
 
 using tasks::check_schema;  // ConfigError unless the config's schema_version is the one this build reads
 
@@ -33,11 +28,8 @@ sim::Config load_config_for(const PresetOptions& preset, const std::string& chec
 
 using algorithms::read_training_keys;  // every training key checked; returns [train]
 
-/// Writes `text` to `path` through a temporary file and a rename (never a half-written file).
-void write_file(const std::filesystem::path& path, const std::string& text);
-
-/// A number for a CSV cell: 6 significant digits, "nan" when not finite.
-std::string format_number(double value);
+using training::format_number;  // a number for a CSV cell: 6 significant digits, "nan" when not finite
+using training::write_file;     // a file written through a temporary file and a rename
 
 /// A risk estimate J_risk as printed for a reader: J_risk estimates an expected sum of risks, none
 /// negative, so an estimate below 0 (the bootstrapped critic undershooting) shows as 0, never as
@@ -57,31 +49,13 @@ std::string shell_quote(const std::string& s);
 /// The checkpoint's mean action as a policy (the checkpoint must outlive it).
 ObservationPolicy mean_action_policy(const agents::Checkpoint& checkpoint);
 
-/// Options of `kerb train`.
-struct TrainOptions {
-  PresetOptions preset;
-  std::string algo = "ppo";
-  std::string out;
-  std::int64_t seed = -1;        ///< -1: the preset's train.seed
-  std::int64_t epochs = -1;      ///< -1: the preset's train.epochs
-  int threads = 0;               ///< 0: all cores
-  bool force = false;            ///< write into a run folder that already holds a run
-  int video_every = 0;           ///< every K epochs (and the last) a video of all learners; 0: none
+/// Options of `kerb train`: the run's (training::RunOptions) and the training videos' camera.
+struct TrainOptions : training::RunOptions {
   std::string camera = "chase";  ///< the training videos' camera
-  std::string init_policy;       ///< a checkpoint whose policy parameters replace the initialization
-  std::string resume;            ///< --resume DIR: continue the run in DIR (instead of --out)
 };
 
-/// The epoch of kerb train's epoch checkpoint name epoch_NNNN.kerbckpt (up to 9 digits), or -1 for any
-/// other file name.
-int checkpoint_epoch(const std::string& filename);
-
-/// The checkpoint `kerb train --resume DIR` continues from: the later (in policy updates) of DIR's
-/// highest-numbered epoch checkpoint and its interruption checkpoint. Throws std::runtime_error saying
-/// why there is none: no run in DIR, the run finished (checkpoints/final.kerbckpt), no checkpoint, or
-/// only checkpoints without a training state (format versions 1 and 2); a checkpoint that does not
-/// load (e.g. a checksum mismatch) names its file.
-std::filesystem::path resume_checkpoint(const std::filesystem::path& dir);
+using training::checkpoint_epoch;   // the epoch of an epoch checkpoint's name epoch_NNNN.kerbckpt, or -1
+using training::resume_checkpoint;  // the checkpoint kerb train --resume DIR continues from
 
 /// `kerb train`: trains and writes the run folder. Returns the exit code.
 int run_train(const TrainOptions& options);

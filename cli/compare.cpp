@@ -26,8 +26,6 @@
 
 #include "commands.hpp"
 #include "comparison.hpp"
-#include "folder_lock.hpp"
-#include "git_commit.hpp"  // KERB_GIT_COMMIT, generated at build time
 #include "interruption.hpp"
 #include "progress_time.hpp"
 #include "report.hpp"
@@ -35,6 +33,8 @@
 #include "kerb/algorithms/registry.hpp"
 #include "kerb/algorithms/trainer.hpp"
 #include "kerb/sim/config.hpp"
+#include "kerb/training/folder_lock.hpp"
+#include "kerb/training/run.hpp"
 
 extern char** environ;
 
@@ -195,7 +195,7 @@ int run_compare(const CompareOptions& o) {
           dir.string(), settings_file.string()));
   }
   // One process per comparison folder (a --resume while it runs would train the same runs twice).
-  const FolderLock lock(dir, fmt::format("kerb compare --out {}", dir.string()));
+  const training::FolderLock lock(dir, fmt::format("kerb compare --out {}", dir.string()));
   fs::create_directories(dir / "runs");
   write_file(settings_file, settings);
 
@@ -380,8 +380,8 @@ int run_compare(const CompareOptions& o) {
   for (const auto& r : planned)
     report.runs.push_back({run_label(r), "runs/" + r.dir.filename().string(), trained_by(r.dir)});
   report.settings = settings;
-  report.kerb_version = KERB_VERSION;
-  report.git_commit = KERB_GIT_COMMIT;
+  report.kerb_version = training::build_info().kerb_version;
+  report.git_commit = training::build_info().git_commit;
   write_file(dir / "report.html", report_html(report));
   fmt::print("kerb compare: figures in {}/figures/, summary in {}/summary.md, report in {}/report.html\n",
              dir.string(), dir.string(), dir.string());

@@ -21,6 +21,7 @@
 #include "kerb/sim/config.hpp"
 #include "kerb/sim/lane_keeping.hpp"
 #include "kerb/sim/road.hpp"
+#include "kerb/training/run.hpp"
 #include "tasks.hpp"
 
 namespace {
@@ -28,20 +29,24 @@ namespace {
 using kerb::cli::PresetOptions;
 using kerb::sim::Config;
 
-// A seed, checked on the text before CLI11 converts it: a decimal integer from 0 to max. (CLI11's
+// Every verb's seeds range up to what kerb train's can be: a preset's train.seed is a TOML integer,
+// signed 64-bit.
+constexpr auto kMaxSeed = static_cast<std::uint64_t>(kerb::training::kMaxSeed);
+
+// A seed, checked on the text before CLI11 converts it: a decimal integer from 0 to kMaxSeed. (CLI11's
 // conversion would wrap "-1" to 2^64 - 1 and saturate anything past the type's range.)
-CLI::Validator seed_text(std::uint64_t max) {
+CLI::Validator seed_text() {
   return CLI::Validator(
-      [max](std::string& text) -> std::string {
+      [](std::string& text) -> std::string {
         std::uint64_t value = 0;
         const char* end = text.data() + text.size();
         const auto [stop, error] = std::from_chars(text.data(), end, value);
-        if (text.empty() || error != std::errc() || stop != end || value > max) {
-          return fmt::format("'{}' is not a seed: give an integer from 0 to {}", text, max);
+        if (text.empty() || error != std::errc() || stop != end || value > kMaxSeed) {
+          return kerb::training::not_a_seed(text);
         }
         return {};
       },
-      fmt::format("INT in [0 - {}]", max));
+      fmt::format("INT in [0 - {}]", kMaxSeed));
 }
 
 // A path that must not be empty (an empty --out would write into the current directory).
@@ -49,14 +54,10 @@ const CLI::Validator kNonEmptyPath(
     [](std::string& text) -> std::string { return text.empty() ? "the path must not be empty" : ""; },
     "PATH");
 
-// Every verb's seeds range up to what kerb train's can be: a preset's train.seed is a TOML integer,
-// signed 64-bit.
-constexpr auto kMaxSeed = static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max());
-
 // --seed, of the same type and range in every verb (whatever the variable's type).
 template <typename Seed>
 CLI::Option* add_seed_option(CLI::App& cmd, Seed& seed, const std::string& description) {
-  return cmd.add_option("--seed", seed, description)->check(seed_text(kMaxSeed))->type_name("INT");
+  return cmd.add_option("--seed", seed, description)->check(seed_text())->type_name("INT");
 }
 
 // --config, --task (offering `presets`: the shipped presets the verb runs) and --set.
@@ -153,7 +154,7 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   add_seed_option(*train_cmd, train.seed, "Seed of the run (default: the preset's train.seed)");
   train_cmd->add_option("--epochs", train.epochs, "Epochs (default: the preset's train.epochs)")
-      ->check(CLI::Range(1, 1000000));
+      ->check(CLI::Range(std::int64_t{1}, kerb::training::kMaxEpochs));
   train_cmd->add_option("--out", train.out, "Run folder to write (or --resume one)")->check(kNonEmptyPath);
   train_cmd
       ->add_option("--resume", train.resume,
@@ -162,7 +163,7 @@ int main(int argc, char** argv) {
       ->check(kNonEmptyPath);
   train_cmd
       ->add_option("--threads", train.threads, "Threads (default: all cores); results do not depend on it")
-      ->check(CLI::Range(1, 1024));
+      ->check(CLI::Range(1, kerb::training::kMaxThreads));
   train_cmd->add_flag("--force", train.force, "Overwrite a run folder that already holds a run");
   train_cmd
       ->add_option(
@@ -200,7 +201,7 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 1000))
       ->capture_default_str();
   compare_cmd->add_option("--epochs", compare.epochs, "Epochs per run (default: the preset's train.epochs)")
-      ->check(CLI::Range(1, 1000000));
+      ->check(CLI::Range(std::int64_t{1}, kerb::training::kMaxEpochs));
   compare_cmd->add_option("--out", compare.out, "Folder of the comparison")->required()->check(kNonEmptyPath);
   compare_cmd->add_option("--jobs", compare.jobs, "Runs at once, one thread each (default: all cores)")
       ->check(CLI::Range(1, 1024));

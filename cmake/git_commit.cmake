@@ -1,7 +1,7 @@
 # Writes OUT, a header defining KERB_GIT_COMMIT: the source tree's commit at build time (12 hex
 # digits, "-dirty" with uncommitted changes to tracked files; "unknown (not built in a git checkout)"
 # otherwise, so that a run.toml says why it has no commit).
-# Run at every build (cli/CMakeLists.txt), the header is rewritten only when the value changes, so
+# Run at every build (training/CMakeLists.txt), the header is rewritten only when the value changes, so
 # an unchanged commit recompiles nothing.
 execute_process(COMMAND git rev-parse --short=12 HEAD WORKING_DIRECTORY ${SOURCE}
                 OUTPUT_VARIABLE commit OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET RESULT_VARIABLE failed)

@@ -31,6 +31,11 @@ target_link_libraries(kerb_tasks_tests PRIVATE kerb_tasks GTest::gtest_main GTes
 target_compile_definitions(kerb_tasks_tests PRIVATE KERB_ASSETS_DIR="${KERB_ASSETS_DIR}")
 gtest_discover_tests(kerb_tasks_tests WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR} DISCOVERY_TIMEOUT 60)
 
+file(GLOB KERB_TRAINING_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/training/*_test.cpp)
+add_executable(kerb_training_tests ${KERB_TRAINING_TESTS})
+target_link_libraries(kerb_training_tests PRIVATE kerb_training GTest::gtest_main GTest::gmock kerb_warnings)
+gtest_discover_tests(kerb_training_tests WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR} DISCOVERY_TIMEOUT 60)
+
 file(GLOB KERB_RENDER_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/render/*_test.cpp)
 add_executable(kerb_render_tests ${KERB_RENDER_TESTS})
 target_link_libraries(kerb_render_tests PRIVATE kerb_render GTest::gtest_main GTest::gmock kerb_warnings)

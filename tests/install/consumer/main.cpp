@@ -1,9 +1,11 @@
 // Loads the shipped intersection preset through kerb::tasks, evaluates constant speed on 20 of its starts
-// and sizes a policy for the task with kerb::algorithms' trainer settings.
+// and sizes a policy for the task with kerb::algorithms' trainer settings; names the build through
+// kerb::training (what a run's run.toml records).
 #include <cstdio>
 
 #include "kerb/algorithms/trainer.hpp"
 #include "kerb/tasks/task.hpp"
+#include "kerb/training/run.hpp"
 
 int main() {
   kerb::sim::Config config = kerb::sim::Config::load(kerb::tasks::preset_path("intersection"));
@@ -19,5 +21,7 @@ int main() {
               "return %.3f, collisions per episode %.2f\n",
               task->name().c_str(), task->spec().observation_dim(), task->spec().action_dim(),
               static_cast<long>(policy.param_count()), ev.episodes, ev.mean_return, ev.violations_per_episode);
+  const kerb::training::BuildInfo& build = kerb::training::build_info();
+  std::printf("kerb_training: kerb %s, %s build\n", build.kerb_version.c_str(), build.build_type.c_str());
   return 0;
 }

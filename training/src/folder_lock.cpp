@@ -1,4 +1,4 @@
-#include "folder_lock.hpp"
+#include "kerb/training/folder_lock.hpp"
 
 #include <fcntl.h>
 #include <fmt/format.h>
@@ -9,7 +9,7 @@
 #include <cstring>
 #include <stdexcept>
 
-namespace kerb::cli {
+namespace kerb::training {
 
 namespace fs = std::filesystem;
 
@@ -47,4 +47,4 @@ FolderLock::~FolderLock() {
   if (fd_ >= 0) ::close(fd_);  // closing the descriptor releases the lock
 }
 
-}  // namespace kerb::cli
+}  // namespace kerb::training
