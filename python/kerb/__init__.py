@@ -9,14 +9,22 @@ The step is Safety-Gymnasium's: Gymnasium's five values with the cost (the task'
 reward, a float with one constraint and an array with several. Overrides are preset keys:
 kerb.make("intersection", **{"env.action_repeat": 5}) or kerb.make("intersection", env={"action_repeat": 5}).
 kerb.make_vec(task, num_envs) steps num_envs copies in C++ (arrays in, arrays out, auto-reset).
+
+kerb.train(task, algo, out, ...) trains a policy and writes the run folder `kerb train` writes;
+kerb.resume(out) continues an interrupted run; kerb.load_policy(checkpoint) acts with a trained policy.
 """
+
+import dataclasses
+import os
+import pathlib
 
 import numpy as np
 
 from . import _kerb
-from ._kerb import ConfigError, Policy
+from ._kerb import ConfigError, Policy, RunFolderError
 
-__all__ = ["Box", "ConfigError", "Env", "Policy", "VectorEnv", "load_policy", "make", "make_vec", "presets"]
+__all__ = ["Box", "ConfigError", "Env", "Policy", "RunFolderError", "TrainResult", "VectorEnv", "load_policy",
+           "make", "make_vec", "presets", "resume", "train"]
 
 
 def presets():
@@ -164,3 +172,61 @@ def load_policy(checkpoint):
     """A trained policy (a kerb train checkpoint, checkpoints/*.kerbckpt): policy.act(obs) is its mean action,
     for one observation or a batch, with the run's observation normalizer applied."""
     return Policy(str(checkpoint))
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainResult:
+    """What kerb.train and kerb.resume return: where the finished run is and how its last epoch went."""
+
+    run_dir: pathlib.Path
+    """The run folder (config.toml, run.toml, progress.csv, iterations.csv, checkpoints/)."""
+    checkpoint: pathlib.Path
+    """The trained policy, run_dir/checkpoints/final.kerbckpt (kerb.load_policy reads it)."""
+    epochs: int
+    """The run's epochs, all complete."""
+    iterations: int
+    """The policy updates of the whole run."""
+    stats: dict | None
+    """The last epoch's statistics, progress.csv's columns by name; None when the call trained no epoch."""
+
+
+def _callback(on_epoch):
+    if on_epoch is not None and not callable(on_epoch):
+        raise TypeError(f"on_epoch must be callable (a function of the epoch's statistics), got {on_epoch!r}")
+    return on_epoch
+
+
+def _result(raw):
+    return TrainResult(run_dir=pathlib.Path(raw["dir"]), checkpoint=pathlib.Path(raw["checkpoint"]),
+                       epochs=raw["epochs"], iterations=raw["iterations"], stats=raw["stats"])
+
+
+def train(task, algo, out, *, seed=None, epochs=None, threads=0, force=False, init_policy=None, on_epoch=None,
+          **overrides):
+    """Trains `algo` on `task` into the run folder `out`, as
+    `kerb train --task TASK --algo ALGO --out OUT --seed S --epochs E --threads T --set KEY=VALUE ...` does:
+    the same files, the same checkpoints to the bit.
+
+    task: a shipped preset's name (kerb.presets()) or a preset file's path. seed, epochs: None keeps the
+    preset's train.seed and train.epochs. threads: 0 for all cores (results do not depend on it).
+    force: overwrite a folder that holds a run. init_policy: a checkpoint whose policy the run starts
+    from. on_epoch: called after every epoch with its statistics (a dict, progress.csv's columns).
+    overrides: preset keys as kerb.make takes them (train={"iterations_per_epoch": 5} or
+    **{"train.iterations_per_epoch": 5}).
+
+    Returns a TrainResult. Ctrl-C stops the run at the next policy update as SIGINT stops kerb train
+    (checkpoints/interrupted.kerbckpt, an INCOMPLETE marker; kerb.resume(out) continues it) and raises
+    KeyboardInterrupt; an exception out of on_epoch stops it the same way and is raised. A bad preset,
+    key, value or argument raises kerb.ConfigError (a ValueError) with kerb train's message, a folder
+    that holds a run (without force) kerb.RunFolderError (a FileExistsError) naming it.
+    """
+    return _result(_kerb.train(str(task), str(algo), os.fspath(out), seed, epochs, threads, bool(force),
+                               None if init_policy is None else os.fspath(init_policy), _callback(on_epoch),
+                               _overrides(overrides)))
+
+
+def resume(out, threads=0, *, on_epoch=None):
+    """Continues the interrupted run in the folder `out` from its latest checkpoint to its end, with its
+    own configuration and algorithm, as `kerb train --resume OUT --threads T` does: it ends as the run
+    would have without the stop, to the bit. Returns a TrainResult; stops and raises as kerb.train."""
+    return _result(_kerb.resume(os.fspath(out), threads, _callback(on_epoch)))

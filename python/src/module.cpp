@@ -4,6 +4,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <atomic>
 #include <cmath>
 #include <cstdint>
 #include <memory>
@@ -20,6 +21,7 @@
 #include "kerb/sim/env.hpp"
 #include "kerb/sim/rng.hpp"
 #include "kerb/tasks/task.hpp"
+#include "kerb/training/run.hpp"
 
 namespace py = pybind11;
 
@@ -43,31 +45,45 @@ std::string toml_value(const std::string& key, const py::handle& value) {
                          " is not a configuration value (give a bool, int, float or str)");
 }
 
-// The preset `task` names (a shipped preset's name or a .toml file's path) with `overrides` applied:
-// {"env.action_repeat": 5} or {"env": {"action_repeat": 5}}. Every key is checked as kerb train checks
-// it, so that a misspelt one is an error, not a silent default.
-std::unique_ptr<tasks::Task> load(const std::string& task, const py::dict& overrides) {
-  std::string path = task;
-  const auto& presets = tasks::preset_names();
-  if (std::find(presets.begin(), presets.end(), task) != presets.end()) {
-    path = tasks::preset_path(task);
-  } else if (!task.ends_with(".toml")) {
-    std::string names;
-    for (const auto& p : presets) names += (names.empty() ? "" : ", ") + p;
-    throw sim::ConfigError("task '" + task + "': neither a shipped preset (" + names + ") nor a .toml file");
-  }
-  sim::Config config = sim::Config::load(path);
+// `overrides` as --set KEY=VALUE assignments: {"env.action_repeat": 5} or {"env": {"action_repeat": 5}}.
+std::vector<std::string> assignments(const py::dict& overrides) {
+  std::vector<std::string> out;
   for (const auto& [k, v] : overrides) {
     const std::string key = py::str(k);
     if (py::isinstance<py::dict>(v)) {
       for (const auto& [k2, v2] : v.cast<py::dict>()) {
         const std::string full = key + "." + std::string(py::str(k2));
-        config.set_override(full + "=" + toml_value(full, v2));
+        out.push_back(full + "=" + toml_value(full, v2));
       }
     } else {
-      config.set_override(key + "=" + toml_value(key, v));
+      out.push_back(key + "=" + toml_value(key, v));
     }
   }
+  return out;
+}
+
+// The preset `task` names (a shipped preset's name or a .toml file's path) with `overrides` applied,
+// as kerb train's --task or --config with --set.
+training::PresetOptions preset_of(const std::string& task, const py::dict& overrides) {
+  training::PresetOptions preset;
+  const auto& presets = tasks::preset_names();
+  if (std::find(presets.begin(), presets.end(), task) != presets.end()) {
+    preset.task = task;
+  } else if (task.ends_with(".toml")) {
+    preset.config_path = task;
+  } else {
+    std::string names;
+    for (const auto& p : presets) names += (names.empty() ? "" : ", ") + p;
+    throw sim::ConfigError("task '" + task + "': neither a shipped preset (" + names + ") nor a .toml file");
+  }
+  preset.overrides = assignments(overrides);
+  return preset;
+}
+
+// The task of preset_of(task, overrides). Every key is checked as kerb train checks it, so that a
+// misspelt one is an error, not a silent default.
+std::unique_ptr<tasks::Task> load(const std::string& task, const py::dict& overrides) {
+  sim::Config config = training::load_preset(preset_of(task, overrides));
   tasks::check_schema(config);
   std::unique_ptr<tasks::Task> loaded = tasks::load_task(config);
   algorithms::read_training_keys(config);  // the rest of the preset, so that every key is checked
@@ -302,6 +318,135 @@ class Policy {
   Eigen::MatrixXd state_;
 };
 
+// An epoch's statistics as a dict: progress.csv's columns, counts as ints.
+py::dict epoch_dict(const algorithms::EpochStats& stats, const std::vector<algorithms::ProgressColumn>& columns) {
+  py::dict d;
+  for (const algorithms::ProgressColumn& c : columns) {
+    const double v = c.value(stats);
+    if (c.integer) {
+      d[py::str(c.name)] = py::int_(static_cast<std::int64_t>(v));
+    } else {
+      d[py::str(c.name)] = py::float_(v);
+    }
+  }
+  return d;
+}
+
+// An optional non-negative integer argument as kerb train's option `option` takes it: None gives -1 (the
+// preset's), anything but an int in [min, max] kerb train's message for the same text.
+std::int64_t int_argument(const py::object& value, const char* option, std::int64_t min, std::int64_t max) {
+  if (value.is_none()) return -1;
+  const std::string text = py::str(value);
+  const bool in_range = py::isinstance<py::int_>(value) && !py::isinstance<py::bool_>(value) &&
+                        value >= py::int_(min) && value <= py::int_(max);
+  if (!in_range) {
+    const std::string why = std::string(option) == "--seed" ? training::not_a_seed(text)
+                                                              : training::not_in_range(text, min, max);
+    throw sim::ConfigError(std::string(option) + ": " + why);
+  }
+  return value.cast<std::int64_t>();
+}
+
+// threads: 0 or None (all cores), else kerb train's --threads range.
+int threads_argument(const py::object& threads) {
+  if (threads.is_none()) return 0;
+  const bool is_int = py::isinstance<py::int_>(threads) && !py::isinstance<py::bool_>(threads);
+  if (is_int && threads.cast<py::int_>().equal(py::int_(0))) return 0;
+  return static_cast<int>(int_argument(threads, "--threads", 1, training::kMaxThreads));
+}
+
+// Runs `options` as kerb train runs them, with the GIL released while it trains. Ctrl-C (looked for
+// once per policy update, the GIL taken for it) and an exception out of `on_epoch` stop the run as
+// SIGINT stops kerb train (checkpoints/interrupted.kerbckpt, INCOMPLETE), then raise: a
+// KeyboardInterrupt with kerb train's message, any other exception as it was raised.
+py::dict run(const training::RunOptions& options, const py::object& on_epoch) {
+  std::atomic<bool> stop{false};
+  std::optional<py::error_already_set> pending;  // what stopped the run
+  bool from_callback = false;
+  training::RunHooks hooks;
+  hooks.note = [](const std::string& line) {
+    py::gil_scoped_acquire gil;
+    if (PyErr_WarnEx(PyExc_UserWarning, line.c_str(), 2) != 0) throw py::error_already_set();  // at the caller
+  };
+  const bool has_callback = !on_epoch.is_none();
+  hooks.on_epoch = [&](const training::EpochReport& r) {
+    if (!has_callback || pending) return;
+    py::gil_scoped_acquire gil;
+    try {
+      on_epoch(epoch_dict(r.stats, r.columns));
+    } catch (py::error_already_set& e) {
+      pending.emplace(std::move(e));
+      from_callback = true;
+      stop = true;
+    }
+  };
+  hooks.stop_flag = &stop;
+  hooks.poll = [&] {
+    if (pending) return;
+    py::gil_scoped_acquire gil;
+    if (PyErr_CheckSignals() != 0) {
+      pending.emplace();  // fetches the error the signal's handler raised
+      stop = true;
+    }
+  };
+  hooks.stop_cause = [&]() -> std::string {
+    if (!pending) return "a stop request";
+    py::gil_scoped_acquire gil;
+    if (pending->matches(PyExc_KeyboardInterrupt)) return "SIGINT";
+    const std::string type = py::str(pending->type().attr("__name__"));
+    return from_callback ? type + " raised by on_epoch" : type;
+  };
+  training::RunResult result;
+  {
+    py::gil_scoped_release release;
+    result = training::train_run(options, hooks);
+  }
+  if (pending) {
+    if (pending->matches(PyExc_KeyboardInterrupt)) {
+      pending.reset();
+      PyErr_SetString(PyExc_KeyboardInterrupt, result.message.c_str());
+      throw py::error_already_set();
+    }
+    py::error_already_set raised = std::move(*pending);
+    pending.reset();
+    throw raised;
+  }
+  py::dict out;
+  out["dir"] = result.dir.string();
+  out["checkpoint"] = result.checkpoint.string();
+  out["epochs"] = result.epochs_done;
+  out["iterations"] = result.iterations_done;
+  out["stats"] = result.last_epoch ? py::object(epoch_dict(*result.last_epoch, result.columns)) : py::none();
+  return out;
+}
+
+// kerb.train: a new run, as kerb train --task/--config TASK --algo ALGO --out OUT [--seed S]
+// [--epochs E] [--threads T] [--force] [--init-policy P] --set KEY=VALUE... runs it.
+py::dict train(const std::string& task, const std::string& algo, const std::string& out, const py::object& seed,
+               const py::object& epochs, const py::object& threads, bool force, const py::object& init_policy,
+               const py::object& on_epoch, const py::dict& overrides) {
+  training::RunOptions options;
+  options.preset = preset_of(task, overrides);
+  options.algo = algo;
+  if (out.empty()) throw sim::ConfigError("--out: the path must not be empty");
+  options.out = out;
+  options.seed = int_argument(seed, "--seed", 0, training::kMaxSeed);
+  options.epochs = int_argument(epochs, "--epochs", 1, training::kMaxEpochs);
+  options.threads = threads_argument(threads);
+  options.force = force;
+  if (!init_policy.is_none()) options.init_policy = py::str(init_policy);
+  return run(options, on_epoch);
+}
+
+// kerb.resume: kerb train --resume DIR [--threads T].
+py::dict resume(const std::string& dir, const py::object& threads, const py::object& on_epoch) {
+  if (dir.empty()) throw sim::ConfigError("--resume: the path must not be empty");
+  training::RunOptions options;
+  options.resume = dir;
+  options.threads = threads_argument(threads);
+  return run(options, on_epoch);
+}
+
 }  // namespace
 }  // namespace kerb::python
 
@@ -311,6 +456,8 @@ PYBIND11_MODULE(_kerb, m) {
   m.doc() = "kerb's tasks as environments (the C++ core of the kerb package)";
   // A bad preset, key or value: the CLI's message, as a ValueError subclass.
   py::register_exception<kerb::sim::ConfigError>(m, "ConfigError", PyExc_ValueError);
+  // A run folder that already holds a run (kerb.train without force): the CLI's message.
+  py::register_exception<kerb::training::RunFolderError>(m, "RunFolderError", PyExc_FileExistsError);
   py::class_<Env>(m, "Env", "One environment of a task (Safety-Gymnasium's step).")
       .def(py::init<const std::string&, const py::dict&>(), py::arg("task"), py::arg("overrides") = py::dict())
       .def_property_readonly("spec", [](const Env& e) { return kerb::python::spec_dict(e.spec()); },
@@ -337,4 +484,9 @@ PYBIND11_MODULE(_kerb, m) {
       .def("act", &Policy::act, py::arg("observations"),
            "The mean action of an observation (obs_dim,) or of a batch (N, obs_dim), as kerb eval drives it");
   m.def("presets", [] { return kerb::tasks::preset_names(); }, "the shipped presets' names");
+  m.def("train", &kerb::python::train, py::arg("task"), py::arg("algo"), py::arg("out"), py::arg("seed"),
+        py::arg("epochs"), py::arg("threads"), py::arg("force"), py::arg("init_policy"), py::arg("on_epoch"),
+        py::arg("overrides"), "A new run into the folder `out`, as kerb train writes it (kerb.train)");
+  m.def("resume", &kerb::python::resume, py::arg("dir"), py::arg("threads"), py::arg("on_epoch"),
+        "The interrupted run in `dir` to its end, as kerb train --resume (kerb.resume)");
 }
