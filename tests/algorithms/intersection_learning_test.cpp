@@ -6,8 +6,10 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <functional>
 #include <memory>
 #include <span>
+#include <string>
 #include <vector>
 
 #include "kerb/algorithms/registry.hpp"
@@ -55,52 +57,46 @@ sim::IntersectionEvaluation evaluate(const IntersectionTraining& t, const agents
       episodes, 7);
 }
 
-// CPO on the shipped preset, seed 1, 8 epochs (about 200 000 decisions, seconds in a release build):
-// on 300 starts, the mean action's return rises by more than 10 and its collision rate falls to less
-// than half the initial policy's. (At 100 epochs it beats the planner: docs/intersection.md.)
-TEST(IntersectionLearning, CpoImprovesReturnAndCollisionsWithinEightEpochs) {
+// Trains `algo` on the shipped preset, seed 1, 8 epochs (about 200 000 decisions, seconds in a release
+// build; `watch` sees the trainer first) and checks, on 300 starts, that the mean action of the policy
+// the run delivers returns more than 10 more and collides less than half as often as the initial one.
+void expect_improves_within_eight_epochs(const std::string& algo, const std::function<void(Trainer&)>& watch = {}) {
   IntersectionTraining t = shipped_intersection();
   t.train.epochs = 8;
-  auto trainer = make_intersection_trainer(t, "cpo");
+  auto trainer = make_intersection_trainer(t, algo);
+  if (watch) watch(*trainer);
   const sim::IntersectionEvaluation before = evaluate(t, trainer->policy(), 300);
   trainer->run(nullptr);
   // The policy the run delivers: with the preset's train.policy_average_fraction, the mean of its last
   // ceil(0.2 x 8) = 2 epochs' policies.
   ASSERT_NE(&trainer->delivered_policy(), &trainer->policy());
   const sim::IntersectionEvaluation after = evaluate(t, trainer->delivered_policy(), 300);
-  std::printf("CPO, 8 epochs on the intersection preset: return %.2f -> %.2f, collisions %ld -> %ld of 300\n",
-              before.mean_return, after.mean_return, before.collisions, after.collisions);
+  std::printf("%s, 8 epochs on the intersection preset: return %.2f -> %.2f, collisions %ld -> %ld of 300\n",
+              algo.c_str(), before.mean_return, after.mean_return, before.collisions, after.collisions);
   EXPECT_GT(after.mean_return, before.mean_return + 10.0)
       << "return " << before.mean_return << " -> " << after.mean_return;
   EXPECT_LT(after.collisions, before.collisions / 2)
       << "collisions " << before.collisions << " -> " << after.collisions << " of 300";
 }
 
-// TRPO-Lag on the shipped preset, a fixed-penalty method there (lagrangian.initial 1, learning_rate 0):
-// its multiplier stays at the risk weight 1 whatever J_risk does, and in 8 epochs (seed 1) the mean
-// action's return rises by more than 10 and its collisions fall to less than half the initial policy's.
-// (At 100 epochs it meets the collision bar over 5 seeds: docs/intersection.md, "Step 14".)
+// CPO learns the preset. (At 100 epochs it beats the planner: docs/intersection.md.)
+TEST(IntersectionLearning, CpoImprovesReturnAndCollisionsWithinEightEpochs) {
+  expect_improves_within_eight_epochs("cpo");
+}
+
+// TRPO-Lag on the shipped preset is a fixed-penalty method (lagrangian.initial 1, learning_rate 0): its
+// multiplier stays at the risk weight 1 whatever J_risk does, and it learns the preset. (At 100 epochs
+// it meets the collision bar over 5 seeds: docs/intersection.md, "Step 14".)
 TEST(IntersectionLearning, FixedPenaltyTrpoImprovesReturnAndCollisionsWithinEightEpochs) {
-  IntersectionTraining t = shipped_intersection();
-  t.train.epochs = 8;
-  auto trainer = make_intersection_trainer(t, "trpo-lag");
-  const sim::IntersectionEvaluation before = evaluate(t, trainer->policy(), 300);
   std::vector<double> lambdas;
-  trainer->on_iteration([&](std::int64_t, const UpdateDiagnostics& d) {
-    for (const auto& [name, value] : d.extra)
-      if (name == "lagrange_multiplier") lambdas.push_back(value);
+  expect_improves_within_eight_epochs("trpo-lag", [&](Trainer& trainer) {
+    trainer.on_iteration([&](std::int64_t, const UpdateDiagnostics& d) {
+      for (const auto& [name, value] : d.extra)
+        if (name == "lagrange_multiplier") lambdas.push_back(value);
+    });
   });
-  trainer->run(nullptr);
-  const sim::IntersectionEvaluation after = evaluate(t, trainer->delivered_policy(), 300);
-  std::printf("TRPO-Lag (risk weight 1), 8 epochs on the intersection preset: return %.2f -> %.2f, collisions "
-              "%ld -> %ld of 300\n",
-              before.mean_return, after.mean_return, before.collisions, after.collisions);
-  ASSERT_EQ(lambdas.size(), static_cast<std::size_t>(8 * t.train.iterations_per_epoch));
+  ASSERT_EQ(lambdas.size(), std::size_t{8 * 12});  // the preset's 12 updates per epoch
   for (const double lambda : lambdas) EXPECT_EQ(lambda, 1.0);
-  EXPECT_GT(after.mean_return, before.mean_return + 10.0)
-      << "return " << before.mean_return << " -> " << after.mean_return;
-  EXPECT_LT(after.collisions, before.collisions / 2)
-      << "collisions " << before.collisions << " -> " << after.collisions << " of 300";
 }
 
 // The evaluation's per-episode columns: an intersection episode ends by a collision or a success
