@@ -20,7 +20,7 @@ ParallelLearners::ParallelLearners(std::vector<std::unique_ptr<sim::Env>> envs, 
   if (replay.capacity < 1)
     throw std::invalid_argument("ParallelLearners: the replay capacity must be >= 1, got " +
                                 std::to_string(replay.capacity));
-  const bool probing = replay.fraction > 0.0 && replay.source == ReplaySource::kMeanAction;
+  const bool probing = replay.probes_mean_action();
   if (probing && probe_envs.size() != envs.size())
     throw std::invalid_argument("ParallelLearners: a replay of the mean action's risky starts needs one probe "
                                 "environment per learner (" + std::to_string(envs.size()) + "), got " +
@@ -93,6 +93,15 @@ void ParallelLearners::collect(const GaussianPolicy& policy, const RunningNormal
 }
 
 namespace {
+// `raw` as the policy sees it: normalized by `normalizer` when there is one.
+void normalize_into(const RunningNormalizer* normalizer, const Eigen::VectorXd& raw, Eigen::Ref<Eigen::VectorXd> out) {
+  if (normalizer) {
+    normalizer->normalize(raw, out);
+  } else {
+    out = raw;
+  }
+}
+
 // The k-th oldest of the risky starts a learner remembers (a ring: once full, the oldest is where the
 // next one goes).
 template <class L>
@@ -133,11 +142,7 @@ bool ParallelLearners::start_is_risky(Learner& l, const GaussianPolicy& policy, 
   const int limit = l.probe->spec().max_episode_steps > 0 ? l.probe->spec().max_episode_steps : kProbeStepCap;
   double risk = 0.0;
   for (int k = 0; k < limit; ++k) {
-    if (normalizer) {
-      normalizer->normalize(l.probe_observation, l.state.col(0));
-    } else {
-      l.state.col(0) = l.probe_observation;
-    }
+    normalize_into(normalizer, l.probe_observation, l.state.col(0));
     l.step_action = policy.mean_action(l.state, l.workspace).col(0);
     const sim::StepResult r = l.probe->step({l.step_action.data(), act_dim}, {l.probe_observation.data(), obs_dim},
                                             {l.probe_risk.data(), static_cast<std::size_t>(l.probe_risk.size())});
@@ -155,18 +160,11 @@ void ParallelLearners::collect_one(std::size_t i, const GaussianPolicy& policy,
   const auto obs_dim = static_cast<std::size_t>(l.observation.size());
   const auto act_dim = static_cast<std::size_t>(l.step_action.size());
   const auto risk_dim = static_cast<std::size_t>(l.risk.size());
-  auto normalized = [&](const Eigen::VectorXd& raw, Eigen::Ref<Eigen::VectorXd> out) {
-    if (normalizer) {
-      normalizer->normalize(raw, out);
-    } else {
-      out = raw;
-    }
-  };
   if (l.episode_actions.cols() < l.running.length + steps_)  // an episode longer than its time limit
     l.episode_actions.conservativeResize(Eigen::NoChange, 2 * (l.running.length + steps_));
   for (Eigen::Index t = 0; t < steps_; ++t) {
     set.raw_observations.col(t) = l.observation;
-    normalized(l.observation, l.state.col(0));
+    normalize_into(normalizer, l.observation, l.state.col(0));
     set.observations.col(t) = l.state.col(0);
     const Eigen::MatrixXd& action = policy.sample(l.state, l.actions, l.workspace);
     set.actions.col(t) = action.col(0);
@@ -190,7 +188,7 @@ void ParallelLearners::collect_one(std::size_t i, const GaussianPolicy& policy,
       end = StepEnd::kTerminated;
     } else if (r.truncated) {
       end = StepEnd::kTruncated;
-      normalized(l.observation, set.final_observations.col(t));
+      normalize_into(normalizer, l.observation, set.final_observations.col(t));
     }
     set.ends[static_cast<std::size_t>(t)] = end;
     set.replayed[static_cast<std::size_t>(t)] = l.running.replayed ? 1 : 0;
@@ -206,7 +204,7 @@ void ParallelLearners::collect_one(std::size_t i, const GaussianPolicy& policy,
       l.env->reset(l.episode_seed, {l.observation.data(), obs_dim});
     }
   }
-  normalized(l.observation, set.cut_observation);
+  normalize_into(normalizer, l.observation, set.cut_observation);
 }
 
 void ParallelLearners::save_state(StateWriter& out) const {

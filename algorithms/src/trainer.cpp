@@ -40,8 +40,7 @@ std::vector<std::unique_ptr<sim::Env>> learner_envs(const EnvFactory& make, int 
 // The learners' probe environments (one per learner, the same as theirs) when the replay of risky starts
 // probes the mean action; else none.
 std::vector<std::unique_ptr<sim::Env>> probe_envs(const EnvFactory& make, const TrainerConfig& c) {
-  if (c.start_replay.fraction > 0.0 && c.start_replay.source == agents::ReplaySource::kMeanAction)
-    return learner_envs(make, c.learners);
+  if (c.start_replay.probes_mean_action()) return learner_envs(make, c.learners);
   return {};
 }
 

@@ -44,6 +44,10 @@ struct StartReplay {
   double fraction = 0.0;  ///< in [0, 1): chance that an episode replays a risky start; 0: off
   int capacity = 64;      ///< risky starts each learner remembers (the most recent)
   ReplaySource source = ReplaySource::kLearners;  ///< which starts count as risky
+
+  /// Whether the learners roll the mean action out (on, with ReplaySource::kMeanAction): then each needs
+  /// a probe environment.
+  bool probes_mean_action() const { return fraction > 0.0 && source == ReplaySource::kMeanAction; }
 };
 
 /// One learner's samples of one iteration, T steps, column-major (one column per step).
