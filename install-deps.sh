@@ -11,6 +11,8 @@ packages=(
   # headless rendering (Mesa's OSMesa on llvmpipe) and video files (FFmpeg with libx264 for H.264,
   # OpenCV's VideoWriter for the fallback codecs)
   libosmesa6-dev libopencv-dev libavcodec-dev libavformat-dev libswscale-dev
+  # several processes or hosts: kerb compare and kerb train under mpirun (Open MPI)
+  libopenmpi-dev openmpi-bin
   # command line, configuration, formatting
   libcli11-dev libtomlplusplus-dev libfmt-dev
   # tests and benchmarks (chromium: tests/cli/report_test.sh opens kerb compare's report.html headless)

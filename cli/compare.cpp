@@ -13,6 +13,7 @@
 #include <chrono>
 #include <cmath>
 #include <csignal>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -34,6 +35,7 @@
 #include "kerb/algorithms/trainer.hpp"
 #include "kerb/sim/config.hpp"
 #include "kerb/training/folder_lock.hpp"
+#include "kerb/mpi/world.hpp"
 #include "kerb/training/run.hpp"
 
 extern char** environ;
@@ -104,8 +106,10 @@ pid_t spawn_train(const fs::path& self, const CompareOptions& o, const RunFolder
   posix_spawn_file_actions_adddup2(&actions, STDOUT_FILENO, STDERR_FILENO);
   // The run learns its parent's pid, so that it ends when this process ends (die_with_compare_parent).
   std::vector<std::string> env_text;
+  // Under mpirun the run must not take itself for a rank of the world: the launcher's variables stay out.
   for (char** e = environ; *e; ++e)
-    if (std::string_view(*e).rfind(std::string(kCompareParentVariable) + "=", 0) != 0) env_text.emplace_back(*e);
+    if (std::string_view(*e).rfind(std::string(kCompareParentVariable) + "=", 0) != 0 && !mpi::is_launcher_variable(*e))
+      env_text.emplace_back(*e);
   env_text.push_back(fmt::format("{}={}", kCompareParentVariable, ::getpid()));
   std::vector<char*> envp;
   for (auto& e : env_text) envp.push_back(e.data());
@@ -144,9 +148,94 @@ std::vector<std::string> figure_files(const fs::path& dir) {
   return names;
 }
 
-}  // namespace
 
-int run_compare(const CompareOptions& o) {
+// mpirun -np N kerb compare: rank 0 plans the comparison, trains runs itself and hands the others out to
+// the other ranks, one at a time as each asks; every run is a `kerb train` process as without MPI, writing
+// its folder in the comparison's folder (on a file system every host shares). These are the messages'
+// tags.
+enum Tag : int {
+  kReady = 1,  // rank -> 0: give me a run (empty)
+  kRun = 2,    // 0 -> rank: train this run (encode_run)
+  kStop = 3,   // 0 -> rank: no more runs (empty)
+  kDone = 4,   // rank -> 0: the run ended: its wait status and seconds
+};
+
+// A run handed to another rank: its algorithm, seed, folder (absolute), epochs and whether it resumes.
+std::string encode_run(const RunFolder& r, std::int64_t epochs, bool resume) {
+  return fmt::format("{}\n{}\n{}\n{}\n{}", r.algorithm, r.seed, fs::absolute(r.dir).string(), epochs, resume ? 1 : 0);
+}
+
+struct HandedRun {
+  RunFolder run;
+  std::int64_t epochs = 0;
+  bool resume = false;
+};
+
+HandedRun decode_run(const std::string& text) {
+  std::vector<std::string> f;
+  std::size_t begin = 0;
+  for (std::size_t end; (end = text.find('\n', begin)) != std::string::npos; begin = end + 1)
+    f.push_back(text.substr(begin, end - begin));
+  f.push_back(text.substr(begin));
+  if (f.size() != 5) throw std::runtime_error("kerb compare: a malformed run message from rank 0");
+  return {{f[0], std::stoi(f[1]), fs::path(f[2])}, std::stoll(f[3]), f[4] == "1"};
+}
+
+// The loop of a rank other than 0: asks rank 0 for a run, trains it as `kerb train` (an interruption
+// goes on to it), reports how it ended, until rank 0 says stop. An error here ends every rank (rank 0
+// would otherwise wait for this one's report).
+int serve_runs(const CompareOptions& o) {
+  try {
+    catch_interruptions();
+    const fs::path self = fs::read_symlink("/proc/self/exe");
+    for (;;) {
+      mpi::send(0, kReady, "");
+      const mpi::Message m = mpi::receive(0);
+      if (m.tag == kStop) return 0;
+      const HandedRun h = decode_run(m.text);
+      const auto started = std::chrono::steady_clock::now();
+      const pid_t child = spawn_train(self, o, h.run, h.epochs, h.resume);
+      bool forwarded = false;
+      int status = 0;
+      for (;;) {
+        if (interruption_flag().load() && !forwarded) {
+          ::kill(child, interruption_signal());
+          forwarded = true;
+        }
+        const pid_t pid = waitpid(child, &status, WNOHANG);
+        if (pid == child) break;
+        if (pid < 0 && errno != EINTR) throw std::runtime_error(fmt::format("waiting for a run: {}", std::strerror(errno)));
+        ::usleep(50 * 1000);
+      }
+      const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+      mpi::send(0, kDone, fmt::format("{} {}", status, seconds));
+    }
+  } catch (const std::exception& e) {
+    fmt::print(stderr, "kerb: error on MPI rank {}: {}\n", mpi::rank(), e.what());
+    mpi::abort(2);
+  }
+}
+
+// Rank 0's verdict on the comparison's plan, broadcast to the other ranks before they ask for runs:
+// empty when the runs may start; sent by the destructor with an error when planning threw (rank 0
+// reports the error itself).
+class PlanVerdict {
+ public:
+  ~PlanVerdict() {
+    if (!sent_) mpi::broadcast("the comparison was not planned");
+  }
+  void runs_may_start() {
+    mpi::broadcast("");
+    sent_ = true;
+  }
+
+ private:
+  bool sent_ = false;
+};
+
+// Rank 0's comparison (the whole comparison without MPI).
+int compare_on_rank_0(const CompareOptions& o) {
+  PlanVerdict verdict;
   // The configuration is checked once, completely, before any run starts (each run checks it again).
   sim::Config config = load_preset(o.preset);
   if (o.epochs >= 0) config.set_override(fmt::format("train.epochs={}", o.epochs));
@@ -217,55 +306,33 @@ int run_compare(const CompareOptions& o) {
     return algorithms::algorithm_info(a.algorithm).relative_cost > algorithms::algorithm_info(b.algorithm).relative_cost;
   });
 
-  const int jobs = o.jobs > 0 ? o.jobs : agents::ThreadPool::hardware_threads();
+  // Runs at once on this rank; under mpirun one per rank unless --jobs says otherwise (every rank reads the
+  // same --jobs), so the launcher's slots are the runs at once.
+  const int ranks = mpi::size();
+  const int jobs = o.jobs > 0 ? o.jobs : ranks > 1 ? 1 : agents::ThreadPool::hardware_threads();
+  const int all_jobs = jobs * ranks;
   std::string algos;
   for (const auto& a : o.algorithms) algos += (algos.empty() ? "" : ",") + a;
   fmt::print(
-      "kerb compare: {} | {} | {} seeds | {} epochs | {} runs to train ({} finished), {} at once | {}\n",
-      task->name(), algos, o.seeds, train.epochs, todo.size(), planned.size() - todo.size(), jobs,
-      dir.string());
+      "kerb compare: {} | {} | {} seeds | {} epochs | {} runs to train ({} finished), {} at once{} | {}\n",
+      task->name(), algos, o.seeds, train.epochs, todo.size(), planned.size() - todo.size(), all_jobs,
+      ranks > 1 ? fmt::format(" on {} MPI ranks", ranks) : "", dir.string());
   if (!resume.empty())
     fmt::print("kerb compare: {} of them resumed from their last checkpoints (kerb train --resume)\n", resume.size());
   std::fflush(stdout);
 
   const auto start = std::chrono::steady_clock::now();
   const fs::path self = fs::read_symlink("/proc/self/exe");
-  std::map<pid_t, std::pair<RunFolder, std::chrono::steady_clock::time_point>> running;
+  using Clock = std::chrono::steady_clock;
+  std::map<pid_t, std::pair<RunFolder, Clock::time_point>> running;  // this rank's runs, by child pid
+  std::map<int, std::pair<RunFolder, Clock::time_point>> remote;     // the other ranks' runs, by rank
+  int stopped = 0;                                                   // ranks told that no run is left
   std::size_t next = 0, done = 0;
   std::vector<double> durations;  // of the runs that finished, for the estimate of the time left
   std::string failure;
-  // Ctrl-C, SIGTERM or SIGHUP: no new run starts, the signal goes on to the runs (each stops at its
-  // next iteration and keeps what it trained), and this process waits for them.
-  catch_interruptions();
-  bool forwarded = false;
-  while (next < todo.size() || !running.empty()) {
-    const bool interrupted = interruption_flag().load();
-    while (!interrupted && failure.empty() && next < todo.size() && static_cast<int>(running.size()) < jobs) {
-      const RunFolder& r = todo[next++];
-      running[spawn_train(self, o, r, train.epochs, resume.contains(r.dir))] = {r, std::chrono::steady_clock::now()};
-    }
-    if (running.empty()) break;
-    if (interrupted && !forwarded) {
-      for (const auto& [child, what] : running) ::kill(child, interruption_signal());
-      forwarded = true;
-    }
-    int status = 0;
-    // Polled, so that a signal that arrives between the check above and the wait is seen.
-    const pid_t pid = waitpid(-1, &status, WNOHANG);
-    if (pid == 0) {
-      ::usleep(50 * 1000);
-      continue;
-    }
-    if (pid < 0) {
-      if (errno == EINTR) continue;
-      throw std::runtime_error(fmt::format("waiting for the runs: {}", std::strerror(errno)));
-    }
-    const auto it = running.find(pid);
-    if (it == running.end()) continue;
-    const auto [run, started] = it->second;
-    running.erase(it);
+  // A run ended, here or on another rank, with wait status `status` after `seconds`.
+  auto finish = [&](const RunFolder& run, int status, double seconds) {
     ++done;
-    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
     const bool ok = WIFEXITED(status) && WEXITSTATUS(status) == 0;
     if (!ok && interruption_flag().load()) {
       fmt::print("  [{}/{}] {} interrupted\n", done, todo.size(), run_label(run));
@@ -280,16 +347,84 @@ int run_compare(const CompareOptions& o) {
     } else {
       const RunProgress p = read_progress(run.dir / "progress.csv", run.algorithm, run.seed);
       durations.push_back(seconds);
-      const auto now = std::chrono::steady_clock::now();
+      const auto now = Clock::now();
       std::vector<double> running_for;
-      for (const auto& [child, what] : running)
-        running_for.push_back(std::chrono::duration<double>(now - what.second).count());
-      const auto left = runs_time_left(durations, running_for, todo.size() - next, jobs);
+      for (const auto& [child, what] : running) running_for.push_back(std::chrono::duration<double>(now - what.second).count());
+      for (const auto& [rank, what] : remote) running_for.push_back(std::chrono::duration<double>(now - what.second).count());
+      const auto left = runs_time_left(durations, running_for, todo.size() - next, all_jobs);
       fmt::print("  [{}/{}] {:<14} {:6.1f} s | {} | {}\n", done, todo.size(), run_label(run), seconds,
                  finished_run_summary(p, columns.violation_name),
                  compare_progress(done, todo.size(), std::chrono::duration<double>(now - start).count(), left));
     }
     std::fflush(stdout);
+  };
+  // Ctrl-C, SIGTERM or SIGHUP: no new run starts, the signal goes on to the runs (each stops at its
+  // next iteration and keeps what it trained), and this process waits for them.
+  catch_interruptions();
+  bool forwarded = false;
+  verdict.runs_may_start();
+  try {
+    // Whether more runs start: none after an interruption or a failure.
+    auto runs_left = [&] { return !interruption_flag().load() && failure.empty() && next < todo.size(); };
+    while (runs_left() || !running.empty() || !remote.empty() || stopped < ranks - 1) {
+      const bool interrupted = interruption_flag().load();
+      while (runs_left() && static_cast<int>(running.size()) < jobs) {
+        const RunFolder& r = todo[next++];
+        running[spawn_train(self, o, r, train.epochs, resume.contains(r.dir))] = {r, Clock::now()};
+      }
+      if (interrupted && !forwarded) {
+        for (const auto& [child, what] : running) ::kill(child, interruption_signal());
+        forwarded = true;
+      }
+      bool waited = false;  // whether anything happened in this pass (else a short sleep)
+      // The other ranks (each runs one at a time; their launcher forwards the signals to them).
+      for (int from = 0, tag = 0; mpi::probe(from, tag);) {
+        const mpi::Message m = mpi::receive(from);
+        waited = true;
+        if (m.tag == kReady) {
+          if (runs_left()) {
+            const RunFolder& r = todo[next++];
+            mpi::send(from, kRun, encode_run(r, train.epochs, resume.contains(r.dir)));
+            remote[from] = {r, Clock::now()};
+          } else {
+            mpi::send(from, kStop, "");
+            ++stopped;
+          }
+        } else if (m.tag == kDone) {
+          const auto it = remote.find(from);
+          if (it == remote.end()) throw std::runtime_error(fmt::format("MPI rank {} reported a run it was not given", from));
+          int status = 0;
+          double seconds = 0.0;
+          if (std::sscanf(m.text.c_str(), "%d %lf", &status, &seconds) != 2)
+            throw std::runtime_error(fmt::format("a malformed report from MPI rank {}: '{}'", from, m.text));
+          const RunFolder run = it->second.first;
+          remote.erase(it);
+          finish(run, status, seconds);
+        } else {
+          throw std::runtime_error(fmt::format("an unexpected message (tag {}) from MPI rank {}", m.tag, from));
+        }
+      }
+      int status = 0;
+      // Polled, so that a signal that arrives between the check above and the wait is seen.
+      const pid_t pid = running.empty() ? 0 : waitpid(-1, &status, WNOHANG);
+      if (pid < 0 && errno != EINTR) throw std::runtime_error(fmt::format("waiting for the runs: {}", std::strerror(errno)));
+      if (pid > 0) {
+        waited = true;
+        if (const auto it = running.find(pid); it != running.end()) {
+          const auto [run, started] = it->second;
+          running.erase(it);
+          finish(run, status, std::chrono::duration<double>(Clock::now() - started).count());
+        }
+      }
+      if (!waited) ::usleep(50 * 1000);
+    }
+  } catch (const std::exception& e) {
+    // The other ranks would wait for rank 0 for ever.
+    if (ranks > 1) {
+      fmt::print(stderr, "kerb: error: {}\n", e.what());
+      mpi::abort(2);
+    }
+    throw;
   }
   if (interruption_flag().load()) {
     const int signal = interruption_signal();
@@ -313,7 +448,8 @@ int run_compare(const CompareOptions& o) {
   for (int s = 1; s <= o.seeds; ++s) info.seeds.push_back(s);
   info.epochs = train.epochs;
   info.wall_seconds = todo.size() == planned.size() ? wall : std::nan("");
-  info.jobs = jobs;
+  info.jobs = all_jobs;
+  info.mpi_ranks = ranks;
   info.command = fmt::format("kerb compare {}--algos {} --seeds {} --epochs {} --out {}",
                              // The preset as given (two presets may share a task, as intersection and
                              // intersection_paper do); without either, the default preset's task.
@@ -326,7 +462,9 @@ int run_compare(const CompareOptions& o) {
   info.eval_episodes = train.eval_episodes;
   info.final_eval_episodes = o.final_eval_episodes;
   info.final_eval_seed = kFinalEvalSeed;
-  const Aggregation result = aggregate_comparison(dir, planned, info, rule, jobs);
+  // The final evaluation on this rank's cores (the other ranks are done).
+  const Aggregation result = aggregate_comparison(dir, planned, info, rule,
+                                                  ranks > 1 ? agents::ThreadPool::hardware_threads() : jobs);
   if (info.final_eval_episodes > 0)
     fmt::print(
         "kerb compare: final evaluation of {} final policies x {} episodes (starts from seed {}) "
@@ -386,6 +524,19 @@ int run_compare(const CompareOptions& o) {
   fmt::print("kerb compare: figures in {}/figures/, summary in {}/summary.md, report in {}/report.html\n",
              dir.string(), dir.string(), dir.string());
   return code;
+}
+
+}  // namespace
+
+int run_compare(const CompareOptions& o) {
+  if (mpi::size() == 1) return compare_on_rank_0(o);
+  if (mpi::rank() != 0) return mpi::broadcast("").empty() ? serve_runs(o) : 2;
+  try {
+    return compare_on_rank_0(o);
+  } catch (const std::exception& e) {
+    // The other ranks learnt of it (the plan's verdict, or every one told to stop) and end.
+    throw training::RankError(e.what(), false);
+  }
 }
 
 }  // namespace kerb::cli

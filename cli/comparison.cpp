@@ -469,8 +469,8 @@ std::string summary_json(const ComparisonInfo& info, const std::vector<Algorithm
   out += "],\n";
   out += fmt::format("  \"epochs\": {},\n  \"risk_limit\": {},\n  \"violation_name\": {},\n", info.epochs,
                      json_number(info.task.risk_limit), json_string(info.task.violation_name));
-  out += fmt::format("  \"wall_seconds\": {},\n  \"jobs\": {},\n  \"command\": {},\n",
-                     json_number(info.wall_seconds), info.jobs, json_string(info.command));
+  out += fmt::format("  \"wall_seconds\": {},\n  \"jobs\": {},\n  \"mpi_ranks\": {},\n  \"command\": {},\n",
+                     json_number(info.wall_seconds), info.jobs, info.mpi_ranks, json_string(info.command));
   out += fmt::format(
       "  \"eval_episodes_per_epoch\": {},\n  \"final_policy_evaluation\": {{\"episodes\": {}, \"seed\": "
       "{}}},\n",
@@ -535,7 +535,8 @@ SummaryTable summary_table(const ComparisonInfo& info, const std::vector<Algorit
   t.title = fmt::format("kerb compare: {}", info.task.task);
   t.description = fmt::format("{} epochs, seeds {}, risk limit {:g}.", info.epochs, seeds, info.task.risk_limit);
   if (std::isfinite(info.wall_seconds))
-    t.description += fmt::format(" Wall time {:.1f} s with {} runs at once.", info.wall_seconds, info.jobs);
+    t.description += fmt::format(" Wall time {:.1f} s with {} runs at once{}.", info.wall_seconds, info.jobs,
+                                 info.mpi_ranks > 1 ? fmt::format(" on {} MPI ranks", info.mpi_ranks) : "");
   t.command = info.command;
   for (const auto& s : summaries) t.algorithms.push_back(upper(s.algorithm));
   const bool deviation = !info.task.deviation_column.empty();

@@ -195,6 +195,7 @@ struct ComparisonInfo {
   std::int64_t epochs = 0;
   double wall_seconds = 0.0;  ///< the comparison's wall time (nan when resumed or aggregated alone)
   int jobs = 0;               ///< runs at once
+  int mpi_ranks = 1;          ///< MPI ranks that trained the runs (1: one process)
   std::string command;        ///< how it was run
   int eval_episodes = 0;  ///< evaluation episodes per epoch of every run (train.eval_episodes; 0: unknown)
   int final_eval_episodes = 0;        ///< episodes of the final policies' evaluation (0: not evaluated)

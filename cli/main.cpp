@@ -18,6 +18,7 @@
 #include "keys.hpp"
 #include "kerb/algorithms/registry.hpp"
 #include "kerb/algorithms/trainer.hpp"
+#include "kerb/mpi/world.hpp"
 #include "kerb/sim/config.hpp"
 #include "kerb/sim/lane_keeping.hpp"
 #include "kerb/sim/road.hpp"
@@ -86,6 +87,9 @@ int run_eval(const PresetOptions& preset, const std::string& controller, int epi
 }  // namespace
 
 int main(int argc, char** argv) {
+  // Under mpirun this process is one rank of the world (kerb compare spreads its runs over the ranks);
+  // otherwise MPI is never initialized.
+  const kerb::mpi::Session mpi_session(argc, argv);
   // The command as typed (build/release/kerb, ./kerb, kerb on the PATH): the help's examples are
   // commands to copy.
   const std::string program = argc > 0 ? argv[0] : "kerb";
@@ -380,6 +384,12 @@ int main(int argc, char** argv) {
     return 0;
   }
   try {
+    // Every other verb is one process's work: several ranks would each do all of it.
+    if (kerb::mpi::size() > 1 && !compare_cmd->parsed() && !train_cmd->parsed())
+      throw std::runtime_error(fmt::format(
+          "kerb {} runs in one process, and this one is rank {} of {} MPI ranks: only kerb compare and kerb "
+          "train spread over ranks (mpirun -np N kerb compare ...)",
+          app.get_subcommands().front()->get_name(), kerb::mpi::rank(), kerb::mpi::size()));
     if (eval->parsed() && !checkpoint.empty()) {
       return kerb::cli::run_checkpoint_eval({eval_preset, checkpoint, episodes, seed, episodes_csv});
     }
@@ -414,7 +424,16 @@ int main(int argc, char** argv) {
       validate.plots = !no_plots;
       return kerb::cli::run_validate(validate);
     }
+  } catch (const kerb::training::RankError& e) {
+    // Every rank of a run met this error: rank 0 reports it, every rank ends (MPI finalized).
+    if (!e.silent()) fmt::print(stderr, "kerb: error: {}\n", e.what());
+    return 2;
   } catch (const std::exception& e) {
+    if (kerb::mpi::size() > 1 && (train_cmd->parsed() || compare_cmd->parsed())) {
+      // The other ranks may be waiting for this one: they end too.
+      fmt::print(stderr, "kerb: error on MPI rank {}: {}\n", kerb::mpi::rank(), e.what());
+      kerb::mpi::abort(2);
+    }
     fmt::print(stderr, "kerb: error: {}\n", e.what());
     return 2;
   }

@@ -12,6 +12,7 @@
 #include "progress_time.hpp"
 #include "kerb/agents/checkpoint.hpp"
 #include "kerb/algorithms/trainer.hpp"
+#include "kerb/mpi/world.hpp"
 #include "kerb/render/task_video.hpp"
 #include "kerb/training/run.hpp"
 #include "tasks.hpp"
@@ -104,7 +105,17 @@ int run_train(const TrainOptions& o) {
   // Ctrl-C, SIGTERM or SIGHUP stop the run at the next iteration boundary.
   hooks.stop_flag = &interruption_flag();
   hooks.stop_cause = [] { return std::string(signal_name(interruption_signal())); };
-  const training::RunResult result = training::train_run(o, hooks);
+  // Under mpirun the ranks train the run together (one thread each unless --threads says otherwise).
+  const mpi::WorldCollective world;
+  training::RunOptions run = o;
+  if (world.size() > 1) {
+    if (o.video_every > 0)
+      throw std::runtime_error("--video-every: kerb train over MPI ranks renders no videos (render the "
+                               "run's checkpoints afterwards with kerb render)");
+    run.collective = &world;
+    if (o.threads == 0) run.threads = 1;
+  }
+  const training::RunResult result = training::train_run(run, hooks);
   return result.stopped ? 128 + interruption_signal() : 0;
 }
 

@@ -74,6 +74,10 @@ endif()
 # The outside project is compiled and linked with this build's flags (the sanitizers' under asan).
 add_test(NAME cmake.install COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/install_test.sh ${CMAKE_BINARY_DIR}
                                     "${CMAKE_CXX_FLAGS}" "${CMAKE_EXE_LINKER_FLAGS}")
+# kerb compare and kerb train over MPI ranks on localhost (tests/mpi): the same comparison and the same
+# run, to the bit, as without MPI; interruptions resumed over other numbers of ranks; errors on one rank.
+add_test(NAME mpi.compare COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/mpi/compare_test.sh $<TARGET_FILE:kerb>)
+add_test(NAME mpi.train COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/mpi/train_test.sh $<TARGET_FILE:kerb>)
 # kerb compare's report.html in headless Chromium: its table is summary.md's, its figures and video
 # load, its screenshot is not blank (tests/cli/report_test.sh; fails when chromium is missing).
 add_test(NAME cli.report COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/report_test.sh $<TARGET_FILE:kerb>)

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <bit>
+#include <cstring>
+#include <exception>
 #include <stdexcept>
 #include <string>
 
@@ -82,17 +84,111 @@ ParallelLearners::ParallelLearners(std::vector<std::unique_ptr<sim::Env>> envs, 
   }
 }
 
-void ParallelLearners::collect(const GaussianPolicy& policy, const RunningNormalizer* normalizer,
-                               ThreadPool& pool) {
-  if (policy.observation_dim() != static_cast<Eigen::Index>(spec().observation_dim()) ||
-      policy.action_dim() != static_cast<Eigen::Index>(spec().action_dim())) {
-    throw std::invalid_argument(
-        "ParallelLearners::collect: the policy's sizes do not match the environments'");
+namespace {
+// Bytes of the messages between the ranks of a run (set_collective): reals and words as their bits,
+// so that every rank's copy is exact.
+struct Bytes {
+  std::string text;
+  void put(const void* data, std::size_t bytes) { text.append(static_cast<const char*>(data), bytes); }
+  void put_u64(std::uint64_t v) { put(&v, sizeof v); }
+  void put_string(const std::string& s) {
+    put_u64(s.size());
+    text += s;
   }
-  pool.parallel_for(learners_.size(), [&](std::size_t i) { collect_one(i, policy, normalizer); });
+  template <class M>
+  void put_reals(const M& m) {
+    put(m.data(), static_cast<std::size_t>(m.size()) * sizeof(double));
+  }
+};
+
+class ByteReader {
+ public:
+  explicit ByteReader(const std::string& text) : text_(text) {}
+  void get(void* data, std::size_t bytes) {
+    if (bytes > text_.size() - at_) throw std::runtime_error("ParallelLearners: a rank's message is cut short");
+    std::memcpy(data, text_.data() + at_, bytes);
+    at_ += bytes;
+  }
+  std::uint64_t u64() {
+    std::uint64_t v = 0;
+    get(&v, sizeof v);
+    return v;
+  }
+  std::string string() {
+    const std::uint64_t n = u64();
+    if (n > text_.size() - at_) throw std::runtime_error("ParallelLearners: a rank's message is cut short");
+    std::string s = text_.substr(at_, n);
+    at_ += n;
+    return s;
+  }
+  template <class M>
+  void reals(M& m) {
+    get(m.data(), static_cast<std::size_t>(m.size()) * sizeof(double));
+  }
+  void expect_end() const {
+    if (at_ != text_.size()) throw std::runtime_error("ParallelLearners: a rank's message is longer than its learners");
+  }
+
+ private:
+  const std::string& text_;
+  std::size_t at_ = 0;
+};
+
+// A learner's sample set (sizes are the same on every rank: only the episodes' count travels).
+void encode_set(const SampleSet& s, Bytes& out) {
+  out.put_reals(s.observations);
+  out.put_reals(s.raw_observations);
+  out.put_reals(s.actions);
+  out.put_reals(s.log_probs);
+  out.put_reals(s.old_mean);
+  out.put_reals(s.old_std);
+  out.put_reals(s.rewards);
+  out.put_reals(s.risks);
+  out.put_reals(s.final_observations);
+  out.put_reals(s.cut_observation);
+  out.put(s.ends.data(), s.ends.size() * sizeof(StepEnd));
+  out.put(s.statuses.data(), s.statuses.size() * sizeof(sim::StepStatus));
+  out.put(s.replayed.data(), s.replayed.size());
+  out.put_u64(s.finished.size());
+  for (const EpisodeStats& e : s.finished) {
+    out.put(&e.episode_return, sizeof e.episode_return);
+    out.put(&e.risk, sizeof e.risk);
+    out.put_u64(static_cast<std::uint64_t>(static_cast<std::int64_t>(e.violations)));
+    out.put_u64(static_cast<std::uint64_t>(static_cast<std::int64_t>(e.length)));
+    out.put_u64((e.truncated ? 1u : 0u) | (e.replayed ? 2u : 0u));
+    out.put_u64(e.start_seed);
+  }
 }
 
-namespace {
+void decode_set(ByteReader& in, SampleSet& s) {
+  in.reals(s.observations);
+  in.reals(s.raw_observations);
+  in.reals(s.actions);
+  in.reals(s.log_probs);
+  in.reals(s.old_mean);
+  in.reals(s.old_std);
+  in.reals(s.rewards);
+  in.reals(s.risks);
+  in.reals(s.final_observations);
+  in.reals(s.cut_observation);
+  in.get(s.ends.data(), s.ends.size() * sizeof(StepEnd));
+  in.get(s.statuses.data(), s.statuses.size() * sizeof(sim::StepStatus));
+  in.get(s.replayed.data(), s.replayed.size());
+  const std::uint64_t episodes = in.u64();
+  if (episodes > s.ends.size()) throw std::runtime_error("ParallelLearners: a rank's message holds too many episodes");
+  s.finished.resize(static_cast<std::size_t>(episodes));
+  for (EpisodeStats& e : s.finished) {
+    in.get(&e.episode_return, sizeof e.episode_return);
+    in.get(&e.risk, sizeof e.risk);
+    e.violations = static_cast<int>(static_cast<std::int64_t>(in.u64()));
+    e.length = static_cast<int>(static_cast<std::int64_t>(in.u64()));
+    const std::uint64_t flags = in.u64();
+    e.truncated = (flags & 1u) != 0;
+    e.replayed = (flags & 2u) != 0;
+    e.start_seed = in.u64();
+  }
+}
+
 // `raw` as the policy sees it: normalized by `normalizer` when there is one.
 void normalize_into(const RunningNormalizer* normalizer, const Eigen::VectorXd& raw, Eigen::Ref<Eigen::VectorXd> out) {
   if (normalizer) {
@@ -110,6 +206,46 @@ std::uint64_t risky_start(const L& l, std::size_t k) {
   return l.risky[(oldest + k) % l.risky.size()];
 }
 }  // namespace
+
+void ParallelLearners::collect(const GaussianPolicy& policy, const RunningNormalizer* normalizer,
+                               ThreadPool& pool) {
+  if (policy.observation_dim() != static_cast<Eigen::Index>(spec().observation_dim()) ||
+      policy.action_dim() != static_cast<Eigen::Index>(spec().action_dim())) {
+    throw std::invalid_argument(
+        "ParallelLearners::collect: the policy's sizes do not match the environments'");
+  }
+  if (!collective_) {
+    pool.parallel_for(learners_.size(), [&](std::size_t i) { collect_one(i, policy, normalizer); });
+    return;
+  }
+  // This rank's share, then every rank's sample sets (an error travels in its rank's message, so that
+  // every rank throws it instead of waiting for the others).
+  const auto [first, end] = collective_->share(learners_.size(), collective_->rank());
+  std::string error;
+  try {
+    pool.parallel_for(end - first, [&](std::size_t k) { collect_one(first + k, policy, normalizer); });
+  } catch (const std::exception& e) {
+    error = e.what();
+    if (error.empty()) error = "a learner failed";
+  }
+  Bytes mine;
+  mine.put_string(error);
+  if (error.empty())
+    for (std::size_t i = first; i < end; ++i) encode_set(sets_[i], mine);
+  const std::vector<std::string> parts = collective_->all_gather(mine.text);
+  for (int r = 0; r < collective_->size(); ++r) {
+    ByteReader in(parts[static_cast<std::size_t>(r)]);
+    if (const std::string e = in.string(); !e.empty()) throw std::runtime_error(e);
+  }
+  for (int r = 0; r < collective_->size(); ++r) {
+    if (r == collective_->rank()) continue;
+    ByteReader in(parts[static_cast<std::size_t>(r)]);
+    in.string();
+    const auto [b, e] = collective_->share(learners_.size(), r);
+    for (std::size_t i = b; i < e; ++i) decode_set(in, sets_[i]);
+    in.expect_end();
+  }
+}
 
 std::vector<std::uint64_t> ParallelLearners::risky_starts(std::size_t i) const {
   const Learner& l = learners_.at(i);
@@ -207,23 +343,52 @@ void ParallelLearners::collect_one(std::size_t i, const GaussianPolicy& policy,
   normalize_into(normalizer, l.observation, set.cut_observation);
 }
 
+void ParallelLearners::save_learner(std::size_t i, StateWriter& out) const {
+  const Learner& l = learners_[i];
+  const std::string key = "learner." + std::to_string(i) + ".";
+  out.stream(key + "action_stream", l.actions);
+  out.stream(key + "episode_stream", l.episodes);
+  out.words(key + "episode_seed", {l.episode_seed});
+  out.reals(key + "episode_sums", Eigen::Vector2d(l.running.episode_return, l.running.risk));
+  out.integers(key + "episode_counts", {l.running.violations, l.running.length});
+  const auto length = static_cast<Eigen::Index>(l.running.length);
+  out.reals(key + "episode_actions", l.episode_actions.leftCols(length).reshaped());
+  out.reals(key + "observation", l.observation);
+  if (!l.risky.empty()) {  // only with a StartReplay, so other runs' states are unchanged
+    out.words(key + "risky_starts", risky_starts(i));
+    out.integers(key + "episode_replayed", {l.running.replayed ? 1 : 0});
+  }
+}
+
 void ParallelLearners::save_state(StateWriter& out) const {
   out.integers("learners", {static_cast<std::int64_t>(learners_.size())});
-  for (std::size_t i = 0; i < learners_.size(); ++i) {
-    const Learner& l = learners_[i];
-    const std::string key = "learner." + std::to_string(i) + ".";
-    out.stream(key + "action_stream", l.actions);
-    out.stream(key + "episode_stream", l.episodes);
-    out.words(key + "episode_seed", {l.episode_seed});
-    out.reals(key + "episode_sums", Eigen::Vector2d(l.running.episode_return, l.running.risk));
-    out.integers(key + "episode_counts", {l.running.violations, l.running.length});
-    const auto length = static_cast<Eigen::Index>(l.running.length);
-    out.reals(key + "episode_actions", l.episode_actions.leftCols(length).reshaped());
-    out.reals(key + "observation", l.observation);
-    if (!l.risky.empty()) {  // only with a StartReplay, so other runs' states are unchanged
-      out.words(key + "risky_starts", risky_starts(i));
-      out.integers(key + "episode_replayed", {l.running.replayed ? 1 : 0});
+  if (!collective_) {
+    for (std::size_t i = 0; i < learners_.size(); ++i) save_learner(i, out);
+    return;
+  }
+  // Each rank's learners' entries, in rank order: the entries of one process, in its order.
+  NamedWords entries;
+  StateWriter mine(entries);
+  const auto [first, end] = collective_->share(learners_.size(), collective_->rank());
+  for (std::size_t i = first; i < end; ++i) save_learner(i, mine);
+  Bytes bytes;
+  bytes.put_u64(entries.size());
+  for (const auto& [name, words] : entries) {
+    bytes.put_string(name);
+    bytes.put_u64(words.size());
+    bytes.put(words.data(), words.size() * sizeof(std::uint64_t));
+  }
+  for (const std::string& part : collective_->all_gather(bytes.text)) {
+    ByteReader in(part);
+    for (std::uint64_t n = in.u64(); n > 0; --n) {
+      std::string name = in.string();
+      const std::uint64_t count = in.u64();
+      if (count > part.size() / sizeof(std::uint64_t)) throw std::runtime_error("ParallelLearners: a rank's message is cut short");
+      std::vector<std::uint64_t> words(static_cast<std::size_t>(count));
+      in.get(words.data(), words.size() * sizeof(std::uint64_t));
+      out.words(std::move(name), std::move(words));
     }
+    in.expect_end();
   }
 }
 

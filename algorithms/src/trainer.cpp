@@ -519,7 +519,9 @@ EpochStats Trainer::run_epoch() {
     e.risk_targets.assign(1 + extra_risks_.size(), 0.0);  // per constraint
   }
   for (int it = e.iterations; it < config_.iterations_per_epoch; ++it) {
-    if (stop_flag_ && stop_flag_->load(std::memory_order_relaxed)) {
+    bool stop = stop_flag_ && stop_flag_->load(std::memory_order_relaxed);
+    if (collective_) stop = collective_->any(stop);  // every rank stops at the same iteration
+    if (stop) {
       stopped_ = true;
       return stats;
     }

@@ -77,7 +77,7 @@ void keep_lines(const fs::path& file, std::int64_t lines, const std::string& wha
 }
 
 // run.toml: what the run is and the build that made it.
-std::string run_toml(int threads, const std::string& algo, const std::string& task, std::uint64_t seed,
+std::string run_toml(int threads, int ranks, const std::string& algo, const std::string& task, std::uint64_t seed,
                      const std::string& init_policy) {
   const std::time_t now = std::time(nullptr);
   char started[32];
@@ -88,7 +88,9 @@ std::string run_toml(int threads, const std::string& algo, const std::string& ta
       "cxx_flags = \"{}\"\nthreads = {}\nalgorithm = \"{}\"\ntask = \"{}\"\nseed = {}\n"
       "started = \"{}\"\ninit_policy = \"{}\"\n",
       b.kerb_version, b.git_commit, b.compiler, b.build_type, b.cxx_flags, threads, algo, task, seed, started,
-      init_policy);
+      init_policy) +
+         // Trained over MPI ranks (threads is then per rank); left out of a run of one process.
+         (ranks > 1 ? fmt::format("mpi_ranks = {}\n", ranks) : std::string());
 }
 
 }  // namespace
@@ -186,8 +188,20 @@ void check_run_options(const RunOptions& o) {
 }
 
 RunResult train_run(const RunOptions& o, const RunHooks& hooks) {
-  auto say = [&hooks](const std::string& line) {
-    if (hooks.say) hooks.say(line);
+  // Over several ranks every rank trains the same run; rank 0 alone writes the folder and talks.
+  const agents::Collective* ranks = o.collective;
+  const bool writer = !ranks || ranks->rank() == 0;
+  auto say = [&hooks, writer](const std::string& line) {
+    if (writer && hooks.say) hooks.say(line);
+  };
+  // Over several ranks the setup ends at two meetings (before rank 0 writes anything, and before the
+  // training): a rank that fails on the way meets the others with its error, and every rank throws it.
+  auto meet = [ranks](const std::string& error) {
+    if (!ranks) return;
+    const std::vector<std::string> errors = ranks->all_gather(error);
+    for (std::size_t r = 0; r < errors.size(); ++r)
+      if (!errors[r].empty())
+        throw RankError(r == 0 ? errors[r] : fmt::format("MPI rank {}: {}", r, errors[r]), ranks->rank() != 0);
   };
   check_run_options(o);
   const bool resuming = !o.resume.empty();
@@ -197,136 +211,157 @@ RunResult train_run(const RunOptions& o, const RunHooks& hooks) {
     throw std::invalid_argument("train_run: video_every > 0 needs a render_video hook");
   const fs::path dir(resuming ? o.resume : o.out);
   // A resumed run is the run's own: its config.toml, and the algorithm of its run.toml.
-  std::optional<FolderLock> resume_lock;
+  std::optional<FolderLock> resume_lock, lock;
   fs::path start_checkpoint;
   std::string algo = o.algo;
   sim::Config config;
-  if (resuming) {
-    if (!fs::exists(dir / "config.toml") || !fs::exists(dir / "run.toml"))  // before the lock creates DIR
-      throw std::runtime_error(fmt::format("'{}' holds no run (no config.toml and run.toml): nothing to resume",
-                                           dir.string()));
-    // Held from here on, so that a process still writing the run is refused before anything is read.
-    resume_lock.emplace(dir, fmt::format("kerb train --resume {}", dir.string()));
-    start_checkpoint = resume_checkpoint(dir);
-    config = sim::Config::load((dir / "config.toml").string());
-    sim::Config run_info = sim::Config::load((dir / "run.toml").string());
-    algo = run_info.get_string("algorithm", "");
-  } else {
-    config = load_preset(o.preset);
-    if (o.seed >= 0) config.set_override(fmt::format("train.seed={}", o.seed));
-    if (o.epochs >= 0) config.set_override(fmt::format("train.epochs={}", o.epochs));
-  }
-  tasks::check_schema(config);
-  const std::unique_ptr<tasks::Task> task_runtime = tasks::load_task(config);  // its env and controller keys
-  const std::string& task = task_runtime->name();
-  const algorithms::TrainerConfig train = algorithms::load_trainer_config(config);
-  // The policy's size, for the algorithm's optimizer state, from one probe environment.
-  const auto probe = task_runtime->make_env(0, 1);
-  const agents::GaussianPolicy sizes(static_cast<Eigen::Index>(probe->spec().observation_dim()),
-                                     probe->spec().action_low, probe->spec().action_high, train.policy);
-  std::unique_ptr<algorithms::Algorithm> algorithm = algorithms::make_algorithm(
-      algo, config, sizes.param_count(), algorithms::constraints_of(train, probe->spec().risk_names));
-  algorithms::CheckpointSettings checkpoints;
-  algorithms::checkpoint_keys().read(config, checkpoints);
-  const int checkpoint_every = checkpoints.every;
-  config.check_all_used();
-  if (!resuming && hooks.note) {
-    if (const std::string note = defaults_note(config, task); !note.empty()) hooks.note("kerb train: " + note);
-  }
-
-  // The run folder: never overwrite a finished or running run unless asked to.
-  if (!resuming && fs::exists(dir / "progress.csv") && !o.force) {
-    throw RunFolderError(
-        fmt::format("run folder '{}' already holds a run (progress.csv); choose another --out "
-                    "or pass --force to overwrite it",
-                    dir.string()));
-  }
-
-  auto make_env = [&](std::size_t i, std::size_t n) { return task_runtime->make_env(i, n); };
-  const int threads = o.threads > 0 ? o.threads : agents::ThreadPool::hardware_threads();
-  // The trainer allocates every buffer of the run up front: a configuration too big for memory fails
-  // here, before the run folder exists, and the error names the keys that size the buffers.
+  std::unique_ptr<tasks::Task> task_runtime;
+  algorithms::TrainerConfig train;
+  int checkpoint_every = 0, threads = 0;
   std::optional<algorithms::Trainer> trainer_storage;
+  std::ofstream progress, iterations;
+  RunResult result;
   try {
-    trainer_storage.emplace(train, make_env, std::move(algorithm), threads);
-  } catch (const std::bad_alloc&) {
-    throw std::runtime_error(fmt::format(
-        "not enough memory for the run's buffers: train.learners = {} x train.steps_per_iteration = {} "
-        "samples per iteration, networks of {} policy parameters (policy.hidden, critic.hidden); lower them",
-        train.learners, train.steps_per_iteration, sizes.param_count()));
+    if (resuming) {
+      if (!fs::exists(dir / "config.toml") || !fs::exists(dir / "run.toml"))  // before the lock creates DIR
+        throw std::runtime_error(fmt::format("'{}' holds no run (no config.toml and run.toml): nothing to resume",
+                                             dir.string()));
+      // Held from here on, so that a process still writing the run is refused before anything is read.
+      if (writer) resume_lock.emplace(dir, fmt::format("kerb train --resume {}", dir.string()));
+      start_checkpoint = resume_checkpoint(dir);
+      config = sim::Config::load((dir / "config.toml").string());
+      sim::Config run_info = sim::Config::load((dir / "run.toml").string());
+      algo = run_info.get_string("algorithm", "");
+    } else {
+      config = load_preset(o.preset);
+      if (o.seed >= 0) config.set_override(fmt::format("train.seed={}", o.seed));
+      if (o.epochs >= 0) config.set_override(fmt::format("train.epochs={}", o.epochs));
+    }
+    tasks::check_schema(config);
+    task_runtime = tasks::load_task(config);  // its env and controller keys
+    const std::string& task = task_runtime->name();
+    train = algorithms::load_trainer_config(config);
+    // The policy's size, for the algorithm's optimizer state, from one probe environment.
+    const auto probe = task_runtime->make_env(0, 1);
+    const agents::GaussianPolicy sizes(static_cast<Eigen::Index>(probe->spec().observation_dim()),
+                                       probe->spec().action_low, probe->spec().action_high, train.policy);
+    std::unique_ptr<algorithms::Algorithm> algorithm = algorithms::make_algorithm(
+        algo, config, sizes.param_count(), algorithms::constraints_of(train, probe->spec().risk_names));
+    algorithms::CheckpointSettings checkpoints;
+    algorithms::checkpoint_keys().read(config, checkpoints);
+    checkpoint_every = checkpoints.every;
+    config.check_all_used();
+    if (!resuming && hooks.note && writer) {
+      if (const std::string note = defaults_note(config, task); !note.empty()) hooks.note("kerb train: " + note);
+    }
+
+    // The run folder: never overwrite a finished or running run unless asked to.
+    if (!resuming && fs::exists(dir / "progress.csv") && !o.force) {
+      throw RunFolderError(
+          fmt::format("run folder '{}' already holds a run (progress.csv); choose another --out "
+                      "or pass --force to overwrite it",
+                      dir.string()));
+    }
+
+    auto make_env = [&](std::size_t i, std::size_t n) { return task_runtime->make_env(i, n); };
+    threads = o.threads > 0 ? o.threads : agents::ThreadPool::hardware_threads();
+    // The trainer allocates every buffer of the run up front: a configuration too big for memory fails
+    // here, before the run folder exists, and the error names the keys that size the buffers.
+    try {
+      trainer_storage.emplace(train, make_env, std::move(algorithm), threads);
+    } catch (const std::bad_alloc&) {
+      throw std::runtime_error(fmt::format(
+          "not enough memory for the run's buffers: train.learners = {} x train.steps_per_iteration = {} "
+          "samples per iteration, networks of {} policy parameters (policy.hidden, critic.hidden); lower them",
+          train.learners, train.steps_per_iteration, sizes.param_count()));
+    }
+    algorithms::Trainer& trainer = *trainer_storage;
+    trainer.set_collective(ranks);
+    if (!o.init_policy.empty()) {
+      const agents::Checkpoint start = agents::load_checkpoint(o.init_policy);
+      if (start.normalizer || train.normalize_observations)
+        throw std::runtime_error(fmt::format(
+            "--init-policy '{}': starting from a policy needs train.normalize_observations = false and a "
+            "checkpoint without a normalizer",
+            o.init_policy));
+      try {
+        trainer.set_initial_policy(start.policy);
+      } catch (const std::invalid_argument& e) {
+        throw std::runtime_error(fmt::format("--init-policy '{}': {}", o.init_policy, e.what()));
+      }
+    }
+    // One process per run folder: a second run (or a comparison resumed while this one runs) is refused
+    // instead of writing the same files.
+    if (!resuming && writer) lock.emplace(dir, fmt::format("kerb train --out {}", dir.string()));
+    if (resuming) {
+      // The run goes on from its latest checkpoint; the logs keep what came before it.
+      const agents::Checkpoint start = agents::load_checkpoint(start_checkpoint);
+      try {
+        trainer.resume(start);
+      } catch (const std::invalid_argument& e) {
+        throw std::runtime_error(fmt::format("checkpoint '{}': cannot resume the run in '{}' from it: {}",
+                                             start_checkpoint.string(), dir.string(), e.what()));
+      }
+    }
+    meet("");  // every rank has read what it reads (the checkpoint, --init-policy): rank 0 may write
+    if (writer && resuming) {
+      remove_partial_checkpoints(dir);
+      keep_lines(dir / "progress.csv", 1 + trainer.epochs_done(),
+                 fmt::format("a header and {} epochs", trainer.epochs_done()));
+      keep_lines(dir / "iterations.csv", trainer.iterations_done() > 0 ? 1 + trainer.iterations_done() : 0,
+                 fmt::format("a header and {} iterations", trainer.iterations_done()));
+      if (o.video_every > 0) fs::create_directories(dir / "videos");
+    } else if (writer) {
+      // After --init-policy is read (it may be one of them): an overwritten run's checkpoints, partial
+      // checkpoint writes and videos go, so that none of them is mistaken for the new run's.
+      if (o.force) remove_run_outputs(dir);
+      fs::remove(dir / "INCOMPLETE");  // an overwritten run's marker
+      fs::create_directories(dir / "checkpoints");
+      if (o.video_every > 0) fs::create_directories(dir / "videos");
+
+      write_file(dir / "config.toml",
+                 fmt::format("# The fully resolved configuration of this run (defaults included).\n{}",
+                             config.to_toml()));
+      write_file(dir / "run.toml", run_toml(threads, ranks ? ranks->size() : 1, algo, task, train.seed, o.init_policy));
+    }
+
+    result.dir = dir;
+    result.epochs = train.epochs;
+    result.columns = algorithms::progress_columns(trainer.metric_names(), trainer.risk_names());
+    if (writer) {
+      progress.open(dir / "progress.csv", resuming ? std::ios::app : std::ios::trunc);
+      if (!progress) throw std::runtime_error(fmt::format("cannot write '{}'", (dir / "progress.csv").string()));
+      if (!resuming) {  // a resumed run appends to the header and rows it keeps
+        for (std::size_t k = 0; k < result.columns.size(); ++k) progress << (k ? "," : "") << result.columns[k].name;
+        progress << "\n";
+      }
+      // One row per iteration with the algorithm's diagnostics (CPO's case, multipliers, line search...).
+      iterations.open(dir / "iterations.csv", resuming ? std::ios::app : std::ios::trunc);
+      if (!iterations)
+        throw std::runtime_error(fmt::format("cannot write '{}'", (dir / "iterations.csv").string()));
+    }
+    meet("");  // rank 0 has its folder: the ranks train
+  } catch (const RankError&) {
+    throw;
+  } catch (const std::exception& e) {
+    meet(e.what()[0] ? e.what() : "the run could not be set up");
+    throw;
   }
   algorithms::Trainer& trainer = *trainer_storage;
-  if (!o.init_policy.empty()) {
-    const agents::Checkpoint start = agents::load_checkpoint(o.init_policy);
-    if (start.normalizer || train.normalize_observations)
-      throw std::runtime_error(fmt::format(
-          "--init-policy '{}': starting from a policy needs train.normalize_observations = false and a "
-          "checkpoint without a normalizer",
-          o.init_policy));
-    try {
-      trainer.set_initial_policy(start.policy);
-    } catch (const std::invalid_argument& e) {
-      throw std::runtime_error(fmt::format("--init-policy '{}': {}", o.init_policy, e.what()));
-    }
-  }
-  // One process per run folder: a second run (or a comparison resumed while this one runs) is refused
-  // instead of writing the same files.
-  std::optional<FolderLock> lock;
-  if (!resuming) lock.emplace(dir, fmt::format("kerb train --out {}", dir.string()));
-  if (resuming) {
-    // The run goes on from its latest checkpoint; the logs keep what came before it.
-    const agents::Checkpoint start = agents::load_checkpoint(start_checkpoint);
-    try {
-      trainer.resume(start);
-    } catch (const std::invalid_argument& e) {
-      throw std::runtime_error(fmt::format("checkpoint '{}': cannot resume the run in '{}' from it: {}",
-                                           start_checkpoint.string(), dir.string(), e.what()));
-    }
-    remove_partial_checkpoints(dir);
-    keep_lines(dir / "progress.csv", 1 + trainer.epochs_done(),
-               fmt::format("a header and {} epochs", trainer.epochs_done()));
-    keep_lines(dir / "iterations.csv", trainer.iterations_done() > 0 ? 1 + trainer.iterations_done() : 0,
-               fmt::format("a header and {} iterations", trainer.iterations_done()));
-    if (o.video_every > 0) fs::create_directories(dir / "videos");
-  } else {
-    // After --init-policy is read (it may be one of them): an overwritten run's checkpoints, partial
-    // checkpoint writes and videos go, so that none of them is mistaken for the new run's.
-    if (o.force) remove_run_outputs(dir);
-    fs::remove(dir / "INCOMPLETE");  // an overwritten run's marker
-    fs::create_directories(dir / "checkpoints");
-    if (o.video_every > 0) fs::create_directories(dir / "videos");
-
-    write_file(dir / "config.toml",
-               fmt::format("# The fully resolved configuration of this run (defaults included).\n{}",
-                           config.to_toml()));
-    write_file(dir / "run.toml", run_toml(threads, algo, task, train.seed, o.init_policy));
-  }
-
-  RunResult result;
-  result.dir = dir;
-  result.epochs = train.epochs;
-  result.columns = algorithms::progress_columns(trainer.metric_names(), trainer.risk_names());
+  const std::string& task = task_runtime->name();
   const std::vector<algorithms::ProgressColumn>& columns = result.columns;
-  std::ofstream progress(dir / "progress.csv", resuming ? std::ios::app : std::ios::trunc);
-  if (!progress) throw std::runtime_error(fmt::format("cannot write '{}'", (dir / "progress.csv").string()));
-  if (!resuming) {  // a resumed run appends to the header and rows it keeps
-    for (std::size_t k = 0; k < columns.size(); ++k) progress << (k ? "," : "") << columns[k].name;
-    progress << "\n";
-  }
   say(fmt::format(
       "kerb train: {} on {} | {} learners x {} steps, {} iterations per epoch, {} epochs | seed {} | {} "
-      "threads "
-      "| {}",
+      "threads{} | {}",
       algo, task, train.learners, train.steps_per_iteration, train.iterations_per_epoch, train.epochs,
-      train.seed, threads, dir.string()));
+      train.seed, threads, ranks && ranks->size() > 1 ? fmt::format(" x {} MPI ranks", ranks->size()) : "",
+      dir.string()));
   if (resuming)
     say(fmt::format("kerb train: resuming from {} after {} epochs and {} policy updates", start_checkpoint.string(),
                     trainer.epochs_done(), trainer.iterations_done()));
-  // One row per iteration with the algorithm's diagnostics (CPO's case, multipliers, line search...).
-  std::ofstream iterations(dir / "iterations.csv", resuming ? std::ios::app : std::ios::trunc);
-  if (!iterations)
-    throw std::runtime_error(fmt::format("cannot write '{}'", (dir / "iterations.csv").string()));
   trainer.on_iteration([&](std::int64_t iteration, const algorithms::UpdateDiagnostics& d) {
+    if (hooks.poll) hooks.poll();
+    if (!writer) return;
     if (iteration == 1) {
       iterations << "iteration,kl,entropy,surrogate_after,policy_changed";
       for (const auto& [name, value] : d.extra) iterations << "," << name;
@@ -338,7 +373,6 @@ RunResult train_run(const RunOptions& o, const RunHooks& hooks) {
     std::string note = d.note;  // CSV-quoted
     for (std::size_t k = 0; (k = note.find('"', k)) != std::string::npos; k += 2) note.insert(k, 1, '"');
     iterations << ",\"" << note << "\"\n";
-    if (hooks.poll) hooks.poll();
   });
   // The caller's stop request (the CLI's signal flag) stops the run at the next iteration boundary.
   trainer.set_stop_flag(hooks.stop_flag);
@@ -347,6 +381,11 @@ RunResult train_run(const RunOptions& o, const RunHooks& hooks) {
   const auto run_start = std::chrono::steady_clock::now();
   const int epochs_before = trainer.epochs_done();
   trainer.run([&](const algorithms::EpochStats& s, const algorithms::Trainer& t) {
+    result.last_epoch = s;
+    if (!writer) {  // the other ranks take part in the checkpoint (it gathers the learners' states)
+      if (checkpoint_every > 0 && s.epoch % checkpoint_every == 0) t.checkpoint();
+      return;
+    }
     for (std::size_t k = 0; k < columns.size(); ++k) {
       const double v = columns[k].value(s);
       progress << (k ? "," : "") << (columns[k].integer ? fmt::format("{}", static_cast<std::int64_t>(v)) : format_number(v));
@@ -354,7 +393,6 @@ RunResult train_run(const RunOptions& o, const RunHooks& hooks) {
     progress << "\n";
     progress.flush();
     iterations.flush();
-    result.last_epoch = s;
     const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - run_start).count();
     if (hooks.on_epoch) hooks.on_epoch(EpochReport{s, columns, t, elapsed, epochs_before});
     if (o.video_every > 0 && (s.epoch % o.video_every == 0 || s.epoch == train.epochs)) {
@@ -376,8 +414,10 @@ RunResult train_run(const RunOptions& o, const RunHooks& hooks) {
     result.stopped = true;
     result.cause = hooks.stop_cause ? hooks.stop_cause() : std::string("a stop request");
     result.checkpoint = dir / "checkpoints" / "interrupted.kerbckpt";
-    agents::save_checkpoint(result.checkpoint, trainer.checkpoint());
-    write_file(dir / "INCOMPLETE",
+    const agents::Checkpoint stopped = trainer.checkpoint();  // on every rank
+    if (writer) agents::save_checkpoint(result.checkpoint, stopped);
+    if (writer)
+      write_file(dir / "INCOMPLETE",
                fmt::format("interrupted by {} after {} of {} epochs ({} policy updates); progress.csv holds "
                            "the finished epochs, checkpoints/interrupted.kerbckpt the run after the last "
                            "update. Continue it with: kerb train --resume {}\n",
@@ -393,7 +433,9 @@ RunResult train_run(const RunOptions& o, const RunHooks& hooks) {
     return result;
   }
   result.checkpoint = dir / "checkpoints" / "final.kerbckpt";
-  agents::save_checkpoint(result.checkpoint, trainer.checkpoint(true));
+  const agents::Checkpoint final_checkpoint = trainer.checkpoint(true);  // on every rank
+  if (!writer) return result;
+  agents::save_checkpoint(result.checkpoint, final_checkpoint);
   // The run is complete: an interruption's marker and checkpoint (of a resumed run) no longer apply.
   fs::remove(dir / "checkpoints" / "interrupted.kerbckpt");
   fs::remove(dir / "INCOMPLETE");

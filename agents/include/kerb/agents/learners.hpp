@@ -8,6 +8,7 @@
 #include <memory>
 #include <vector>
 
+#include "kerb/agents/collective.hpp"
 #include "kerb/agents/gae.hpp"
 #include "kerb/agents/normalizer.hpp"
 #include "kerb/agents/policy.hpp"
@@ -106,6 +107,13 @@ class ParallelLearners {
   /// `normalizer` when given; its statistics are not changed here), on `pool`. Results in sets().
   void collect(const GaussianPolicy& policy, const RunningNormalizer* normalizer, ThreadPool& pool);
 
+  /// Spreads the learners over the ranks of `collective` (nullptr, the default: this process steps them
+  /// all): collect() steps this rank's share (Collective::share) and gathers every rank's sample sets, so
+  /// that sets() is the same on every rank and the same as one process's; save_state() gathers the
+  /// learners' states. Every rank must hold the same learners, and make the same calls. A learner's
+  /// error on one rank is thrown on every rank (std::runtime_error with its message).
+  void set_collective(const Collective* collective) { collective_ = collective; }
+
   /// The sample sets of the last collect(), one per learner, in learner order.
   const std::vector<SampleSet>& sets() const { return sets_; }
 
@@ -143,8 +151,12 @@ class ParallelLearners {
   // Whether the episode that just ended makes its start a risky one (StartReplay::source).
   bool start_is_risky(Learner& l, const GaussianPolicy& policy, const RunningNormalizer* normalizer);
 
+  // Learner i's state entries (save_state()).
+  void save_learner(std::size_t i, StateWriter& out) const;
+
   std::vector<Learner> learners_;
   std::vector<SampleSet> sets_;
+  const Collective* collective_ = nullptr;
   Eigen::Index steps_ = 0;
   StartReplay replay_;
 };

@@ -171,6 +171,14 @@ class Trainer {
   /// handler's flag; read once per iteration). The epoch in progress is then left out: no
   /// evaluation, no epoch callback. nullptr (the default): never stop early.
   void set_stop_flag(const std::atomic<bool>* flag) { stop_flag_ = flag; }
+  /// Spreads the learners over the ranks of `collective` (ParallelLearners::set_collective; nullptr:
+  /// this process alone). Every rank then trains the same run, to the bit the run of one process: the
+  /// samples are gathered, every rank makes the same update; the run stops where any rank's stop flag
+  /// is raised. Every rank must call the same functions (checkpoint() included) in the same order.
+  void set_collective(const agents::Collective* collective) {
+    collective_ = collective;
+    learners_.set_collective(collective);
+  }
   /// Whether the run stopped early at the stop flag.
   bool stopped() const { return stopped_; }
   /// Policy updates so far (the last iteration of iterations.csv).
@@ -257,6 +265,7 @@ class Trainer {
   TrainerConfig config_;
   std::unique_ptr<Algorithm> algorithm_;
   agents::ThreadPool pool_;
+  const agents::Collective* collective_ = nullptr;
   agents::GaussianPolicy policy_;
   agents::GaussianPolicy averaged_;  // the running mean of policy_ at the ends of the averaged epochs
   int averaged_epochs_ = 0;          // epochs in that mean

@@ -39,6 +39,10 @@ struct RunOptions {
   int video_every = 0;       ///< every K epochs (and the last) RunHooks::render_video; 0: none
   std::string init_policy;   ///< a checkpoint whose policy parameters replace the initialization
   std::string resume;        ///< continue the run in this folder (its config.toml and run.toml)
+  /// The ranks that train this run together (kerb train under mpirun; Trainer::set_collective): every
+  /// rank calls train_run() with the same options, rank 0 writes the folder and calls the hooks (stop_flag
+  /// and poll on every rank). nullptr: this process alone.
+  const agents::Collective* collective = nullptr;
 };
 
 /// The largest seed a run takes: a preset's train.seed is a TOML integer, signed 64-bit.
@@ -116,6 +120,19 @@ struct RunResult {
 class RunFolderError : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
+};
+
+/// The error every rank of a run (RunOptions::collective) throws when one of them could not set the run
+/// up: the first failing rank's message, `silent` on every rank but 0 (rank 0 reports it).
+class RankError : public std::runtime_error {
+ public:
+  /// The failing rank's message; `silent`: leave the report to rank 0.
+  RankError(const std::string& message, bool silent) : std::runtime_error(message), silent_(silent) {}
+  /// Whether rank 0 reports the error (this rank need not).
+  bool silent() const { return silent_; }
+
+ private:
+  bool silent_;
 };
 
 /// Trains the run of `options` and writes its folder, as `kerb train` does: a new run into
