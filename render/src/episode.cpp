@@ -8,6 +8,7 @@
 #include <numbers>
 #include <vector>
 
+#include "kerb/render/frame.hpp"
 #include "kerb/render/video.hpp"
 #include "kerb/sim/rng.hpp"
 
@@ -55,25 +56,15 @@ void check(const VideoSettings& s) {
     throw RenderError(fmt::format("render: frames per step {} must be in 1..100", s.frames_per_step));
 }
 
+// The pose a share t in [0, 1] of the way from a to b; b itself at t = 1 (a step's last frame is the
+// state's own, as frame_content draws it).
 CarPose lerp(const CarPose& a, const CarPose& b, double t) {
   CarPose p = b;
+  if (t >= 1.0) return p;
   p.x_m = a.x_m + t * (b.x_m - a.x_m);
   p.y_m = a.y_m + t * (b.y_m - a.y_m);
   p.yaw_rad = a.yaw_rad + t * sim::wrap_angle(b.yaw_rad - a.yaw_rad);
   p.roll_rad = a.roll_rad + t * (b.roll_rad - a.roll_rad);
-  return p;
-}
-
-// The pose of a lane-keeping car (the Bullet car's roll when it has one).
-CarPose pose_of(const sim::LaneKeepingEnv& env, std::size_t index) {
-  CarPose p;
-  const sim::BicycleState& s = env.state();
-  p.x_m = s.x_m;
-  p.y_m = s.y_m;
-  p.yaw_rad = s.yaw_rad;
-  p.steer_rad = env.info().steer_rad;
-  if (env.bullet()) p.roll_rad = env.bullet()->roll_rad();
-  p.colour = car_colour(index);
   return p;
 }
 
@@ -102,8 +93,7 @@ RenderSummary render_lane_keeping(const sim::LaneKeepingSetup& setup, const sim:
   check(settings);
   const auto started = Clock::now();
   GlContext context(settings.width, settings.height, settings.anti_aliasing);
-  Scene scene(setup.vehicle);
-  scene.set_road(*setup.road);
+  const Scene scene = lane_keeping_scene(setup);
   const double fps = settings.frames_per_step / setup.env.control_period_s;
   AsyncVideoFile video(path, fps, settings.width, settings.height);
   RenderSummary summary;
@@ -114,7 +104,7 @@ RenderSummary render_lane_keeping(const sim::LaneKeepingSetup& setup, const sim:
     config.start_stretch_index = k % config.start_stretch_count;
     sim::LaneKeepingEnv env(setup.road, setup.vehicle, config);
     env.reset(seeds.next_u64(), obs);
-    CarPose previous = pose_of(env, 0);
+    CarPose previous = lane_keeping_pose(env, 0);
     double reward = 0.0, episode_return = 0.0;
     risk[0] = 0.0;
     const int still_step = config.max_episode_steps / 3;
@@ -127,7 +117,7 @@ RenderSummary render_lane_keeping(const sim::LaneKeepingSetup& setup, const sim:
       episode_return += r.reward;
       ++summary.steps;
       // The departure step is drawn where the car left the lane, before the recovery moved it.
-      CarPose current = pose_of(env, 0);
+      CarPose current = lane_keeping_pose(env, 0);
       if (env.info().departed) {
         current.x_m = previous.x_m, current.y_m = previous.y_m;
       }
@@ -140,7 +130,7 @@ RenderSummary render_lane_keeping(const sim::LaneKeepingSetup& setup, const sim:
         emit_frame(video, scene.draw(context, {&pose, 1}, settings.camera), settings, hud,
                    still ? &still_png : nullptr);
       }
-      previous = pose_of(env, 0);
+      previous = lane_keeping_pose(env, 0);
       if (r.terminated || r.truncated) break;
     }
   }
@@ -155,8 +145,7 @@ RenderSummary render_lane_keeping_learners(const sim::LaneKeepingSetup& setup,
   const auto started = Clock::now();
   const Grid grid(learners, settings);
   GlContext context(grid.cell_w, grid.cell_h, settings.anti_aliasing);
-  Scene scene(setup.vehicle);
-  scene.set_road(*setup.road);
+  const Scene scene = lane_keeping_scene(setup);
   const double fps = settings.frames_per_step / setup.env.control_period_s;
   AsyncVideoFile video(path, fps, grid.cell_w * grid.columns, grid.cell_h * grid.rows);
   RenderSummary summary;
@@ -175,7 +164,7 @@ RenderSummary render_lane_keeping_learners(const sim::LaneKeepingSetup& setup,
     Learner& c = cars[static_cast<std::size_t>(i)];
     c.env = std::make_unique<sim::LaneKeepingEnv>(setup.road, setup.vehicle, config);
     c.env->reset(sim::Rng(seed, static_cast<std::uint64_t>(i)).next_u64(), c.obs);
-    c.previous = c.current = pose_of(*c.env, static_cast<std::size_t>(i));
+    c.previous = c.current = lane_keeping_pose(*c.env, static_cast<std::size_t>(i));
   }
   std::vector<CarPose> poses(static_cast<std::size_t>(learners));
   for (bool any = true; any;) {
@@ -191,7 +180,7 @@ RenderSummary render_lane_keeping_learners(const sim::LaneKeepingSetup& setup,
       c.reward = r.reward;
       c.episode_return += r.reward;
       ++summary.steps;
-      c.current = pose_of(*c.env, i);
+      c.current = lane_keeping_pose(*c.env, i);
       if (c.env->info().departed) c.current.x_m = c.previous.x_m, c.current.y_m = c.previous.y_m;
       c.done = r.terminated || r.truncated;
       any = true;
@@ -259,29 +248,14 @@ struct IntersectionRun {
                         risk.empty() ? 0.0 : risk[0], info.collision ? "  COLLISION" : "")};
   }
   // A ring around the collision, once the episode has ended in one: centred between the two bodies.
-  std::vector<GroundRing> rings() const {
-    const sim::IntersectionInfo& info = env.info();
-    if (!done || !info.collision || info.collided_a < 0 || info.collided_b < 0) return {};
-    const sim::PathPose a = env.pose(static_cast<std::size_t>(info.collided_a));
-    const sim::PathPose b = env.pose(static_cast<std::size_t>(info.collided_b));
-    GroundRing ring;
-    ring.x_m = 0.5 * (a.x_m + b.x_m);
-    ring.y_m = 0.5 * (a.y_m + b.y_m);
-    ring.radius_m = 0.5 * std::hypot(a.x_m - b.x_m, a.y_m - b.y_m) + setup.env.vehicle_length_m;
-    return {ring};
-  }
+  std::vector<GroundRing> rings() const { return done ? collision_rings(env) : std::vector<GroundRing>{}; }
   // The poses at a share t in [0, 1] of the last step: each car on its path at the arc length
   // interpolated between the step's ends (exact at both ends, on the path in between).
   std::vector<CarPose> at(double t) const {
-    std::vector<CarPose> p(sim::kIntersectionVehicles);
-    for (std::size_t v = 0; v < p.size(); ++v) {
-      const sim::PathPose pose = setup.layout->paths[v].at(previous[v] + t * (current[v] - previous[v]));
-      p[v].x_m = pose.x_m;
-      p[v].y_m = pose.y_m;
-      p[v].yaw_rad = pose.heading_rad;
-      p[v].colour = car_colour(v);
-    }
-    return p;
+    std::array<double, sim::kIntersectionVehicles> s{};
+    for (std::size_t v = 0; v < s.size(); ++v)
+      s[v] = t >= 1.0 ? current[v] : previous[v] + t * (current[v] - previous[v]);
+    return intersection_poses(*setup.layout, s);
   }
 
   const sim::IntersectionSetup& setup;
@@ -292,16 +266,6 @@ struct IntersectionRun {
   int periods = 0;  // control periods of the last env step
   bool done = false;
 };
-
-Scene intersection_scene(const sim::IntersectionSetup& setup) {
-  sim::VehicleParams body;  // the task's rectangle, centred on the path point
-  body.body_length_m = setup.env.vehicle_length_m;
-  body.body_width_m = setup.env.vehicle_width_m;
-  body.cg_to_front_axle_m = body.cg_to_rear_axle_m = 0.3 * setup.env.vehicle_length_m;
-  Scene scene(body);
-  scene.set_intersection(*setup.layout);
-  return scene;
-}
 
 }  // namespace
 

@@ -56,17 +56,9 @@ GlContext::GlContext(int width, int height, AntiAliasing aa)
       samples_(aa.samples < 1 ? 1 : aa.samples),
       supersample_(aa.supersample),
       id_(next_context_id.fetch_add(1)) {
-  if (!(supersample_ >= 1.0 && supersample_ <= 4.0))
-    throw RenderError(fmt::format("render: supersampling {} must be 1 to 4", supersample_));
+  check(width, height, aa);
   render_width_ = static_cast<int>(std::lround(width * supersample_));
   render_height_ = static_cast<int>(std::lround(height * supersample_));
-  if (width < 16 || height < 16 || render_width_ > 8192 || render_height_ > 8192) {
-    throw RenderError(
-        fmt::format("render: frame size {} x {} (x{} supersampled) must be within 16..8192 pixels", width,
-                    height, supersample_));
-  }
-  if (samples_ > 1 && supersample_ > 1.0)
-    throw RenderError("render: choose multisampling or supersampling, not both");
   const int w = render_width_, h = render_height_;
   // Mesa 22.3's OSMesa gives OpenGL 4.5 in the compatibility profile (fixed-function drawing plus
   // framebuffer objects); 3.0 is all we need.
@@ -126,6 +118,18 @@ GlContext::GlContext(int width, int height, AntiAliasing aa)
       throw RenderError("render: the resolve framebuffer is incomplete");
     glBindFramebuffer(GL_FRAMEBUFFER, 0);
   }
+}
+
+void GlContext::check(int width, int height, AntiAliasing aa) {
+  const double supersample = aa.supersample;
+  if (!(supersample >= 1.0 && supersample <= 4.0))
+    throw RenderError(fmt::format("render: supersampling {} must be 1 to 4", supersample));
+  const long render_width = std::lround(width * supersample), render_height = std::lround(height * supersample);
+  if (width < 16 || height < 16 || render_width > 8192 || render_height > 8192) {
+    throw RenderError(fmt::format("render: frame size {} x {} (x{} supersampled) must be within 16..8192 pixels",
+                                  width, height, supersample));
+  }
+  if (aa.samples > 1 && supersample > 1.0) throw RenderError("render: choose multisampling or supersampling, not both");
 }
 
 GlContext::~GlContext() {

@@ -12,6 +12,8 @@
 #include <csignal>
 #include <cstdlib>
 #include <filesystem>
+#include <functional>
+#include <memory>
 #include <numbers>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -23,11 +25,15 @@
 #include <vector>
 
 #include "kerb/render/episode.hpp"
+#include "kerb/render/frame.hpp"
 #include "kerb/render/gl_context.hpp"
 #include "kerb/render/scene.hpp"
+#include "kerb/render/task_video.hpp"
 #include "kerb/render/video.hpp"
 #include "kerb/sim/config.hpp"
 #include "kerb/sim/intersection.hpp"
+#include "kerb/sim/rng.hpp"
+#include "kerb/tasks/task.hpp"
 
 namespace kerb::render {
 namespace {
@@ -438,6 +444,118 @@ TEST(Episode, IntersectionFramesFollowTheControlPeriodsWhateverTheActionRepeat) 
   EXPECT_EQ(every.frames, every.steps * settings.frames_per_step + hold);
   EXPECT_TRUE(fs::exists(dir / "still.png"));
   fs::remove_all(dir);
+}
+
+
+// A shipped preset's task with `overrides` (KEY=VALUE).
+std::unique_ptr<tasks::Task> shipped_task(const std::string& preset, const std::vector<std::string>& overrides = {}) {
+  sim::Config config = sim::Config::load(tasks::preset_path(preset));
+  for (const std::string& o : overrides) config.set_override(o);
+  return tasks::load_task(config);
+}
+
+// `task`'s evaluation environment from the start of the first episode of a video of `seed`, driven by
+// the task's baseline controller (as a video without a policy drives it) until `reached`.
+std::unique_ptr<sim::Env> baseline_until(const tasks::Task& task, std::uint64_t seed,
+                                         const std::function<bool(const sim::Env&)>& reached) {
+  std::unique_ptr<sim::Env> env = task.make_env(1, 1);
+  const sim::EnvSpec& spec = env->spec();
+  std::vector<double> obs(spec.observation_dim()), act(spec.action_dim()), risk(spec.risk_dim());
+  env->reset(sim::Rng(seed).next_u64(), obs);
+  while (!reached(*env)) {
+    task.expert_action(*env, obs, act);
+    const sim::StepResult r = env->step(act, obs, risk);
+    if (r.terminated || r.truncated) {
+      ADD_FAILURE() << "the episode ended first";
+      break;
+    }
+  }
+  return env;
+}
+
+// A single frame of a state is the video's frame of that state (its still) but for the HUD's panel:
+// every pixel below the panel is the same, for both tasks.
+TEST(FrameRenderer, AStatesFrameIsTheVideosStillButForTheHud) {
+  struct Case {
+    std::string preset;
+    std::vector<std::string> overrides;
+    Camera camera;
+    std::function<bool(const sim::Env&)> at_still;  // where render_task writes the still
+  };
+  const std::vector<Case> cases = {
+      {"lane_keeping", {"env.max_episode_steps=30"}, Camera::kChase,
+       [](const sim::Env& e) {  // the first episode's step max_episode_steps / 3
+         return dynamic_cast<const sim::LaneKeepingEnv&>(e).info().episode_step == 10;
+       }},
+      {"intersection", {}, Camera::kOverview, [](const sim::Env& e) {  // the step reaching control period 20
+         return dynamic_cast<const sim::IntersectionEnv&>(e).info().episode_step >= 20;
+       }}};
+  const fs::path dir = temp_dir();
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.preset);
+    const std::unique_ptr<tasks::Task> task = shipped_task(c.preset, c.overrides);
+    VideoSettings video;
+    video.width = 320;
+    video.height = 240;
+    video.camera = c.camera;
+    const std::string still_png = (dir / (c.preset + ".png")).string();
+    render_task(*task, nullptr, 1, 6, video, (dir / (c.preset + ".mp4")).string(), still_png);
+    const cv::Mat still = cv::imread(still_png);
+    ASSERT_EQ(still.size(), cv::Size(320, 240));
+
+    const std::unique_ptr<sim::Env> env = baseline_until(*task, 6, c.at_still);
+    if (const auto* lane = dynamic_cast<const sim::LaneKeepingEnv*>(env.get())) {
+      ASSERT_FALSE(lane->info().departed);  // a departure step is drawn where the car left the lane
+    }
+    FrameRenderer renderer(*task, {c.camera, 320, 240, video.anti_aliasing});
+    std::vector<std::uint8_t> rgb(320 * 240 * 3);
+    renderer.draw_rgb(*env, rgb);
+    cv::Mat frame;
+    cv::cvtColor(cv::Mat(240, 320, CV_8UC3, rgb.data()), frame, cv::COLOR_RGB2BGR);
+    cv::Mat differs;
+    cv::cvtColor(cv::abs(frame - still) + cv::abs(still - frame), differs, cv::COLOR_BGR2GRAY);
+    const cv::Rect changed = cv::boundingRect(differs);
+    // The panel of the HUD's 4 lines at 240 rows: 4 x 15 + 10 rows (draw_hud).
+    EXPECT_GT(changed.area(), 0);
+    EXPECT_EQ(changed.y, 0);
+    EXPECT_LE(changed.y + changed.height, 70);
+  }
+  fs::remove_all(dir);
+}
+
+// Renderers draw in contexts of their own, made on the first frame: interleaved with another
+// renderer and with a context released and made anew, the same state gives the same frame.
+TEST(FrameRenderer, MakesItsContextOnTheFirstFrameAndDrawsTheSameBesideOthers) {
+  const std::unique_ptr<tasks::Task> lane = shipped_task("lane_keeping");
+  const std::unique_ptr<tasks::Task> crossing = shipped_task("intersection");
+  const FrameSettings small{Camera::kChase, 96, 64, {1, 1}};
+  FrameRenderer a(*lane, small), b(*crossing, {Camera::kTop, 80, 48, {}});
+  EXPECT_FALSE(a.has_context());
+  const auto env = lane->make_env(1, 1);
+  std::vector<double> obs(2);
+  env->reset(3, obs);
+  std::vector<std::uint8_t> first(96 * 64 * 3), again(first.size()), other(80 * 48 * 3);
+  a.draw_rgb(*env, first);
+  EXPECT_TRUE(a.has_context());
+  const auto crossing_env = crossing->make_env(1, 1);
+  std::vector<double> crossing_obs(crossing_env->spec().observation_dim());
+  crossing_env->reset(3, crossing_obs);
+  b.draw_rgb(*crossing_env, other);
+  a.draw_rgb(*env, again);
+  EXPECT_EQ(first, again);
+  a.release_context();
+  EXPECT_FALSE(a.has_context());
+  std::fill(again.begin(), again.end(), 0);
+  a.draw_rgb(*env, again);
+  EXPECT_EQ(first, again);
+  const double act = 0.1;
+  std::vector<double> risk(env->spec().risk_dim());
+  for (int k = 0; k < 10; ++k) env->step({&act, 1}, obs, risk);
+  a.draw_rgb(*env, again);
+  EXPECT_NE(first, again);  // the car moved on
+  EXPECT_THROW(a.draw_rgb(*env, other), std::invalid_argument);  // another size
+  EXPECT_THROW(FrameRenderer(*lane, {Camera::kChase, 8, 480, {}}), RenderError);
+  EXPECT_THROW(FrameRenderer(*lane, {Camera::kChase, 640, 480, {4, 2.0}}), RenderError);
 }
 
 }  // namespace

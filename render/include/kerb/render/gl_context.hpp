@@ -37,6 +37,11 @@ class GlContext {
   GlContext(const GlContext&) = delete;
   GlContext& operator=(const GlContext&) = delete;
 
+  /// Throws the RenderError the constructor throws for these settings (a frame size outside 16..8192
+  /// pixels once supersampled, supersampling outside 1..4, or multisampling with supersampling),
+  /// without making a context.
+  static void check(int width, int height, AntiAliasing anti_aliasing = {});
+
   /// Binds the frame's (multisampled) framebuffer and sets the viewport; draw after this.
   void begin_frame();
   /// Resolves the frame into the OSMesa buffer, waits for it and returns its pixels: RGBA, 8 bits per
