@@ -9,6 +9,8 @@ The step is Safety-Gymnasium's: Gymnasium's five values with the cost (the task'
 reward, a float with one constraint and an array with several. Overrides are preset keys:
 kerb.make("intersection", **{"env.action_repeat": 5}) or kerb.make("intersection", env={"action_repeat": 5}).
 kerb.make_vec(task, num_envs) steps num_envs copies in C++ (arrays in, arrays out, auto-reset).
+kerb.make(task, render_mode="rgb_array") draws env.render() frames, (height, width, 3) uint8 RGB arrays,
+with the renderer of kerb render's videos.
 
 kerb.train(task, algo, out, ...) trains a policy and writes the run folder `kerb train` writes;
 kerb.resume(out) continues an interrupted run; kerb.load_policy(checkpoint) acts with a trained policy.
@@ -21,10 +23,10 @@ import pathlib
 import numpy as np
 
 from . import _kerb
-from ._kerb import ConfigError, Policy, RunFolderError
+from ._kerb import ConfigError, Policy, RenderError, RunFolderError
 
-__all__ = ["Box", "ConfigError", "Env", "Policy", "RunFolderError", "TrainResult", "VectorEnv", "load_policy",
-           "make", "make_vec", "presets", "resume", "train"]
+__all__ = ["Box", "ConfigError", "Env", "Policy", "RenderError", "RunFolderError", "TrainResult", "VectorEnv",
+           "load_policy", "make", "make_vec", "presets", "resume", "train"]
 
 
 def presets():
@@ -91,17 +93,26 @@ def _overrides(preset_overrides):
 class Env:
     """One environment of a kerb task, with Gymnasium's attributes and Safety-Gymnasium's step.
 
-    A Gymnasium user subclasses gymnasium.Env and forwards reset and step to an instance of this class
-    (docs/python.md); nothing else needs adapting.
+    A Gymnasium user subclasses gymnasium.Env and forwards reset, step and render to an instance of this
+    class (docs/python.md); nothing else needs adapting.
+
+    render_mode: None (render() returns None) or "rgb_array": render() returns the current state as a
+    (height, width, 3) uint8 RGB array, drawn as kerb render's videos draw it (without their text panel).
+    width, height: the frame's size in pixels (16 to 4096; default kerb render's 640 x 480).
+    camera: "chase" (behind the car, or the intersection's first vehicle), "top" (above it) or "overview"
+    (the whole road or crossing), as kerb render --camera. metadata["render_fps"] is the task's step
+    rate, 1 / task_spec["control_period_s"].
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": list(_kerb.RENDER_MODES), "render_fps": None}
     render_mode = None
 
-    def __init__(self, task, **overrides):
-        self._env = _kerb.Env(task, _overrides(overrides))
+    def __init__(self, task, *, render_mode=None, width=640, height=480, camera="chase", **overrides):
+        self._env = _kerb.Env(task, _overrides(overrides), render_mode, width, height, camera)
         s = self._env.spec
         self.task_spec = s
+        self.render_mode = self._env.render_mode
+        self.metadata = {**Env.metadata, "render_fps": 1.0 / s["control_period_s"]}
         self.observation_space = Box(-np.inf, np.inf, (len(s["observation_names"]),))
         self.action_space = Box(np.array(s["action_low"]), np.array(s["action_high"]))
 
@@ -117,8 +128,17 @@ class Env:
         """(observation, reward, cost, terminated, truncated, info); info holds the task's metrics."""
         return self._env.step(np.asarray(action, dtype=np.float64))
 
+    def render(self):
+        """The current state as a (height, width, 3) uint8 RGB array, or None with render_mode None.
+
+        The first call makes the renderer's OpenGL context (OSMesa, no display); later calls reuse it.
+        The GIL is released while the frame is drawn. Raises RuntimeError before the first reset().
+        """
+        return self._env.render()
+
     def close(self):
-        """Nothing to release (kept for Gymnasium's API)."""
+        """Releases the renderer's OpenGL context (a later render() makes a new one)."""
+        self._env.close()
 
     def __repr__(self):
         return f"<kerb.Env {self.task_spec['name']}>"
@@ -158,9 +178,11 @@ class VectorEnv:
         """Nothing to release (kept for Gymnasium's API)."""
 
 
-def make(task, **overrides):
-    """The environment of `task`: a shipped preset's name (kerb.presets()) or a preset file's path."""
-    return Env(task, **overrides)
+def make(task, **kwargs):
+    """The environment of `task`: a shipped preset's name (kerb.presets()) or a preset file's path.
+
+    kwargs: render_mode, width, height and camera (see Env), the rest preset keys."""
+    return Env(task, **kwargs)
 
 
 def make_vec(task, num_envs, **overrides):

@@ -1,15 +1,19 @@
 // kerb's Python module (import kerb): the tasks as environments with the Safety-Gymnasium step,
-// one or many copies stepped in C++. The Python side (python/kerb/__init__.py) adds the spaces.
+// one or many copies stepped in C++, a single one drawn as RGB frames by the videos' renderer. The
+// Python side (python/kerb/__init__.py) adds the spaces.
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstdint>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <random>
+#include <span>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -17,6 +21,7 @@
 #include "kerb/agents/checkpoint.hpp"
 #include "kerb/agents/policy.hpp"
 #include "kerb/algorithms/registry.hpp"
+#include "kerb/render/frame.hpp"
 #include "kerb/sim/config.hpp"
 #include "kerb/sim/env.hpp"
 #include "kerb/sim/rng.hpp"
@@ -132,19 +137,89 @@ py::object cost_of(std::span<const double> risk) {
   return out;
 }
 
-/// One environment of a task (Safety-Gymnasium's step).
+// The render modes Env takes besides None (Gymnasium's metadata["render_modes"]).
+const std::vector<std::string>& render_modes() {
+  static const std::vector<std::string> modes{"rgb_array"};
+  return modes;
+}
+
+// How Env draws its frames: `render_mode` None or one of render_modes(), else a ValueError naming them.
+// The size and camera are checked whatever the mode.
+struct RenderOptions {
+  RenderOptions(const py::object& render_mode, int width, int height, const std::string& camera_name) {
+    if (!render_mode.is_none()) {
+      const bool known = py::isinstance<py::str>(render_mode) &&
+                         std::find(render_modes().begin(), render_modes().end(), render_mode.cast<std::string>()) !=
+                             render_modes().end();
+      if (!known) {
+        std::string names;
+        for (const auto& m : render_modes()) names += (names.empty() ? "'" : ", '") + m + "'";
+        throw std::invalid_argument("render_mode " + std::string(py::repr(render_mode)) + ": kerb renders " + names +
+                                    " (a numpy RGB frame) or None (no rendering)");
+      }
+      mode = render_mode.cast<std::string>();
+    }
+    try {
+      frame.camera = render::parse_camera(camera_name);
+    } catch (const render::RenderError&) {
+      throw std::invalid_argument("camera '" + camera_name + "': not one of chase, top, overview");
+    }
+    frame.width = width;
+    frame.height = height;
+    try {
+      render::GlContext::check(width, height, frame.anti_aliasing);
+    } catch (const render::RenderError& e) {  // "render: frame size ..." as "width, height: frame size ..."
+      const std::string why = e.what();
+      throw std::invalid_argument("width, height: " + (why.starts_with("render: ") ? why.substr(8) : why));
+    }
+  }
+  std::string mode;  // empty: no rendering
+  render::FrameSettings frame;
+};
+
+/// One environment of a task (Safety-Gymnasium's step), drawn by render() with render_mode "rgb_array".
 class Env {
  public:
-  Env(const std::string& task, const py::dict& overrides) {
+  Env(const std::string& task, const py::dict& overrides, const RenderOptions& render) {
     task_ = load(task, overrides);
     env_ = task_->make_env(1, 1);  // the evaluation environment: starts anywhere
     const sim::EnvSpec& s = env_->spec();
     action_.resize(s.action_dim());
     risk_.resize(s.risk_dim());
     metrics_.resize(s.metric_names.size());
+    render_mode_ = render.mode;
+    if (!render_mode_.empty()) renderer_ = std::make_unique<render::FrameRenderer>(*task_, render.frame);
   }
 
   const sim::EnvSpec& spec() const { return env_->spec(); }
+  // The render mode, None without rendering.
+  py::object render_mode() const { return render_mode_.empty() ? py::object(py::none()) : py::str(render_mode_); }
+
+  // The current state as a (height, width, 3) uint8 RGB array; None without a render mode. The state is
+  // read with the GIL held (no step can move it meanwhile) and drawn without it, one frame at a time.
+  py::object render() {
+    if (!renderer_) return py::none();
+    if (!reset_once_) throw std::runtime_error("render: there is no state to draw yet: call reset() first");
+    const render::FrameContent content = render::frame_content(*env_);
+    const render::FrameSettings& f = renderer_->settings();
+    py::array_t<std::uint8_t> frame({static_cast<py::ssize_t>(f.height), static_cast<py::ssize_t>(f.width),
+                                     static_cast<py::ssize_t>(3)});
+    const std::span<std::uint8_t> pixels(frame.mutable_data(), static_cast<std::size_t>(frame.size()));
+    {
+      py::gil_scoped_release release;
+      const std::lock_guard<std::mutex> lock(render_mutex_);
+      renderer_->draw_rgb(content, pixels);
+    }
+    return frame;
+  }
+
+  // Destroys the renderer's GL context (the next render() makes a new one).
+  void close() {
+    if (!renderer_) return;
+    py::gil_scoped_release release;
+    const std::lock_guard<std::mutex> lock(render_mutex_);
+    renderer_->release_context();
+  }
 
   py::tuple reset(const py::object& seed, const py::object& options) {
     refuse_options(options);
@@ -155,7 +230,7 @@ class Env {
     }
     Array obs(static_cast<py::ssize_t>(spec().observation_dim()));
     env_->reset(episodes_->next_u64(), {obs.mutable_data(), spec().observation_dim()});
-    running_ = true;
+    running_ = reset_once_ = true;
     return py::make_tuple(obs, py::dict());
   }
 
@@ -181,8 +256,11 @@ class Env {
   std::unique_ptr<tasks::Task> task_;
   std::unique_ptr<sim::Env> env_;
   std::optional<sim::Rng> episodes_;  // the reset seeds' stream (Rng(seed) of the last reset(seed=...))
-  bool running_ = false;
+  bool running_ = false, reset_once_ = false;
   std::vector<double> action_, risk_, metrics_;
+  std::string render_mode_;                          // empty: None
+  std::unique_ptr<render::FrameRenderer> renderer_;  // with a render mode; its GL context on the first frame
+  std::mutex render_mutex_;                          // one frame at a time (the GIL is released while drawing)
 };
 
 /// N environments of a task stepped together in C++, resetting each when its episode ends.
@@ -458,10 +536,25 @@ PYBIND11_MODULE(_kerb, m) {
   py::register_exception<kerb::sim::ConfigError>(m, "ConfigError", PyExc_ValueError);
   // A run folder that already holds a run (kerb.train without force): the CLI's message.
   py::register_exception<kerb::training::RunFolderError>(m, "RunFolderError", PyExc_FileExistsError);
+  // A frame that could not be drawn (OSMesa failed): the renderer's message, as a RuntimeError subclass.
+  py::register_exception<kerb::render::RenderError>(m, "RenderError", PyExc_RuntimeError);
+  m.attr("RENDER_MODES") = kerb::python::render_modes();
   py::class_<Env>(m, "Env", "One environment of a task (Safety-Gymnasium's step).")
-      .def(py::init<const std::string&, const py::dict&>(), py::arg("task"), py::arg("overrides") = py::dict())
+      .def(py::init([](const std::string& task, const py::dict& overrides, const py::object& render_mode, int width,
+                       int height, const std::string& camera) {
+             const kerb::python::RenderOptions render(render_mode, width, height, camera);  // before the task loads
+             return std::make_unique<Env>(task, overrides, render);
+           }),
+           py::arg("task"), py::arg("overrides") = py::dict(), py::arg("render_mode") = py::none(),
+           py::arg("width") = kerb::render::FrameSettings{}.width,
+           py::arg("height") = kerb::render::FrameSettings{}.height, py::arg("camera") = "chase")
       .def_property_readonly("spec", [](const Env& e) { return kerb::python::spec_dict(e.spec()); },
                              "the task's sizes, bounds and names")
+      .def_property_readonly("render_mode", &Env::render_mode, "'rgb_array' or None")
+      .def("render", &Env::render,
+           "The current state as a (height, width, 3) uint8 RGB array (None without a render mode), drawn "
+           "with the GIL released")
+      .def("close", &Env::close, "Releases the renderer's OpenGL context (a later render() makes a new one)")
       .def("reset", &Env::reset, py::arg("seed") = py::none(), py::arg("options") = py::none(),
            "Starts an episode: (observation, info). A seed starts the reset seeds' stream anew.")
       .def("step", &Env::step, py::arg("action"),

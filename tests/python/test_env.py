@@ -1,5 +1,5 @@
-"""The Python module (import kerb): spaces, the Safety-Gymnasium step, seeding, the vector environment
-and bad input. Run by ctest (python.pytest) with PYTHONPATH=<build>/python."""
+"""The Python module (import kerb): spaces, the Safety-Gymnasium step, seeding, the vector environment,
+render() and bad input. Run by ctest (python.pytest) with PYTHONPATH=<build>/python."""
 
 import os
 import subprocess
@@ -163,6 +163,100 @@ def test_the_vector_env_takes_one_column_for_one_action():
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
 
 
+def rendered_episode(env, seed, policy):
+    """The frame of the start and of every step of one episode from reset(seed=seed)."""
+    obs, _ = env.reset(seed=seed)
+    frames = [env.render()]
+    while True:
+        obs, _, _, terminated, truncated, _ = env.step(policy(obs))
+        frames.append(env.render())
+        if terminated or truncated:
+            return frames
+
+
+@pytest.mark.parametrize("task", ["lane_keeping", "intersection"])
+def test_render_draws_the_state_as_an_rgb_array(task):
+    env = kerb.make(task, render_mode="rgb_array", width=160, height=96)
+    assert env.render_mode == "rgb_array" and env.metadata["render_modes"] == ["rgb_array"]
+    assert env.metadata["render_fps"] == pytest.approx(1.0 / env.task_spec["control_period_s"])
+    with pytest.raises(RuntimeError, match="reset"):
+        env.render()  # no state yet
+    frames = rendered_episode(env, 3, lambda o: np.zeros(env.action_space.shape))
+    for frame in frames:
+        assert frame.shape == (96, 160, 3) and frame.dtype == np.uint8 and frame.flags["C_CONTIGUOUS"]
+    assert frames[0].std() > 10  # a picture, not a cleared frame
+    distinct = len({f.tobytes() for f in frames})
+    assert distinct > len(frames) // 2, f"{distinct} distinct frames of {len(frames)}"
+    assert np.array_equal(env.render(), frames[-1])  # the ended episode's last state, until reset()
+    big = kerb.make(task, render_mode="rgb_array")
+    big.reset(seed=3)
+    assert big.render().shape == (480, 640, 3)  # kerb render's default size
+
+
+def test_the_same_seed_draws_the_same_frames_and_the_camera_is_chosen():
+    a = kerb.make("intersection", render_mode="rgb_array", width=128, height=96, camera="overview")
+    b = kerb.make("intersection", render_mode="rgb_array", width=128, height=96, camera="overview")
+    chase = kerb.make("intersection", render_mode="rgb_array", width=128, height=96)
+    throttle = lambda o: np.full(3, 1.0)  # noqa: E731
+    first = rendered_episode(a, 9, throttle)
+    second = rendered_episode(b, 9, throttle)
+    assert len(first) == len(second) and all(x.tobytes() == y.tobytes() for x, y in zip(first, second))
+    # Interleaved with other environments' frames (each has its own GL context), the same again.
+    for frame in first[:3]:
+        chase.reset(seed=1)
+        assert not np.array_equal(chase.render(), frame)
+    b.reset(seed=9)
+    assert np.array_equal(b.render(), first[0])
+    lane = kerb.make("lane_keeping", render_mode="rgb_array", width=128, height=96)
+    top = kerb.make("lane_keeping", render_mode="rgb_array", width=128, height=96, camera="top")
+    lane.reset(seed=2)
+    top.reset(seed=2)
+    assert not np.array_equal(lane.render(), top.render())
+    top.close()  # releases the context; the next frame makes a new one
+    top_again = top.render()
+    top.reset(seed=2)
+    assert np.array_equal(top.render(), top_again)
+
+
+def test_render_mode_none_renders_nothing_and_bad_render_arguments_are_clear():
+    env = kerb.make("lane_keeping")
+    assert env.render_mode is None
+    env.reset(seed=1)
+    assert env.render() is None
+    env.close()
+    with pytest.raises(ValueError, match="render_mode 'human': kerb renders 'rgb_array'.* or None"):
+        kerb.make("lane_keeping", render_mode="human")
+    with pytest.raises(ValueError, match="render_mode"):
+        kerb.make("intersection", render_mode="rgb")
+    with pytest.raises(ValueError, match="camera 'side': not one of chase, top, overview"):
+        kerb.make("lane_keeping", render_mode="rgb_array", camera="side")
+    with pytest.raises(ValueError, match="width, height: frame size 8 x 480"):
+        kerb.make("lane_keeping", render_mode="rgb_array", width=8)
+    with pytest.raises(ValueError, match="frame size 640 x 5000"):
+        kerb.make("lane_keeping", render_mode="rgb_array", height=5000)
+    with pytest.raises(kerb.ConfigError, match="render_fps"):
+        kerb.make("lane_keeping", render_fps=10)  # not a render argument: a preset key, and not one
+
+
+def test_renderers_outlive_each_other_and_the_interpreter_and_draw_alike_in_another_process():
+    code = ("import gc, kerb\n"
+            "envs = [kerb.make(t, render_mode='rgb_array', width=64, height=48) for t in "
+            "('lane_keeping', 'intersection', 'lane_keeping')]\n"
+            "for e in envs: e.reset(seed=1)\n"
+            "frames = [e.render() for e in envs]\n"
+            "del envs[0]; gc.collect()\n"
+            "again = [e.render() for e in envs]\n"
+            "assert (again[0] == frames[1]).all() and (again[1] == frames[2]).all()\n"
+            "late = kerb.make('intersection', render_mode='rgb_array', width=64, height=48); late.reset(seed=1)\n"
+            "assert (late.render() == frames[1]).all()\n"
+            "print(frames[1].tobytes().hex())\n")  # exits with renderers alive
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=os.environ)
+    assert out.returncode == 0, out.stderr
+    here = kerb.make("intersection", render_mode="rgb_array", width=64, height=48)
+    here.reset(seed=1)
+    assert out.stdout.strip() == here.render().tobytes().hex()  # the same frame in another process
+
+
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     """A one-epoch kerb train run (lane keeping, the paper's settings) from the CLI of the same build."""
@@ -219,3 +313,24 @@ def test_a_loaded_policy_drives_the_env_as_kerb_eval_evaluates_it(trained):
         returns.append(total)
         obs, _ = env.reset()
     assert abs(np.mean(returns) - mean_return) < 1e-3 * max(1.0, abs(mean_return))
+
+
+def test_a_frame_is_kerb_renders_still_but_for_the_hud(trained, tmp_path):
+    """env.render() of a state is the frame kerb render draws of it (its --still) below the HUD's panel."""
+    import matplotlib.image
+    kerb_bin, checkpoint = trained
+    subprocess.run([kerb_bin, "render", "--checkpoint", str(checkpoint), "--episodes", "1", "--seed", "6",
+                    "--width", "320", "--height", "240", "--still", str(tmp_path / "still.png"),
+                    "--out", str(tmp_path / "episode.mp4")], check=True, capture_output=True)
+    still = np.round(matplotlib.image.imread(tmp_path / "still.png")[:, :, :3] * 255).astype(np.uint8)
+    policy = kerb.load_policy(checkpoint)
+    env = kerb.make(str(checkpoint.parent.parent / "config.toml"), render_mode="rgb_array", width=320, height=240)
+    obs, _ = env.reset(seed=6)
+    for _ in range(env.task_spec["max_episode_steps"] // 3):  # the still: the first episode's step 200 / 3
+        obs, _, cost, terminated, truncated, _ = env.step(policy.act(obs))
+        assert not (terminated or truncated)
+    assert cost == 0.0  # no lane departure (drawn by the video where the car left the lane)
+    frame = env.render()
+    assert still.shape == frame.shape == (240, 320, 3)
+    rows = np.nonzero(np.any(still != frame, axis=(1, 2)))[0]
+    assert len(rows) > 0 and rows.max() < 70  # the HUD: 4 lines of 15 rows and a margin of 10 at 240 rows
