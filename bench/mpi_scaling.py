@@ -9,8 +9,10 @@ Runs, in order, each once, the same work every time:
   1. the lane-keeping main job, `kerb compare --task lane_keeping --algos pcpo,cpo,ppo --seeds 5
      --no-video --no-plots`, by the local runner (as many runs at once as cores), then under
      `mpirun --oversubscribe -np R` for each R of --ranks (one run at a time per rank);
-  2. one intersection PCPO run (`kerb train --task intersection --algo pcpo --epochs 10`) with
-     --threads 1 and 2, then over 2 ranks of one thread each.
+  2. two runs of kerb train, each with --threads 1 and 2, then over 2 ranks of one thread each: the
+     intersection's PCPO (`--task intersection --algo pcpo --epochs 10`: the update dominates) and
+     lane keeping's PPO on the Bullet car (`--task lane_keeping --algo ppo --epochs 40 --set
+     env.dynamics=bullet`: the environment steps dominate).
 Checks that every comparison's final_eval.csv and every run's final checkpoint are the local ones,
 byte for byte, and writes OUT/mpi_scaling.json with the wall times and their ratios to the local
 runner's (and to one thread's). Exits 1 when a step fails or a result differs.
@@ -80,25 +82,32 @@ def main():
         ok &= same
         result["compare"].append({"runner": f"mpirun -np {ranks}", "ranks": ranks, "wall_s": round(seconds, 1),
                                   "ratio_to_local": round(seconds / local, 3), "same_results": same})
-    train = [str(KERB), "train", "--task", "intersection", "--algo", "pcpo", "--epochs", "10"]
-    base = None
-    for label, command, folder in [("1 thread", train + ["--threads", "1"], "t1"),
-                                   ("2 threads", train + ["--threads", "2"], "t2"),
-                                   ("2 ranks x 1 thread", mpirun(2) + train, "r2")]:
-        seconds = timed(command + ["--out", str(out / folder)], out / f"{folder}.log")
-        base = base or seconds
-        same = filecmp.cmp(out / "t1" / "checkpoints" / "final.kerbckpt", out / folder / "checkpoints" /
-                           "final.kerbckpt", shallow=False)
-        ok &= same
-        result["train"].append({"runner": label, "wall_s": round(seconds, 1), "ratio_to_1_thread": round(seconds / base, 3),
-                                "same_results": same})
+    trains = [("intersection PCPO, 10 epochs", "pcpo", ["--task", "intersection", "--algo", "pcpo", "--epochs", "10"]),
+              ("lane keeping PPO, Bullet car, 40 epochs", "bullet_ppo",
+               ["--task", "lane_keeping", "--algo", "ppo", "--epochs", "40", "--set", "env.dynamics=bullet"])]
+    for title, name, what in trains:
+        train = [str(KERB), "train"] + what
+        base = None
+        rows = []
+        for label, command, folder in [("1 thread", train + ["--threads", "1"], f"{name}_t1"),
+                                       ("2 threads", train + ["--threads", "2"], f"{name}_t2"),
+                                       ("2 ranks x 1 thread", mpirun(2) + train, f"{name}_r2")]:
+            seconds = timed(command + ["--out", str(out / folder)], out / f"{folder}.log")
+            base = base or seconds
+            same = filecmp.cmp(out / f"{name}_t1" / "checkpoints" / "final.kerbckpt",
+                               out / folder / "checkpoints" / "final.kerbckpt", shallow=False)
+            ok &= same
+            rows.append({"runner": label, "wall_s": round(seconds, 1), "ratio_to_1_thread": round(seconds / base, 3),
+                         "same_results": same})
+        result["train"].append({"run": title, "command": " ".join(["train"] + what), "rows": rows})
     (out / "mpi_scaling.json").write_text(json.dumps(result, indent=2) + "\n")
     print(f"{'kerb compare (lane keeping, 15 runs)':40} {'wall s':>8} {'/ local':>8}  same")
     for r in result["compare"]:
         print(f"{r['runner']:40} {r['wall_s']:8.1f} {r['ratio_to_local']:8.3f}  {r.get('same_results', '-')}")
-    print(f"{'kerb train (intersection PCPO, 10 epochs)':40} {'wall s':>8} {'/ 1 thr':>8}  same")
-    for r in result["train"]:
-        print(f"{r['runner']:40} {r['wall_s']:8.1f} {r['ratio_to_1_thread']:8.3f}  {r['same_results']}")
+    for t in result["train"]:
+        print(f"{'kerb train (' + t['run'] + ')':40} {'wall s':>8} {'/ 1 thr':>8}  same")
+        for r in t["rows"]:
+            print(f"{r['runner']:40} {r['wall_s']:8.1f} {r['ratio_to_1_thread']:8.3f}  {r['same_results']}")
     print(f"wrote {out / 'mpi_scaling.json'}")
     return 0 if ok else 1
 

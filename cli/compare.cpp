@@ -158,6 +158,7 @@ enum Tag : int {
   kRun = 2,    // 0 -> rank: train this run (encode_run)
   kStop = 3,   // 0 -> rank: no more runs (empty)
   kDone = 4,   // rank -> 0: the run ended: its wait status and seconds
+  kEnd = 5,    // 0 -> rank: the comparison is written (empty); until then a stopped rank sleeps
 };
 
 // A run handed to another rank: its algorithm, seed, folder (absolute), epochs and whether it resumes.
@@ -191,7 +192,7 @@ int serve_runs(const CompareOptions& o) {
     for (;;) {
       mpi::send(0, kReady, "");
       const mpi::Message m = mpi::receive(0);
-      if (m.tag == kStop) return 0;
+      if (m.tag == kStop) break;
       const HandedRun h = decode_run(m.text);
       const auto started = std::chrono::steady_clock::now();
       const pid_t child = spawn_train(self, o, h.run, h.epochs, h.resume);
@@ -210,6 +211,11 @@ int serve_runs(const CompareOptions& o) {
       const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
       mpi::send(0, kDone, fmt::format("{} {}", status, seconds));
     }
+    // Asleep while rank 0 aggregates (MPI's own waits spin, and would take a core from its final
+    // evaluation).
+    for (int from = 0, tag = 0; !mpi::probe(from, tag);) ::usleep(50 * 1000);
+    if (mpi::receive(0).tag != kEnd) throw std::runtime_error("an unexpected message from rank 0");
+    return 0;
   } catch (const std::exception& e) {
     fmt::print(stderr, "kerb: error on MPI rank {}: {}\n", mpi::rank(), e.what());
     mpi::abort(2);
@@ -228,13 +234,16 @@ class PlanVerdict {
     mpi::broadcast("");
     sent_ = true;
   }
+  /// Whether the other ranks were told that the runs may start (they then wait for kEnd).
+  bool sent() const { return sent_; }
 
  private:
   bool sent_ = false;
 };
 
-// Rank 0's comparison (the whole comparison without MPI).
-int compare_on_rank_0(const CompareOptions& o) {
+// Rank 0's comparison (the whole comparison without MPI); `serving` is set once the other ranks serve
+// runs (and wait for kEnd).
+int compare_on_rank_0(const CompareOptions& o, bool& serving) {
   PlanVerdict verdict;
   // The configuration is checked once, completely, before any run starts (each run checks it again).
   sim::Config config = load_preset(o.preset);
@@ -363,6 +372,7 @@ int compare_on_rank_0(const CompareOptions& o) {
   catch_interruptions();
   bool forwarded = false;
   verdict.runs_may_start();
+  serving = true;
   try {
     // Whether more runs start: none after an interruption or a failure.
     auto runs_left = [&] { return !interruption_flag().load() && failure.empty() && next < todo.size(); };
@@ -529,12 +539,23 @@ int compare_on_rank_0(const CompareOptions& o) {
 }  // namespace
 
 int run_compare(const CompareOptions& o) {
-  if (mpi::size() == 1) return compare_on_rank_0(o);
+  // A rank here starts runs and evaluates on its threads: mpirun's binding to one core would put
+  // them all on that core.
+  if (mpi::launched_by_mpi()) mpi::release_binding();
+  bool serving = false;
+  if (mpi::size() == 1) return compare_on_rank_0(o, serving);
   if (mpi::rank() != 0) return mpi::broadcast("").empty() ? serve_runs(o) : 2;
+  auto end_serving = [&serving] {
+    if (serving)
+      for (int r = 1; r < mpi::size(); ++r) mpi::send(r, kEnd, "");
+  };
   try {
-    return compare_on_rank_0(o);
+    const int code = compare_on_rank_0(o, serving);
+    end_serving();
+    return code;
   } catch (const std::exception& e) {
     // The other ranks learnt of it (the plan's verdict, or every one told to stop) and end.
+    end_serving();
     throw training::RankError(e.what(), false);
   }
 }

@@ -166,7 +166,8 @@ int main(int argc, char** argv) {
                    "config.toml and algorithm (only --threads and the video options may be given)")
       ->check(kNonEmptyPath);
   train_cmd
-      ->add_option("--threads", train.threads, "Threads (default: all cores); results do not depend on it")
+      ->add_option("--threads", train.threads,
+                   "Threads (default: all cores; under mpirun: per rank, default 1); results do not depend on it")
       ->check(CLI::Range(1, kerb::training::kMaxThreads));
   train_cmd->add_flag("--force", train.force, "Overwrite a run folder that already holds a run");
   train_cmd
@@ -207,7 +208,7 @@ int main(int argc, char** argv) {
   compare_cmd->add_option("--epochs", compare.epochs, "Epochs per run (default: the preset's train.epochs)")
       ->check(CLI::Range(std::int64_t{1}, kerb::training::kMaxEpochs));
   compare_cmd->add_option("--out", compare.out, "Folder of the comparison")->required()->check(kNonEmptyPath);
-  compare_cmd->add_option("--jobs", compare.jobs, "Runs at once, one thread each (default: all cores)")
+  compare_cmd->add_option("--jobs", compare.jobs, "Runs at once, one thread each (default: all cores; under mpirun: per rank, default 1)")
       ->check(CLI::Range(1, 1024));
   CLI::Option* resume = compare_cmd->add_flag("--resume", compare.resume,
                                               "Keep the finished runs of an interrupted comparison");

@@ -114,6 +114,11 @@ int run_train(const TrainOptions& o) {
                                "run's checkpoints afterwards with kerb render)");
     run.collective = &world;
     if (o.threads == 0) run.threads = 1;
+    if (world.rank() == 0 && run.threads > mpi::bound_cores())
+      fmt::print(stderr,
+                 "kerb train: note: each rank runs {} threads but mpirun bound it to {} core(s); give mpirun "
+                 "--bind-to none or --map-by slot:PE={} (one rank's threads on as many cores)\n",
+                 run.threads, mpi::bound_cores(), run.threads);
   }
   const training::RunResult result = training::train_run(run, hooks);
   return result.stopped ? 128 + interruption_signal() : 0;

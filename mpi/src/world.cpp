@@ -1,6 +1,8 @@
 #include "kerb/mpi/world.hpp"
 
 #include <mpi.h>
+#include <sched.h>
+#include <unistd.h>
 
 #include <cstdlib>
 #include <limits>
@@ -12,14 +14,17 @@ namespace {
 
 bool initialized_here = false;
 
-bool active() { return initialized_here; }
+bool active() {
+  return initialized_here;
+}
 
 void check(int rc, const char* what) {
   if (rc == MPI_SUCCESS) return;
   char text[MPI_MAX_ERROR_STRING];
   int length = 0;
   MPI_Error_string(rc, text, &length);
-  throw std::runtime_error(std::string("MPI: ") + what + ": " + std::string(text, static_cast<std::size_t>(length)));
+  throw std::runtime_error(std::string("MPI: ") + what + ": " +
+                           std::string(text, static_cast<std::size_t>(length)));
 }
 
 int count_of(std::size_t bytes) {
@@ -128,6 +133,21 @@ std::vector<std::string> WorldCollective::all_gather(const std::string& mine) co
     parts.push_back(all.substr(static_cast<std::size_t>(offsets[static_cast<std::size_t>(r)]),
                                static_cast<std::size_t>(counts[static_cast<std::size_t>(r)])));
   return parts;
+}
+
+int bound_cores() {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  if (sched_getaffinity(0, sizeof set, &set) != 0) return static_cast<int>(sysconf(_SC_NPROCESSORS_ONLN));
+  return CPU_COUNT(&set);
+}
+
+void release_binding() {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  const long cores = sysconf(_SC_NPROCESSORS_ONLN);
+  for (long c = 0; c < cores && c < CPU_SETSIZE; ++c) CPU_SET(static_cast<int>(c), &set);
+  sched_setaffinity(0, sizeof set, &set);  // cores outside the process's cpuset are left out by the kernel
 }
 
 void abort(int code) {

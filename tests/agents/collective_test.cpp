@@ -14,7 +14,8 @@ namespace {
 // share() and any() needs no other rank).
 class Seen : public Collective {
  public:
-  Seen(int rank, int size, std::vector<std::string> flags = {}) : rank_(rank), size_(size), flags_(std::move(flags)) {}
+  Seen(int rank, int size, std::vector<std::string> flags = {})
+      : rank_(rank), size_(size), flags_(std::move(flags)) {}
   int rank() const override { return rank_; }
   int size() const override { return size_; }
   std::vector<std::string> all_gather(const std::string&) const override { return flags_; }

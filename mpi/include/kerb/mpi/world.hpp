@@ -61,6 +61,12 @@ class WorldCollective : public agents::Collective {
   std::vector<std::string> all_gather(const std::string& mine) const override;
 };
 
+/// The cores this process may run on (its CPU affinity: mpirun binds each rank to one core by default).
+int bound_cores();
+/// Lets this process (and the processes it starts from now on) run on every online core again, undoing
+/// the launcher's binding (kerb compare's ranks start runs of their own and evaluate on every core).
+void release_binding();
+
 /// Ends every rank of the world with exit code `code` (after an error the others cannot learn of).
 [[noreturn]] void abort(int code);
 
