@@ -234,8 +234,6 @@ class PlanVerdict {
     mpi::broadcast("");
     sent_ = true;
   }
-  /// Whether the other ranks were told that the runs may start (they then wait for kEnd).
-  bool sent() const { return sent_; }
 
  private:
   bool sent_ = false;

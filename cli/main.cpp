@@ -430,12 +430,13 @@ int main(int argc, char** argv) {
     if (!e.silent()) fmt::print(stderr, "kerb: error: {}\n", e.what());
     return 2;
   } catch (const std::exception& e) {
-    if (kerb::mpi::size() > 1 && (train_cmd->parsed() || compare_cmd->parsed())) {
+    if (kerb::mpi::size() > 1 && kerb::mpi::communicated()) {
       // The other ranks may be waiting for this one: they end too.
       fmt::print(stderr, "kerb: error on MPI rank {}: {}\n", kerb::mpi::rank(), e.what());
       kerb::mpi::abort(2);
     }
-    fmt::print(stderr, "kerb: error: {}\n", e.what());
+    // Before any exchange every rank meets the same error (the same arguments): rank 0 reports it.
+    if (kerb::mpi::rank() == 0) fmt::print(stderr, "kerb: error: {}\n", e.what());
     return 2;
   }
   return 0;

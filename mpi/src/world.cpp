@@ -13,6 +13,7 @@ namespace kerb::mpi {
 namespace {
 
 bool initialized_here = false;
+bool communicated_yet = false;  // set by every call below that exchanges a message
 
 bool active() {
   return initialized_here;
@@ -78,6 +79,7 @@ int size() {
 
 void send(int to, int tag, std::string_view text) {
   if (!active()) throw std::logic_error("MPI: send without an MPI world");
+  communicated_yet = true;
   check(MPI_Send(text.data(), count_of(text.size()), MPI_CHAR, to, tag, MPI_COMM_WORLD), "MPI_Send");
 }
 
@@ -94,6 +96,7 @@ bool probe(int& from, int& tag) {
 
 Message receive(int from) {
   if (!active()) throw std::logic_error("MPI: receive without an MPI world");
+  communicated_yet = true;
   MPI_Status status;
   check(MPI_Probe(from, MPI_ANY_TAG, MPI_COMM_WORLD, &status), "MPI_Probe");
   int count = 0;
@@ -105,6 +108,7 @@ Message receive(int from) {
 
 std::string broadcast(const std::string& text) {
   if (!active()) return text;
+  communicated_yet = true;
   unsigned long long length = text.size();
   check(MPI_Bcast(&length, 1, MPI_UNSIGNED_LONG_LONG, 0, MPI_COMM_WORLD), "MPI_Bcast");
   std::string out = rank() == 0 ? text : std::string(static_cast<std::size_t>(length), '\0');
@@ -114,6 +118,7 @@ std::string broadcast(const std::string& text) {
 
 std::vector<std::string> WorldCollective::all_gather(const std::string& mine) const {
   if (!active()) return {mine};
+  communicated_yet = true;
   const int n = size();
   std::vector<int> counts(static_cast<std::size_t>(n)), offsets(static_cast<std::size_t>(n));
   int count = count_of(mine.size());
@@ -149,6 +154,8 @@ void release_binding() {
   for (long c = 0; c < cores && c < CPU_SETSIZE; ++c) CPU_SET(static_cast<int>(c), &set);
   sched_setaffinity(0, sizeof set, &set);  // cores outside the process's cpuset are left out by the kernel
 }
+
+bool communicated() { return communicated_yet; }
 
 void abort(int code) {
   if (active()) MPI_Abort(MPI_COMM_WORLD, code);

@@ -32,8 +32,8 @@ same() {
   done
   [ "$ok" = 1 ] && echo "ok: $name"
 }
-# errors TEXT: the lines of TEXT that report an error.
-errors() { grep -c "kerb: error" <<<"$1"; }
+# errors TEXT: the lines of TEXT that report an error (an MPI_ABORT's banner counts as one more).
+errors() { grep -c "kerb: error\|MPI_ABORT" <<<"$1"; }
 
 # PCPO (Fisher products, line search) with 5 learners over 3 ranks (shares of 2, 2, 1), every epoch
 # checkpointed (the learners' states gathered), against 2 threads in one process.
@@ -77,8 +77,15 @@ else
   same "a run interrupted over 2 ranks and resumed over 3 is the unbroken run" "$run/ref" "$run/int"
 fi
 
-# Errors: one every rank meets (a folder that holds a run) and one only rank 0 meets (the folder is
-# in use by another process) are each reported once, and every rank ends.
+# Errors: one every rank meets before the ranks exchange anything (no --out), one they meet in the
+# run's setup (a folder that holds a run) and one only rank 0 meets (the folder is in use by another
+# process) are each reported once, and every rank ends.
+out=$(mpi 2 train --task lane_keeping --epochs 1 2>&1); rc=$?
+if [ "$rc" = 0 ] || ! grep -q "kerb train needs --out DIR" <<<"$out" || [ "$(errors "$out")" != 1 ]; then
+  fail "kerb train without --out, over 2 ranks (exit $rc):"; echo "$out" | sed 's/^/    /'
+else
+  echo "ok: an error before any exchange is reported once"
+fi
 out=$(mpi 3 train --task lane_keeping --epochs 1 --out "$run/ref" 2>&1); rc=$?
 if [ "$rc" = 0 ] || ! grep -q "already holds a run" <<<"$out" || [ "$(errors "$out")" != 1 ]; then
   fail "a folder that holds a run, over 3 ranks (exit $rc):"; echo "$out" | sed 's/^/    /'

@@ -67,6 +67,10 @@ int bound_cores();
 /// the launcher's binding (kerb compare's ranks start runs of their own and evaluate on every core).
 void release_binding();
 
+/// Whether this process has exchanged a message with another rank yet (an error before that leaves no
+/// rank waiting for this one).
+bool communicated();
+
 /// Ends every rank of the world with exit code `code` (after an error the others cannot learn of).
 [[noreturn]] void abort(int code);
 
