@@ -114,8 +114,16 @@ pid_t spawn_train(const fs::path& self, const CompareOptions& o, const RunFolder
   std::vector<char*> envp;
   for (auto& e : env_text) envp.push_back(e.data());
   envp.push_back(nullptr);
+  // A process group of its own: a signal reaches the run once, passed on by this process, and not a
+  // second time from a terminal's Ctrl-C or mpirun's signal to this process's group (a second signal
+  // of the same kind would end the run before it saves what it trained).
+  posix_spawnattr_t attributes;
+  posix_spawnattr_init(&attributes);
+  posix_spawnattr_setflags(&attributes, POSIX_SPAWN_SETPGROUP);
+  posix_spawnattr_setpgroup(&attributes, 0);
   pid_t pid = 0;
-  const int rc = posix_spawn(&pid, self.c_str(), &actions, nullptr, argv.data(), envp.data());
+  const int rc = posix_spawn(&pid, self.c_str(), &actions, &attributes, argv.data(), envp.data());
+  posix_spawnattr_destroy(&attributes);
   posix_spawn_file_actions_destroy(&actions);
   if (rc != 0)
     throw std::runtime_error(fmt::format("cannot start '{}': {}", self.string(), std::strerror(rc)));

@@ -71,8 +71,9 @@ set -m
 mpirun --oversubscribe -np 2 "$kerb" compare "${args[@]}" --out "$run/int" > "$run/int.log" 2>&1 &
 pid=$!
 set +m
-for _ in $(seq 1500); do
-  [ "$(cat "$run"/int/runs/ppo_seed{1,2}/iterations.csv 2> /dev/null | wc -l)" -ge 40 ] && break
+lines() { cat "$1" 2> /dev/null | wc -l; }
+for _ in $(seq 1500); do  # until both runs train (each on its rank)
+  [ "$(lines "$run/int/runs/ppo_seed1/iterations.csv")" -ge 20 ] && [ "$(lines "$run/int/runs/ppo_seed2/iterations.csv")" -ge 20 ] && break
   sleep 0.02
 done
 kill -TERM "$pid"; wait "$pid"
