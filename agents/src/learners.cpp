@@ -89,7 +89,9 @@ namespace {
 // so that every rank's copy is exact.
 struct Bytes {
   std::string text;
-  void put(const void* data, std::size_t bytes) { text.append(static_cast<const char*>(data), bytes); }
+  void put(const void* data, std::size_t bytes) {
+    if (bytes > 0) text.append(static_cast<const char*>(data), bytes);  // an empty vector's data() may be null
+  }
   void put_u64(std::uint64_t v) { put(&v, sizeof v); }
   void put_string(const std::string& s) {
     put_u64(s.size());
@@ -106,6 +108,7 @@ class ByteReader {
   explicit ByteReader(const std::string& text) : text_(text) {}
   void get(void* data, std::size_t bytes) {
     if (bytes > text_.size() - at_) throw std::runtime_error("ParallelLearners: a rank's message is cut short");
+    if (bytes == 0) return;  // an empty vector's data() may be null
     std::memcpy(data, text_.data() + at_, bytes);
     at_ += bytes;
   }

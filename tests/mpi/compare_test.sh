@@ -12,7 +12,14 @@ trap 'rm -rf "$run"' EXIT
 fail() { echo "FAIL: $*"; failures=$((failures + 1)); }
 # Open MPI refuses root unless told (a CI container runs as root).
 if [ "$(id -u)" = 0 ]; then export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1; fi
-mpi() { local n="$1"; shift; mpirun --oversubscribe -np "$n" "$kerb" "$@"; }
+sanitized=0  # not grep -q: under pipefail, ldd's SIGPIPE would count
+if ldd "$kerb" | grep libasan > /dev/null; then sanitized=1; fi
+# Under the sanitizers LeakSanitizer is off in what mpirun starts: Open MPI's plugins (dlopen'ed,
+# built without frame pointers) leave allocations it can neither name nor suppress. AddressSanitizer
+# and UBSan still check every process, LeakSanitizer the runs without MPI here and in tests/cli.
+launch=(mpirun --oversubscribe)
+if [ "$sanitized" = 1 ]; then launch=(env LSAN_OPTIONS=detect_leaks=0 mpirun --oversubscribe); fi
+mpi() { local n="$1"; shift; "${launch[@]}" -np "$n" "$kerb" "$@"; }
 
 # A CSV file without the timing columns (kerb train's seconds and steps_per_s, curves.csv's seconds_*
 # and steps_per_s_*), which differ between any two runs.
@@ -62,13 +69,11 @@ fi
 
 # Interrupted over 2 ranks (SIGTERM to mpirun, which passes it on to the ranks and they to their runs),
 # resumed over 4: the runs are the unbroken local comparison's.
-sanitized=0
-if ldd "$kerb" | grep libasan > /dev/null; then sanitized=1; fi
 args=(--algos ppo --seeds 2 --epochs $((sanitized ? 40 : 150)) --set train.iterations_per_epoch=8 --set env.max_episode_steps=100
       --set train.eval_episodes=1 --no-plots --no-video --final-eval-episodes 0)
 "$kerb" compare "${args[@]}" --out "$run/ref" > "$run/ref.log" 2>&1 || fail "local kerb compare: $(tail -3 "$run/ref.log")"
 set -m
-mpirun --oversubscribe -np 2 "$kerb" compare "${args[@]}" --out "$run/int" > "$run/int.log" 2>&1 &
+"${launch[@]}" -np 2 "$kerb" compare "${args[@]}" --out "$run/int" > "$run/int.log" 2>&1 &
 pid=$!
 set +m
 lines() { cat "$1" 2> /dev/null | wc -l; }

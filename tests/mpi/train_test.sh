@@ -12,9 +12,14 @@ run=$(mktemp -d)
 trap 'rm -rf "$run"' EXIT
 fail() { echo "FAIL: $*"; failures=$((failures + 1)); }
 if [ "$(id -u)" = 0 ]; then export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1; fi
-mpi() { local n="$1"; shift; mpirun --oversubscribe -np "$n" "$kerb" "$@"; }
-sanitized=0
+sanitized=0  # not grep -q: under pipefail, ldd's SIGPIPE would count
 if ldd "$kerb" | grep libasan > /dev/null; then sanitized=1; fi
+# Under the sanitizers LeakSanitizer is off in what mpirun starts: Open MPI's plugins (dlopen'ed,
+# built without frame pointers) leave allocations it can neither name nor suppress. AddressSanitizer
+# and UBSan still check every process, LeakSanitizer the runs without MPI here and in tests/cli.
+launch=(mpirun --oversubscribe)
+if [ "$sanitized" = 1 ]; then launch=(env LSAN_OPTIONS=detect_leaks=0 mpirun --oversubscribe); fi
+mpi() { local n="$1"; shift; "${launch[@]}" -np "$n" "$kerb" "$@"; }
 
 untimed() {
   awk -F, 'NR == 1 { for (i = 1; i <= NF; i++) if ($i == "seconds" || $i == "steps_per_s") skip[i] = 1 }
@@ -64,7 +69,7 @@ args=(--task lane_keeping --algo ppo --seed 4 --epochs "$epochs" --set train.ite
       --set env.max_episode_steps=100 --set train.eval_episodes=1)
 "$kerb" train "${args[@]}" --threads 1 --out "$run/ref" > /dev/null 2>&1 || fail "kerb train (the reference)"
 set -m
-mpirun --oversubscribe -np 2 "$kerb" train "${args[@]}" --out "$run/int" > "$run/int.log" 2>&1 &
+"${launch[@]}" -np 2 "$kerb" train "${args[@]}" --out "$run/int" > "$run/int.log" 2>&1 &
 pid=$!
 set +m
 for _ in $(seq 1500); do [ "$(cat "$run/int/iterations.csv" 2> /dev/null | wc -l)" -ge 30 ] && break; sleep 0.02; done
