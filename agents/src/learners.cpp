@@ -6,6 +6,7 @@
 #include <exception>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 
 namespace kerb::agents {
 
@@ -137,59 +138,40 @@ class ByteReader {
   std::size_t at_ = 0;
 };
 
+// Every part of a sample set whose size is the same on every rank, in the order the ranks exchange
+// them: part(pointer, bytes). The one list of what travels; the finished episodes follow.
+template <class Set, class Part>
+void for_each_part(Set& s, Part&& part) {
+  auto reals = [&part](auto& m) { part(m.data(), static_cast<std::size_t>(m.size()) * sizeof(double)); };
+  reals(s.observations);
+  reals(s.raw_observations);
+  reals(s.actions);
+  reals(s.log_probs);
+  reals(s.old_mean);
+  reals(s.old_std);
+  reals(s.rewards);
+  reals(s.risks);
+  reals(s.final_observations);
+  reals(s.cut_observation);
+  part(s.ends.data(), s.ends.size() * sizeof(StepEnd));
+  part(s.statuses.data(), s.statuses.size() * sizeof(sim::StepStatus));
+  part(s.replayed.data(), s.replayed.size());
+}
+static_assert(std::is_trivially_copyable_v<EpisodeStats>);
+
 // A learner's sample set (sizes are the same on every rank: only the episodes' count travels).
 void encode_set(const SampleSet& s, Bytes& out) {
-  out.put_reals(s.observations);
-  out.put_reals(s.raw_observations);
-  out.put_reals(s.actions);
-  out.put_reals(s.log_probs);
-  out.put_reals(s.old_mean);
-  out.put_reals(s.old_std);
-  out.put_reals(s.rewards);
-  out.put_reals(s.risks);
-  out.put_reals(s.final_observations);
-  out.put_reals(s.cut_observation);
-  out.put(s.ends.data(), s.ends.size() * sizeof(StepEnd));
-  out.put(s.statuses.data(), s.statuses.size() * sizeof(sim::StepStatus));
-  out.put(s.replayed.data(), s.replayed.size());
+  for_each_part(s, [&out](const void* data, std::size_t bytes) { out.put(data, bytes); });
   out.put_u64(s.finished.size());
-  for (const EpisodeStats& e : s.finished) {
-    out.put(&e.episode_return, sizeof e.episode_return);
-    out.put(&e.risk, sizeof e.risk);
-    out.put_u64(static_cast<std::uint64_t>(static_cast<std::int64_t>(e.violations)));
-    out.put_u64(static_cast<std::uint64_t>(static_cast<std::int64_t>(e.length)));
-    out.put_u64((e.truncated ? 1u : 0u) | (e.replayed ? 2u : 0u));
-    out.put_u64(e.start_seed);
-  }
+  out.put(s.finished.data(), s.finished.size() * sizeof(EpisodeStats));
 }
 
 void decode_set(ByteReader& in, SampleSet& s) {
-  in.reals(s.observations);
-  in.reals(s.raw_observations);
-  in.reals(s.actions);
-  in.reals(s.log_probs);
-  in.reals(s.old_mean);
-  in.reals(s.old_std);
-  in.reals(s.rewards);
-  in.reals(s.risks);
-  in.reals(s.final_observations);
-  in.reals(s.cut_observation);
-  in.get(s.ends.data(), s.ends.size() * sizeof(StepEnd));
-  in.get(s.statuses.data(), s.statuses.size() * sizeof(sim::StepStatus));
-  in.get(s.replayed.data(), s.replayed.size());
+  for_each_part(s, [&in](void* data, std::size_t bytes) { in.get(data, bytes); });
   const std::uint64_t episodes = in.u64();
   if (episodes > s.ends.size()) throw std::runtime_error("ParallelLearners: a rank's message holds too many episodes");
   s.finished.resize(static_cast<std::size_t>(episodes));
-  for (EpisodeStats& e : s.finished) {
-    in.get(&e.episode_return, sizeof e.episode_return);
-    in.get(&e.risk, sizeof e.risk);
-    e.violations = static_cast<int>(static_cast<std::int64_t>(in.u64()));
-    e.length = static_cast<int>(static_cast<std::int64_t>(in.u64()));
-    const std::uint64_t flags = in.u64();
-    e.truncated = (flags & 1u) != 0;
-    e.replayed = (flags & 2u) != 0;
-    e.start_seed = in.u64();
-  }
+  in.get(s.finished.data(), s.finished.size() * sizeof(EpisodeStats));
 }
 
 // `raw` as the policy sees it: normalized by `normalizer` when there is one.

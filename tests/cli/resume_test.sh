@@ -17,27 +17,7 @@ if ldd "$kerb" | grep libasan > /dev/null; then sanitized=1; fi
 steps=$((sanitized ? 16 : 64))  # the SIGINT and kerb compare cases' steps per iteration
 now_ms() { echo $(($(date +%s%N) / 1000000)); }
 
-# progress.csv without its wall-time columns.
-untimed() {
-  awk -F, 'NR == 1 { for (i = 1; i <= NF; i++) if ($i == "seconds" || $i == "steps_per_s") skip[i] = 1 }
-           { line = ""; for (i = 1; i <= NF; i++) if (!skip[i]) line = line (line == "" ? "" : ",") $i; print line }' "$1"
-}
-
-# same NAME REFERENCE RESUMED: the resumed run's outputs are the reference's, byte for byte.
-same() {
-  local name="$1" ref="$2" got="$3" ok=1
-  cmp -s "$ref/checkpoints/final.kerbckpt" "$got/checkpoints/final.kerbckpt" || { fail "$name: final.kerbckpt differs"; ok=0; }
-  cmp -s "$ref/iterations.csv" "$got/iterations.csv" || { fail "$name: iterations.csv differs"; ok=0; }
-  cmp -s <(untimed "$ref/progress.csv") <(untimed "$got/progress.csv") || { fail "$name: progress.csv differs"; ok=0; }
-  for f in "$ref"/checkpoints/epoch_*.kerbckpt; do
-    [ -e "$f" ] || continue
-    cmp -s "$f" "$got/checkpoints/$(basename "$f")" || { fail "$name: $(basename "$f") differs"; ok=0; }
-  done
-  if [ -e "$got/INCOMPLETE" ] || [ -n "$(ls "$got/checkpoints" | grep -v '^epoch_[0-9]*\.kerbckpt$\|^final\.kerbckpt$')" ]; then
-    fail "$name: the finished run kept $(ls "$got" "$got/checkpoints" | tr '\n' ' ')"; ok=0
-  fi
-  [ "$ok" = 1 ] && echo "ok: $name"
-}
+source "$(dirname "$0")/../support/run_folders.sh"  # untimed, same_run
 
 # started LOG LINES: waits (up to 30 s) until LOG has more than LINES lines: the run has set up and
 # trains (kerb train prints its settings first).
@@ -102,7 +82,7 @@ case_killed() {
   if [ "$rc" != 0 ]; then fail "$name: did not finish (exit $rc): $(tail -3 "$dir.log")"; return; fi
   echo "  $name: $kills kills ($partial during a checkpoint write), $resumes resumes, $restarts restarts" \
     "(the reference trains for $train_ms ms)"
-  same "$name: killed and resumed" "$ref" "$dir"
+  same_run "$name: killed and resumed" "$ref" "$dir"
 }
 
 lk=(--task lane_keeping --seed 4 --set train.iterations_per_epoch=3 --set train.checkpoint_every=1
@@ -141,7 +121,7 @@ else
     fail "SIGINT: the resumed run failed: $(tail -3 "$run/int.log")"
   else
     "$kerb" train "${int[@]}" --threads 1 --out "$run/int.ref" > /dev/null 2>&1
-    same "stopped by SIGINT and resumed" "$run/int.ref" "$run/int"
+    same_run "stopped by SIGINT and resumed" "$run/int.ref" "$run/int"
   fi
 fi
 
@@ -161,7 +141,7 @@ elif ! "$kerb" compare "${cmpargs[@]}" --out "$run/cmp" --resume > "$run/cmp2.lo
   fail "kerb compare --resume did not resume its run: $(tail -3 "$run/cmp2.log")"
 else
   "$kerb" train --algo ppo --seed 1 "${cmpargs[@]:4:10}" --threads 1 --out "$run/cmp.ref" > /dev/null 2>&1
-  same "kerb compare --resume" "$run/cmp.ref" "$run/cmp/runs/ppo_seed1"
+  same_run "kerb compare --resume" "$run/cmp.ref" "$run/cmp/runs/ppo_seed1"
 fi
 
 # The folder lock: a run is not resumed while a process still trains it.

@@ -6,42 +6,17 @@
 # Usage: compare_test.sh PATH/TO/kerb
 set -uo pipefail
 kerb="$(realpath -- "$1")"
-failures=0
-run=$(mktemp -d)
-trap 'rm -rf "$run"' EXIT
-fail() { echo "FAIL: $*"; failures=$((failures + 1)); }
-# Open MPI refuses root unless told (a CI container runs as root).
-if [ "$(id -u)" = 0 ]; then export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1; fi
-sanitized=0  # not grep -q: under pipefail, ldd's SIGPIPE would count
-if ldd "$kerb" | grep libasan > /dev/null; then sanitized=1; fi
-# Under the sanitizers LeakSanitizer is off in what mpirun starts: Open MPI's plugins (dlopen'ed,
-# built without frame pointers) leave allocations it can neither name nor suppress. AddressSanitizer
-# and UBSan still check every process, LeakSanitizer the runs without MPI here and in tests/cli.
-launch=(mpirun --oversubscribe)
-if [ "$sanitized" = 1 ]; then launch=(env LSAN_OPTIONS=detect_leaks=0 mpirun --oversubscribe); fi
-mpi() { local n="$1"; shift; "${launch[@]}" -np "$n" "$kerb" "$@"; }
-
-# A CSV file without the timing columns (kerb train's seconds and steps_per_s, curves.csv's seconds_*
-# and steps_per_s_*), which differ between any two runs.
-untimed() {
-  awk -F, 'NR == 1 { for (i = 1; i <= NF; i++) if ($i ~ /^(seconds|steps_per_s)(_|$)/) skip[i] = 1 }
-           { line = ""; for (i = 1; i <= NF; i++) if (!skip[i]) line = line (line == "" ? "" : ",") $i; print line }' "$1"
-}
+source "$(dirname "$0")/common.sh"
 
 # same NAME REF GOT: two comparison folders hold the same runs and results.
 same() {
-  local name="$1" ref="$2" got="$3" ok=1
-  for r in "$ref"/runs/*; do
-    local n; n=$(basename "$r")
-    cmp -s "$r/checkpoints/final.kerbckpt" "$got/runs/$n/checkpoints/final.kerbckpt" || { fail "$name: $n's final.kerbckpt differs"; ok=0; }
-    cmp -s "$r/iterations.csv" "$got/runs/$n/iterations.csv" || { fail "$name: $n's iterations.csv differs"; ok=0; }
-    cmp -s <(untimed "$r/progress.csv") <(untimed "$got/runs/$n/progress.csv") || { fail "$name: $n's progress.csv differs"; ok=0; }
-  done
-  cmp -s <(untimed "$ref/curves.csv") <(untimed "$got/curves.csv") || { fail "$name: curves.csv differs"; ok=0; }
+  local name="$1" ref="$2" got="$3" before=$failures
+  for r in "$ref"/runs/*; do same_run "$name: $(basename "$r")" "$r" "$got/runs/$(basename "$r")"; done
+  cmp -s <(untimed "$ref/curves.csv") <(untimed "$got/curves.csv") || fail "$name: curves.csv differs"
   if [ -e "$ref/final_eval.csv" ]; then
-    cmp -s "$ref/final_eval.csv" "$got/final_eval.csv" || { fail "$name: final_eval.csv differs"; ok=0; }
+    cmp -s "$ref/final_eval.csv" "$got/final_eval.csv" || fail "$name: final_eval.csv differs"
   fi
-  [ "$ok" = 1 ] && echo "ok: $name"
+  [ "$failures" = "$before" ] && echo "ok: $name"
 }
 
 # The same comparison locally and over 3 ranks (4 runs: rank 0 trains some, the others the rest).
@@ -76,7 +51,6 @@ set -m
 "${launch[@]}" -np 2 "$kerb" compare "${args[@]}" --out "$run/int" > "$run/int.log" 2>&1 &
 pid=$!
 set +m
-lines() { cat "$1" 2> /dev/null | wc -l; }
 for _ in $(seq 1500); do  # until both runs train (each on its rank)
   [ "$(lines "$run/int/runs/ppo_seed1/iterations.csv")" -ge 20 ] && [ "$(lines "$run/int/runs/ppo_seed2/iterations.csv")" -ge 20 ] && break
   sleep 0.02

@@ -7,36 +7,8 @@
 # Usage: train_test.sh PATH/TO/kerb
 set -uo pipefail
 kerb="$(realpath -- "$1")"
-failures=0
-run=$(mktemp -d)
-trap 'rm -rf "$run"' EXIT
-fail() { echo "FAIL: $*"; failures=$((failures + 1)); }
-if [ "$(id -u)" = 0 ]; then export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1; fi
-sanitized=0  # not grep -q: under pipefail, ldd's SIGPIPE would count
-if ldd "$kerb" | grep libasan > /dev/null; then sanitized=1; fi
-# Under the sanitizers LeakSanitizer is off in what mpirun starts: Open MPI's plugins (dlopen'ed,
-# built without frame pointers) leave allocations it can neither name nor suppress. AddressSanitizer
-# and UBSan still check every process, LeakSanitizer the runs without MPI here and in tests/cli.
-launch=(mpirun --oversubscribe)
-if [ "$sanitized" = 1 ]; then launch=(env LSAN_OPTIONS=detect_leaks=0 mpirun --oversubscribe); fi
-mpi() { local n="$1"; shift; "${launch[@]}" -np "$n" "$kerb" "$@"; }
+source "$(dirname "$0")/common.sh"
 
-untimed() {
-  awk -F, 'NR == 1 { for (i = 1; i <= NF; i++) if ($i == "seconds" || $i == "steps_per_s") skip[i] = 1 }
-           { line = ""; for (i = 1; i <= NF; i++) if (!skip[i]) line = line (line == "" ? "" : ",") $i; print line }' "$1"
-}
-# same NAME REF GOT: two run folders hold the same run.
-same() {
-  local name="$1" ref="$2" got="$3" ok=1
-  cmp -s "$ref/checkpoints/final.kerbckpt" "$got/checkpoints/final.kerbckpt" || { fail "$name: final.kerbckpt differs"; ok=0; }
-  cmp -s "$ref/iterations.csv" "$got/iterations.csv" || { fail "$name: iterations.csv differs"; ok=0; }
-  cmp -s <(untimed "$ref/progress.csv") <(untimed "$got/progress.csv") || { fail "$name: progress.csv differs"; ok=0; }
-  for f in "$ref"/checkpoints/epoch_*.kerbckpt; do
-    [ -e "$f" ] || continue
-    cmp -s "$f" "$got/checkpoints/$(basename "$f")" || { fail "$name: $(basename "$f") differs"; ok=0; }
-  done
-  [ "$ok" = 1 ] && echo "ok: $name"
-}
 # errors TEXT: the lines of TEXT that report an error (an MPI_ABORT's banner counts as one more).
 errors() { grep -c "kerb: error\|MPI_ABORT" <<<"$1"; }
 
@@ -51,7 +23,7 @@ else
   grep -q "| 1 threads x 3 MPI ranks |" <<<"$out" || fail "kerb train over 3 ranks does not say so: $(head -1 <<<"$out")"
   [ "$(grep -c '^epoch ' <<<"$out")" = 3 ] || fail "kerb train over 3 ranks printed $(grep -c '^epoch ' <<<"$out") epoch lines, not 3"
   grep -q "^mpi_ranks = 3$" "$run/ranks/run.toml" || fail "run.toml does not record the ranks"
-  same "PCPO over 3 MPI ranks is the run of 2 threads" "$run/threads" "$run/ranks"
+  same_run "PCPO over 3 MPI ranks is the run of 2 threads" "$run/threads" "$run/ranks"
 fi
 
 # More ranks than learners (a rank with none), and the mean action's replay of risky starts (probe
@@ -60,7 +32,7 @@ args=(--task intersection --algo cpo --seed 2 --epochs 2 --set train.learners=3 
       --set train.start_replay_fraction=0.25 --set train.start_replay_source=mean_action --set train.checkpoint_every=1)
 "$kerb" train "${args[@]}" --threads 1 --out "$run/replay1" > /dev/null 2>&1 || fail "kerb train with a replay"
 mpi 4 train "${args[@]}" --out "$run/replay4" > "$run/replay4.log" 2>&1 || fail "mpirun -np 4 kerb train: $(tail -3 "$run/replay4.log")"
-same "CPO with a mean-action replay over 4 ranks (3 learners) is the run of one thread" "$run/replay1" "$run/replay4"
+same_run "CPO with a mean-action replay over 4 ranks (3 learners) is the run of one thread" "$run/replay1" "$run/replay4"
 
 # Interrupted over 2 ranks (SIGTERM to mpirun, passed on to every rank: they stop at the same
 # iteration), resumed over 3: the unbroken run.
@@ -72,14 +44,14 @@ set -m
 "${launch[@]}" -np 2 "$kerb" train "${args[@]}" --out "$run/int" > "$run/int.log" 2>&1 &
 pid=$!
 set +m
-for _ in $(seq 1500); do [ "$(cat "$run/int/iterations.csv" 2> /dev/null | wc -l)" -ge 30 ] && break; sleep 0.02; done
+for _ in $(seq 1500); do [ "$(lines "$run/int/iterations.csv")" -ge 30 ] && break; sleep 0.02; done
 kill -TERM "$pid"; wait "$pid"
 if ! grep -q "interrupted by SIGTERM after" "$run/int.log" || [ ! -e "$run/int/INCOMPLETE" ]; then
   fail "kerb train over 2 ranks on SIGTERM: $(tail -3 "$run/int.log")"
 elif ! mpi 3 train --resume "$run/int" > "$run/resume.log" 2>&1 || ! grep -q "resuming from" "$run/resume.log"; then
   fail "kerb train --resume over 3 ranks: $(tail -3 "$run/resume.log")"
 else
-  same "a run interrupted over 2 ranks and resumed over 3 is the unbroken run" "$run/ref" "$run/int"
+  same_run "a run interrupted over 2 ranks and resumed over 3 is the unbroken run" "$run/ref" "$run/int"
 fi
 
 # Errors: one every rank meets before the ranks exchange anything (no --out), one they meet in the
