@@ -21,6 +21,7 @@
 
 #include "kerb/sim/fast_math.hpp"
 #include "kerb/sim/rng.hpp"
+#include "kerb/sim/rollout.hpp"
 
 namespace kerb::sim {
 namespace {
@@ -918,38 +919,40 @@ IntersectionEvaluation evaluate_intersection(const IntersectionSetup& setup, con
   double sum_return = 0.0, sum_return_sq = 0.0, sum_risk = 0.0, sum_passed = 0.0, control_periods = 0.0;
   std::vector<double> obs(env.spec().observation_dim());
   std::array<double, 1> risk{};
+  std::array<double, kIntersectionVehicles> act{};
+  Rollout rollout(env, obs, act, risk);
+  const auto accelerate = [&](std::span<const double> o, std::span<double> a) {
+    const std::array<double, kIntersectionVehicles> accel = policy(o, env.state());
+    std::copy(accel.begin(), accel.end(), a.begin());
+  };
+  const auto count = [&](const RolloutStep& step) {
+    sum_risk += step.risk[0];
+    ++ev.steps;
+  };
   ev.per_episode.reserve(static_cast<std::size_t>(std::max(episodes, 0)));
   for (int k = 0; k < episodes; ++k) {
-    env.reset(seeds.next_u64(), obs);
+    rollout.reset(seeds.next_u64());
     IntersectionEpisode episode;
     for (std::size_t i = 0; i < kIntersectionVehicles; ++i) {
       episode.start_distance_m[i] = env.distance_to_middle_m(i);
       episode.start_speed_mps[i] = env.state().speed_mps[i];
     }
-    double episode_return = 0.0;
-    for (;;) {
-      const std::array<double, kIntersectionVehicles> act = policy(obs, env.state());
-      const StepResult r = env.step(act, obs, risk);
-      if (r.status != StepStatus::kOk) {
-        throw ConfigError("evaluation: the policy returned a non-finite acceleration");
-      }
-      episode_return += r.reward;
-      sum_risk += risk[0];
-      ++ev.steps;
-      if (r.terminated || r.truncated) {
-        control_periods += env.info().episode_step;
-        episode.control_periods = env.info().episode_step;
-        episode.vehicles_passed = env.info().vehicles_passed;
-        episode.collision = env.info().collision;
-        episode.collided_a = env.info().collided_a;
-        episode.collided_b = env.info().collided_b;
-        ev.collisions += env.info().collision ? 1 : 0;
-        ev.successes += env.info().success ? 1 : 0;
-        ev.timeouts += r.truncated ? 1 : 0;
-        sum_passed += env.info().vehicles_passed;
-        break;
-      }
+    if (rollout.run(accelerate, count).end == RolloutEnd::kFailed) {
+      throw ConfigError("evaluation: the policy returned a non-finite acceleration");
     }
+    // How it ended: the environment's facts about its last step.
+    const IntersectionInfo& info = env.info();
+    control_periods += info.episode_step;
+    episode.control_periods = info.episode_step;
+    episode.vehicles_passed = info.vehicles_passed;
+    episode.collision = info.collision;
+    episode.collided_a = info.collided_a;
+    episode.collided_b = info.collided_b;
+    ev.collisions += info.collision ? 1 : 0;
+    ev.successes += info.success ? 1 : 0;
+    ev.timeouts += rollout.last().result.truncated ? 1 : 0;
+    sum_passed += info.vehicles_passed;
+    const double episode_return = rollout.result().episode_return;
     sum_return += episode_return;
     sum_return_sq += episode_return * episode_return;
     episode.episode_return = episode_return;

@@ -12,6 +12,7 @@
 #include <utility>
 
 #include "kerb/sim/rng.hpp"
+#include "kerb/sim/rollout.hpp"
 
 namespace kerb::sim {
 namespace {
@@ -109,20 +110,20 @@ double simulate(const IntersectionEnv& start, const std::array<const Candidate*,
   IntersectionEnv env = start;
   const double lim = env.config().accel_limit_mps2;
   std::array<double, kIntersectionMaxObservation> obs_buffer{};
-  const std::span<double> obs(obs_buffer.data(), env.spec().observation_dim());
   std::array<double, 1> risk{};
   std::array<double, kIntersectionVehicles> act{};
-  double ret = 0.0;
-  collision_step = 0;
-  for (int t = 0;; ++t) {
+  Rollout rollout(env, {obs_buffer.data(), env.spec().observation_dim()}, act, risk);
+  rollout.start_from_current_state();  // (the plan never reads the observation)
+  std::size_t t = 0;                   // the step
+  const auto plan_actions = [&](std::span<const double>, std::span<double> a) {
     for (std::size_t i = 0; i < kIntersectionVehicles; ++i) {
-      const auto& a = plan[i]->actions;
-      act[i] = static_cast<std::size_t>(t) < a.size() ? a[static_cast<std::size_t>(t)] : lim;
+      const auto& actions = plan[i]->actions;
+      a[i] = t < actions.size() ? actions[t] : lim;
     }
-    const StepResult r = env.step(act, obs, risk);
-    ret += r.reward;
-    if (r.terminated || r.truncated) break;
-  }
+    ++t;
+  };
+  const double ret = rollout.run(plan_actions).episode_return;
+  collision_step = 0;
   if (env.info().collision) collision_step = env.info().episode_step;
   success = env.info().success;
   steps = env.info().episode_step;
@@ -272,16 +273,16 @@ double run_intersection_plan(IntersectionEnv& env,
     throw std::invalid_argument("run_intersection_plan: plans are per control period (env action_repeat 1)");
   const double lim = env.config().accel_limit_mps2;
   std::array<double, kIntersectionMaxObservation> obs_buffer{};
-  const std::span<double> obs(obs_buffer.data(), env.spec().observation_dim());
   std::array<double, 1> risk{};
   std::array<double, kIntersectionVehicles> act{};
-  double ret = 0.0;
-  for (int t = 0;; ++t) {
-    for (std::size_t i = 0; i < kIntersectionVehicles; ++i) act[i] = profile_action(plan[i], t, lim);
-    const StepResult r = env.step(act, obs, risk);
-    ret += r.reward;
-    if (r.terminated || r.truncated || r.status != StepStatus::kOk) break;
-  }
+  Rollout rollout(env, {obs_buffer.data(), env.spec().observation_dim()}, act, risk);
+  rollout.start_from_current_state();  // (the plan never reads the observation)
+  int t = 0;                           // the step
+  const auto plan_actions = [&](std::span<const double>, std::span<double> a) {
+    for (std::size_t i = 0; i < kIntersectionVehicles; ++i) a[i] = profile_action(plan[i], t, lim);
+    ++t;
+  };
+  const double ret = rollout.run(plan_actions).episode_return;
   if (collided != nullptr) *collided = env.info().collision;
   return ret;
 }

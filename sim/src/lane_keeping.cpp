@@ -6,6 +6,8 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "kerb/sim/rollout.hpp"
+
 namespace kerb::sim {
 namespace {
 
@@ -336,20 +338,15 @@ LaneKeepingEvaluation evaluate_lane_keeping(const LaneKeepingSetup& setup, const
   double sum_return = 0.0, sum_return_sq = 0.0, sum_abs_d = 0.0, sum_abs_e = 0.0, sum_risk = 0.0;
   long beyond = 0;
   double obs[2], risk[2], act[1];
+  const auto steer = [&](std::span<const double> o, std::span<double> a) { a[0] = policy(o[0], o[1]); };
   for (int k = 0; k < episodes; ++k) {
     LaneKeepingConfig config = setup.env;
     config.start_stretch_index = k % config.start_stretch_count;
     LaneKeepingEnv env(setup.road, setup.vehicle, config);
-    env.reset(seeds.next_u64(), obs);
-    double episode_return = 0.0;
-    for (;;) {
-      act[0] = policy(obs[0], obs[1]);
-      const StepResult r = env.step(act, obs, std::span<double>(risk, env.spec().risk_dim()));
-      if (r.status != StepStatus::kOk)
-        throw ConfigError("evaluation: the policy returned a non-finite steer angle");
+    Rollout rollout(env, obs, act, std::span<double>(risk, env.spec().risk_dim()));
+    const RolloutResult episode = rollout.run(seeds.next_u64(), steer, [&](const RolloutStep& step) {
       const LaneKeepingInfo& info = env.info();
-      episode_return += r.reward;
-      sum_risk += risk[0];
+      sum_risk += step.risk[0];
       sum_abs_d += std::abs(info.lateral_m);
       sum_abs_e += std::abs(info.heading_error_rad);
       ev.max_abs_lateral_m = std::max(ev.max_abs_lateral_m, std::abs(info.lateral_m));
@@ -358,8 +355,10 @@ LaneKeepingEvaluation evaluate_lane_keeping(const LaneKeepingSetup& setup, const
       beyond += info.beyond_linear_tyres ? 1 : 0;
       ev.departures += info.departed ? 1 : 0;
       ++ev.steps;
-      if (r.terminated || r.truncated) break;
-    }
+    });
+    if (episode.end == RolloutEnd::kFailed)
+      throw ConfigError("evaluation: the policy returned a non-finite steer angle");
+    const double episode_return = episode.episode_return;
     sum_return += episode_return;
     sum_return_sq += episode_return * episode_return;
     ++ev.episodes;
