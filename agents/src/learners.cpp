@@ -7,6 +7,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "kerb/sim/rollout.hpp"
+
 namespace kerb::agents {
 
 ParallelLearners::ParallelLearners(std::vector<std::unique_ptr<sim::Env>> envs, std::uint64_t seed,
@@ -269,22 +271,26 @@ void ParallelLearners::next_start(Learner& l) {
 
 bool ParallelLearners::start_is_risky(Learner& l, const GaussianPolicy& policy, const RunningNormalizer* normalizer) {
   if (replay_.source == ReplaySource::kLearners) return l.running.risk > 0.0;
-  // The mean action from the episode's start, to its end (an evaluation's rollout, in the probe).
+  // The mean action from the episode's start, to its end or its first risk (an evaluation's rollout,
+  // in the probe, stepping in the learner's probe buffers and its action vector).
   const auto obs_dim = static_cast<std::size_t>(l.probe_observation.size());
   const auto act_dim = static_cast<std::size_t>(l.step_action.size());
-  l.probe->reset(l.episode_seed, {l.probe_observation.data(), obs_dim});
   // An environment without a time limit still ends the probe (it is not the run's episode).
   constexpr int kProbeStepCap = 1 << 20;
   const int limit = l.probe->spec().max_episode_steps > 0 ? l.probe->spec().max_episode_steps : kProbeStepCap;
+  sim::Rollout probe(*l.probe, {l.probe_observation.data(), obs_dim}, {l.step_action.data(), act_dim},
+                     {l.probe_risk.data(), static_cast<std::size_t>(l.probe_risk.size())}, {limit});
   double risk = 0.0;
-  for (int k = 0; k < limit; ++k) {
-    normalize_into(normalizer, l.probe_observation, l.state.col(0));
-    l.step_action = policy.mean_action(l.state, l.workspace).col(0);
-    const sim::StepResult r = l.probe->step({l.step_action.data(), act_dim}, {l.probe_observation.data(), obs_dim},
-                                            {l.probe_risk.data(), static_cast<std::size_t>(l.probe_risk.size())});
-    risk += l.probe_risk.sum();
-    if (risk > 0.0 || r.terminated || r.truncated || r.status != sim::StepStatus::kOk) break;
-  }
+  probe.run(
+      l.episode_seed,
+      [&](std::span<const double>, std::span<double>) {
+        normalize_into(normalizer, l.probe_observation, l.state.col(0));
+        l.step_action = policy.mean_action(l.state, l.workspace).col(0);
+      },
+      [&](const sim::RolloutStep&) {
+        risk += l.probe_risk.sum();
+        return risk > 0.0 ? sim::RolloutControl::kStop : sim::RolloutControl::kContinue;
+      });
   return risk > 0.0;
 }
 

@@ -9,6 +9,7 @@
 #include <string>
 
 #include "kerb/agents/gae.hpp"
+#include "kerb/sim/rollout.hpp"
 
 namespace kerb::algorithms {
 namespace {
@@ -443,35 +444,35 @@ void Trainer::evaluate(EpochStats& stats) {
   std::vector<double> info(spec.metric_names.size()), info_sum(spec.metric_names.size(), 0.0);
   double total_return = 0.0, squared_returns = 0.0, violations = 0.0, successes = 0.0;
   std::int64_t steps = 0;
-  for (int k = 0; k < config_.eval_episodes; ++k) {
-    eval_env_->reset(seeds.next_u64(), {obs.data(), static_cast<std::size_t>(obs.size())});
-    for (auto& r : episode_risks) r.clear();
-    double episode_return = 0.0;
-    bool episode_violated = false, terminated = false;
-    for (;;) {
-      if (normalizer_) {
-        normalizer_->normalize(obs, state);
-      } else {
-        state.col(0) = obs;
-      }
-      action = delivered_policy().mean_action(state, ws).col(0);
-      const sim::StepResult r = eval_env_->step({action.data(), static_cast<std::size_t>(action.size())},
-                                                {obs.data(), static_cast<std::size_t>(obs.size())},
-                                                {risk.data(), static_cast<std::size_t>(risk.size())});
-      if (r.status != sim::StepStatus::kOk) {
-        throw std::runtime_error(
-            "training stopped: the policy's mean action is not finite (evaluation, epoch " +
-            std::to_string(epoch_) + ")");
-      }
-      episode_return += r.reward;
-      eval_env_->task_metrics(info);
-      for (std::size_t k2 = 0; k2 < info.size(); ++k2) info_sum[k2] += info[k2];
-      for (std::size_t c = 0; c < m; ++c) episode_risks[c].push_back(risk(static_cast<Eigen::Index>(c)));
-      violations += risk(0) > 0.0 ? 1.0 : 0.0;
-      episode_violated = episode_violated || risk(0) > 0.0;
-      terminated = r.terminated;
-      if (r.terminated || r.truncated) break;
+  // The rollout steps in obs, action and risk: the policy below reads and writes them as Eigen vectors.
+  sim::Rollout rollout(*eval_env_, view(obs), view(action), view(risk));
+  const auto mean_action = [&](std::span<const double>, std::span<double>) {
+    if (normalizer_) {
+      normalizer_->normalize(obs, state);
+    } else {
+      state.col(0) = obs;
     }
+    action = delivered_policy().mean_action(state, ws).col(0);
+  };
+  bool episode_violated = false;
+  const auto record = [&](const sim::RolloutStep& step) {
+    eval_env_->task_metrics(info);
+    for (std::size_t k2 = 0; k2 < info.size(); ++k2) info_sum[k2] += info[k2];
+    for (std::size_t c = 0; c < m; ++c) episode_risks[c].push_back(step.risk[c]);
+    violations += step.risk[0] > 0.0 ? 1.0 : 0.0;
+    episode_violated = episode_violated || step.risk[0] > 0.0;
+  };
+  for (int k = 0; k < config_.eval_episodes; ++k) {
+    for (auto& r : episode_risks) r.clear();
+    episode_violated = false;
+    const sim::RolloutResult episode = rollout.run(seeds.next_u64(), mean_action, record);
+    if (episode.end == sim::RolloutEnd::kFailed) {
+      throw std::runtime_error(
+          "training stopped: the policy's mean action is not finite (evaluation, epoch " +
+          std::to_string(epoch_) + ")");
+    }
+    const double episode_return = episode.episode_return;
+    const bool terminated = episode.end == sim::RolloutEnd::kTerminated;
     total_return += episode_return;
     squared_returns += episode_return * episode_return;
     successes += terminated && !episode_violated ? 1.0 : 0.0;  // the learners' definition of a success
