@@ -11,6 +11,7 @@
 #include "kerb/agents/checkpoint.hpp"
 #include "kerb/algorithms/behaviour_cloning.hpp"
 #include "kerb/algorithms/trainer.hpp"
+#include "kerb/sim/rollout.hpp"
 #include "tasks.hpp"
 
 namespace kerb::cli {
@@ -87,30 +88,32 @@ int run_clone(const CloneOptions& o) {
     return std::span<double>(v.data(), static_cast<std::size_t>(v.size()));
   };
 
+  // The rollout steps in obs, action and risk: the driver below reads and writes them as Eigen vectors.
+  sim::Rollout rollout(*env, span_of(obs), span_of(action), span_of(risk));
+
   // One round: `o.episodes` episodes driven by the expert (round 0) or the fitted policy's mean action
   // (DAgger), every visited state labelled with the expert's action.
   auto run_round = [&](bool expert_drives) {
     RoundStats stats;
     double total_return = 0.0;
-    for (int k = 0; k < o.episodes; ++k) {
-      env->reset(episodes.next_u64(), span_of(obs));
-      for (;;) {
-        task->expert_action(*env, span_of(obs), span_of(expert));
-        data.append(obs, expert);
-        if (expert_drives) {
-          action = expert;
-        } else {
-          state.col(0) = obs;
-          action = policy.mean_action(state, ws).col(0);
-        }
-        const sim::StepResult r = env->step(span_of(action), span_of(obs), span_of(risk));
-        if (r.status != sim::StepStatus::kOk)
-          throw std::runtime_error("kerb clone: the fitted policy's action is not finite");
-        total_return += r.reward;
-        stats.violations += risk.sum() > 0.0 ? 1 : 0;
-        ++stats.steps;
-        if (r.terminated || r.truncated) break;
+    const auto drive = [&](std::span<const double>, std::span<double>) {
+      task->expert_action(*env, span_of(obs), span_of(expert));
+      data.append(obs, expert);
+      if (expert_drives) {
+        action = expert;
+      } else {
+        state.col(0) = obs;
+        action = policy.mean_action(state, ws).col(0);
       }
+    };
+    const auto count = [&](const sim::RolloutStep& step) {
+      total_return += step.result.reward;
+      stats.violations += risk.sum() > 0.0 ? 1 : 0;
+      ++stats.steps;
+    };
+    for (int k = 0; k < o.episodes; ++k) {
+      if (rollout.run(episodes.next_u64(), drive, count).end == sim::RolloutEnd::kFailed)
+        throw std::runtime_error("kerb clone: the fitted policy's action is not finite");
     }
     stats.mean_return = total_return / o.episodes;
     return stats;

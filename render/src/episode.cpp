@@ -11,6 +11,7 @@
 #include "kerb/render/frame.hpp"
 #include "kerb/render/video.hpp"
 #include "kerb/sim/rng.hpp"
+#include "kerb/sim/rollout.hpp"
 
 namespace kerb::render {
 namespace {
@@ -99,30 +100,25 @@ RenderSummary render_lane_keeping(const sim::LaneKeepingSetup& setup, const sim:
   RenderSummary summary;
   sim::Rng seeds(seed);
   double obs[2], risk[2], act[1];
+  const auto steer = [&policy](std::span<const double> o, std::span<double> a) { a[0] = policy(o[0], o[1]); };
   for (int k = 0; k < episodes; ++k) {
     sim::LaneKeepingConfig config = setup.env;
     config.start_stretch_index = k % config.start_stretch_count;
     sim::LaneKeepingEnv env(setup.road, setup.vehicle, config);
-    env.reset(seeds.next_u64(), obs);
+    sim::Rollout rollout(env, obs, act, std::span<double>(risk, env.spec().risk_dim()));
+    rollout.reset(seeds.next_u64());
     CarPose previous = lane_keeping_pose(env, 0);
-    double reward = 0.0, episode_return = 0.0;
-    risk[0] = 0.0;
     const int still_step = config.max_episode_steps / 3;
-    for (;;) {
-      act[0] = policy(obs[0], obs[1]);
-      const sim::StepResult r = env.step(act, obs, std::span<double>(risk, env.spec().risk_dim()));
-      if (r.status != sim::StepStatus::kOk)
-        throw sim::ConfigError("render: the policy returned a non-finite steer angle");
-      reward = r.reward;
-      episode_return += r.reward;
+    const auto draw = [&](const sim::RolloutStep& step) {
       ++summary.steps;
       // The departure step is drawn where the car left the lane, before the recovery moved it.
       CarPose current = lane_keeping_pose(env, 0);
       if (env.info().departed) {
         current.x_m = previous.x_m, current.y_m = previous.y_m;
       }
-      const std::vector<std::string> hud = lane_keeping_hud(env, settings, reward, risk[0], episode_return,
-                                                            fmt::format("  episode {}", k + 1));
+      const std::vector<std::string> hud =
+          lane_keeping_hud(env, settings, step.result.reward, step.risk[0], rollout.result().episode_return,
+                           fmt::format("  episode {}", k + 1));
       for (int f = 1; f <= settings.frames_per_step; ++f) {
         const CarPose pose = lerp(previous, current, static_cast<double>(f) / settings.frames_per_step);
         const bool still = k == 0 && !still_png.empty() && env.info().episode_step == still_step &&
@@ -131,8 +127,9 @@ RenderSummary render_lane_keeping(const sim::LaneKeepingSetup& setup, const sim:
                    still ? &still_png : nullptr);
       }
       previous = lane_keeping_pose(env, 0);
-      if (r.terminated || r.truncated) break;
-    }
+    };
+    if (rollout.run(steer, draw).end == sim::RolloutEnd::kFailed)
+      throw sim::ConfigError("render: the policy returned a non-finite steer angle");
   }
   return finish(video, summary, started);
 }
@@ -150,12 +147,13 @@ RenderSummary render_lane_keeping_learners(const sim::LaneKeepingSetup& setup,
   AsyncVideoFile video(path, fps, grid.cell_w * grid.columns, grid.cell_h * grid.rows);
   RenderSummary summary;
 
+  // The learners' episodes advance in lockstep, a step of each per frame group.
   struct Learner {
     std::unique_ptr<sim::LaneKeepingEnv> env;
-    double obs[2]{}, risk[2]{}, reward = 0.0, episode_return = 0.0;
+    std::unique_ptr<sim::Rollout> rollout;
     CarPose previous, current;
-    bool done = false;
   };
+  const auto steer = [&policy](std::span<const double> o, std::span<double> a) { a[0] = policy(o[0], o[1]); };
   std::vector<Learner> cars(static_cast<std::size_t>(learners));
   for (int i = 0; i < learners; ++i) {
     sim::LaneKeepingConfig config = setup.env;
@@ -163,7 +161,8 @@ RenderSummary render_lane_keeping_learners(const sim::LaneKeepingSetup& setup,
     config.start_stretch_index = i;
     Learner& c = cars[static_cast<std::size_t>(i)];
     c.env = std::make_unique<sim::LaneKeepingEnv>(setup.road, setup.vehicle, config);
-    c.env->reset(sim::Rng(seed, static_cast<std::uint64_t>(i)).next_u64(), c.obs);
+    c.rollout = std::make_unique<sim::Rollout>(*c.env);
+    c.rollout->reset(sim::Rng(seed, static_cast<std::uint64_t>(i)).next_u64());
     c.previous = c.current = lane_keeping_pose(*c.env, static_cast<std::size_t>(i));
   }
   std::vector<CarPose> poses(static_cast<std::size_t>(learners));
@@ -172,17 +171,12 @@ RenderSummary render_lane_keeping_learners(const sim::LaneKeepingSetup& setup,
     for (std::size_t i = 0; i < cars.size(); ++i) {
       Learner& c = cars[i];
       c.previous = c.current;
-      if (c.done) continue;
-      const double act = policy(c.obs[0], c.obs[1]);
-      const sim::StepResult r = c.env->step({&act, 1}, c.obs, std::span<double>(c.risk, c.env->spec().risk_dim()));
-      if (r.status != sim::StepStatus::kOk)
+      if (c.rollout->done()) continue;
+      if (!c.rollout->step(steer))
         throw sim::ConfigError("render: the policy returned a non-finite steer angle");
-      c.reward = r.reward;
-      c.episode_return += r.reward;
       ++summary.steps;
       c.current = lane_keeping_pose(*c.env, i);
       if (c.env->info().departed) c.current.x_m = c.previous.x_m, c.current.y_m = c.previous.y_m;
-      c.done = r.terminated || r.truncated;
       any = true;
     }
     if (!any) break;
@@ -196,8 +190,9 @@ RenderSummary render_lane_keeping_learners(const sim::LaneKeepingSetup& setup,
         cv::Mat cell = frame(grid.cell(i));
         rgba_to_bgr(pixels, grid.cell_w, grid.cell_h, cell);
         const Learner& c = cars[static_cast<std::size_t>(i)];
-        draw_hud(cell, lane_keeping_hud(*c.env, settings, c.reward, c.risk[0], c.episode_return,
-                                        fmt::format("  learner {}", i + 1)));
+        draw_hud(cell,
+                 lane_keeping_hud(*c.env, settings, c.rollout->last().result.reward, c.rollout->risk()[0],
+                                  c.rollout->result().episode_return, fmt::format("  learner {}", i + 1)));
       }
       video.submit();
     }
@@ -209,31 +204,27 @@ namespace {
 
 // An intersection episode being drawn: the environment, the vehicles' poses and the HUD.
 struct IntersectionRun {
-  IntersectionRun(const sim::IntersectionSetup& s, std::uint64_t seed) : setup(s), env(s) {
-    obs.resize(env.spec().observation_dim());
-    act.resize(sim::kIntersectionVehicles);
-    risk.resize(env.spec().risk_dim());
-    env.reset(seed, obs);
+  IntersectionRun(const sim::IntersectionSetup& s, std::uint64_t seed) : setup(s), env(s), rollout(env) {
+    rollout.reset(seed);
     previous = current = env.state().s_m;
   }
+  IntersectionRun(const IntersectionRun&) = delete;  // the rollout steps `env`: never moved
+  IntersectionRun& operator=(const IntersectionRun&) = delete;
   // Frames drawn for the last env step: frames_per_step per control period it took (an env step holds
   // its action for action_repeat periods, fewer when the episode ends inside it).
   int frames(const VideoSettings& s) const { return s.frames_per_step * std::max(periods, 1); }
   // One control step; false once the episode has ended.
   bool step(const sim::IntersectionPolicy& policy) {
     previous = current;
-    if (done) return false;
-    const auto a = policy(obs, env.state());
-    for (std::size_t v = 0; v < act.size(); ++v) act[v] = a[v];
+    if (rollout.done()) return false;
     const int before = env.info().episode_step;
-    const sim::StepResult r = env.step(act, obs, risk);
+    const bool stepped = rollout.step([&](std::span<const double> o, std::span<double> a) {
+      const std::array<double, sim::kIntersectionVehicles> accel = policy(o, env.state());
+      std::copy(accel.begin(), accel.end(), a.begin());
+    });
+    if (!stepped) throw sim::ConfigError("render: the policy returned a non-finite action");
     periods = env.info().episode_step - before;
-    if (r.status != sim::StepStatus::kOk)
-      throw sim::ConfigError("render: the policy returned a non-finite action");
-    reward = r.reward;
-    episode_return += r.reward;
     current = env.state().s_m;
-    done = r.terminated || r.truncated;
     return true;
   }
   std::vector<std::string> hud(const VideoSettings& s, const std::string& who) const {
@@ -244,11 +235,14 @@ struct IntersectionRun {
                         info.episode_step, info.vehicles_passed),
             fmt::format("v {:.1f} / {:.1f} / {:.1f} m/s", env.state().speed_mps[0], env.state().speed_mps[1],
                         env.state().speed_mps[2]),
-            fmt::format("reward {:+.2f}  return {:+.2f}  risk {:.0f}{}", reward, episode_return,
-                        risk.empty() ? 0.0 : risk[0], info.collision ? "  COLLISION" : "")};
+            fmt::format("reward {:+.2f}  return {:+.2f}  risk {:.0f}{}", rollout.last().result.reward,
+                        rollout.result().episode_return, rollout.risk().empty() ? 0.0 : rollout.risk()[0],
+                        info.collision ? "  COLLISION" : "")};
   }
   // A ring around the collision, once the episode has ended in one: centred between the two bodies.
-  std::vector<GroundRing> rings() const { return done ? collision_rings(env) : std::vector<GroundRing>{}; }
+  std::vector<GroundRing> rings() const {
+    return rollout.done() ? collision_rings(env) : std::vector<GroundRing>{};
+  }
   // The poses at a share t in [0, 1] of the last step: each car on its path at the arc length
   // interpolated between the step's ends (exact at both ends, on the path in between).
   std::vector<CarPose> at(double t) const {
@@ -260,11 +254,9 @@ struct IntersectionRun {
 
   const sim::IntersectionSetup& setup;
   sim::IntersectionEnv env;
-  std::vector<double> obs, act, risk;
+  sim::Rollout rollout;  // steps env, in buffers of its own (so env is never moved)
   std::array<double, sim::kIntersectionVehicles> previous{}, current{};  // arc lengths, m
-  double reward = 0.0, episode_return = 0.0;
   int periods = 0;  // control periods of the last env step
-  bool done = false;
 };
 
 }  // namespace
