@@ -72,12 +72,14 @@ pkg_check_modules(BULLET REQUIRED IMPORTED_TARGET bullet)
 # Where the shipped data lives; the KERB_ASSETS environment variable overrides it at run time.
 set(KERB_ASSETS_DIR "${PROJECT_SOURCE_DIR}/assets" CACHE PATH "Directory of kerb's shipped assets")
 
-# One library target per folder; dependency direction sim <- agents <- algorithms, sim <- tasks (the tasks
-# loaded from presets), algorithms and tasks <- training (a run and its folder), render reads sim and
-# tasks; the CLI is on top of all, the Python module on top of training.
+# One library target per folder; dependency direction sim <- agents <- algorithms, sim <- studies (the
+# evaluations, the optimum search, the fidelity study) <- tasks (the tasks loaded from presets),
+# algorithms and tasks <- training (a run and its folder), render reads sim and tasks; the CLI is on top
+# of all, the Python module on top of training.
 add_subdirectory(sim)
 add_subdirectory(agents)
 add_subdirectory(algorithms)
+add_subdirectory(studies)
 add_subdirectory(tasks)
 # The fuzzing build (preset "fuzz", clang): the libraries and the loaders' libFuzzer harnesses only.
 option(KERB_FUZZ "Build only the libraries and the libFuzzer harnesses of tests/fuzz (clang)" OFF)

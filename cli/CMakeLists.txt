@@ -3,7 +3,7 @@ file(GLOB KERB_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 list(REMOVE_ITEM KERB_CLI_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/main.cpp)
 add_library(kerb_cli STATIC ${KERB_CLI_SOURCES})
 target_include_directories(kerb_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_link_libraries(kerb_cli PUBLIC kerb_algorithms kerb_tasks kerb_training kerb_render kerb_mpi fmt::fmt CLI11::CLI11 PRIVATE kerb_warnings)
+target_link_libraries(kerb_cli PUBLIC kerb_algorithms kerb_studies kerb_tasks kerb_training kerb_render kerb_mpi fmt::fmt CLI11::CLI11 PRIVATE kerb_warnings)
 add_executable(kerb main.cpp)
 target_link_libraries(kerb PRIVATE kerb_cli CLI11::CLI11 fmt::fmt kerb_warnings)
 # kerb validate and kerb compare draw their figures with these scripts (KERB_SCRIPTS overrides the

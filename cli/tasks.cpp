@@ -8,9 +8,11 @@
 
 #include "commands.hpp"
 #include "kerb/sim/intersection.hpp"
-#include "kerb/sim/intersection_optimum.hpp"
 #include "kerb/sim/lane_keeping.hpp"
 #include "kerb/sim/vehicle.hpp"
+#include "kerb/studies/intersection_evaluation.hpp"
+#include "kerb/studies/intersection_optimum.hpp"
+#include "kerb/studies/lane_keeping_evaluation.hpp"
 
 namespace kerb::cli {
 namespace {
@@ -20,7 +22,7 @@ void refuse_episodes_csv(const std::string& episodes_csv) {
     throw sim::ConfigError("--episodes-csv " + episodes_csv + ": only the intersection writes per-episode rows");
 }
 
-void print_lane_keeping(const tasks::LaneKeepingTask& task, const sim::LaneKeepingEvaluation& ev) {
+void print_lane_keeping(const tasks::LaneKeepingTask& task, const studies::LaneKeepingEvaluation& ev) {
   fmt::print("  mean return           {:10.3f}  (std {:.3f})\n", ev.mean_return, ev.std_return);
   fmt::print("  mean |d|              {:10.4f} m  (max {:.4f} m)\n", ev.mean_abs_lateral_m, ev.max_abs_lateral_m);
   fmt::print("  mean |heading error|  {:10.4f} rad\n", ev.mean_abs_heading_error_rad);
@@ -35,7 +37,8 @@ void print_lane_keeping_controller(const tasks::LaneKeepingTask& task, const std
   if (controller != "baseline")
     throw sim::ConfigError("--controller " + controller + ": lane keeping has only the baseline");
   refuse_episodes_csv(episodes_csv);
-  const sim::LaneKeepingEvaluation ev = sim::evaluate_lane_keeping(task.setup(), task.steer_of(nullptr), episodes, seed);
+  const studies::LaneKeepingEvaluation ev =
+      studies::evaluate_lane_keeping(task.setup(), task.steer_of(nullptr), episodes, seed);
   const auto& env = task.setup().env;
   const auto& baseline = task.baseline();
   fmt::print(
@@ -50,7 +53,7 @@ void print_lane_keeping_controller(const tasks::LaneKeepingTask& task, const std
   print_lane_keeping(task, ev);
 }
 
-void print_intersection(const tasks::IntersectionTask& task, const sim::IntersectionEvaluation& ev,
+void print_intersection(const tasks::IntersectionTask& task, const studies::IntersectionEvaluation& ev,
                         const std::string& episodes_csv) {
   if (!episodes_csv.empty()) {
     // One row per episode: its start (l in m, v in m/s) and how it ended (vehicles 1-based, 0: none).
@@ -58,7 +61,7 @@ void print_intersection(const tasks::IntersectionTask& task, const sim::Intersec
         "episode,l_1_m,v_1_mps,l_2_m,v_2_mps,l_3_m,v_3_mps,return,steps,vehicles_passed,collision,"
         "collided_a,collided_b\n";
     for (std::size_t k = 0; k < ev.per_episode.size(); ++k) {
-      const sim::IntersectionEpisode& e = ev.per_episode[k];
+      const studies::IntersectionEpisode& e = ev.per_episode[k];
       csv += fmt::format("{}", k + 1);
       for (std::size_t i = 0; i < sim::kIntersectionVehicles; ++i)
         csv += fmt::format(",{},{}", format_number(e.start_distance_m[i]),
@@ -82,12 +85,13 @@ void print_intersection(const tasks::IntersectionTask& task, const sim::Intersec
 
 void print_intersection_optimum(const tasks::IntersectionTask& task, int episodes, std::uint64_t seed,
                                 const std::string& episodes_csv) {
-  const sim::IntersectionOptimumSummary o = sim::estimate_intersection_optimum(task.setup(), episodes, seed);
+  const studies::IntersectionOptimumSummary o =
+      studies::estimate_intersection_optimum(task.setup(), episodes, seed);
   if (!episodes_csv.empty()) {
     std::string csv =
         "episode,collision_free,best_return,best_steps,brake_steps_1,brake_steps_2,brake_steps_3\n";
     for (std::size_t k = 0; k < o.per_start.size(); ++k) {
-      const sim::IntersectionOptimum& p = o.per_start[k];
+      const studies::IntersectionOptimum& p = o.per_start[k];
       csv += fmt::format("{},{},{},{},{},{},{}\n", k + 1, p.collision_free ? 1 : 0,
                          format_number(p.collision_free ? p.best_return : p.best_colliding_return),
                          p.best_steps, p.best_plan[0].brake_steps, p.best_plan[1].brake_steps,
@@ -123,8 +127,9 @@ void print_intersection_controller(const tasks::IntersectionTask& task, const st
       "kerb eval: task {} | controller baseline (reservation of the conflict zones, time gap {:g} s) | {} "
       "episodes, seed {}\n",
       task.name(), task.baseline_params().time_gap_s, episodes, seed);
-  print_intersection(task, sim::evaluate_intersection(task.setup(), task.accelerate_of(nullptr), episodes, seed),
-                     episodes_csv);
+  print_intersection(
+      task, studies::evaluate_intersection(task.setup(), task.accelerate_of(nullptr), episodes, seed),
+      episodes_csv);
 }
 
 }  // namespace
@@ -143,14 +148,16 @@ void print_policy(const Task& task, const std::string& header, const Observation
   if (const auto* lane = dynamic_cast<const tasks::LaneKeepingTask*>(&task)) {
     refuse_episodes_csv(episodes_csv);
     fmt::print("{} | {} episodes, seed {}\n", header, episodes, seed);
-    print_lane_keeping(*lane, sim::evaluate_lane_keeping(lane->setup(), lane->steer_of(&policy), episodes, seed));
+    print_lane_keeping(
+        *lane, studies::evaluate_lane_keeping(lane->setup(), lane->steer_of(&policy), episodes, seed));
     return;
   }
   if (const auto* crossing = dynamic_cast<const tasks::IntersectionTask*>(&task)) {
     fmt::print("{} | {} episodes, seed {}\n", header, episodes, seed);
-    print_intersection(*crossing,
-                       sim::evaluate_intersection(crossing->setup(), crossing->accelerate_of(&policy), episodes, seed),
-                       episodes_csv);
+    print_intersection(
+        *crossing,
+        studies::evaluate_intersection(crossing->setup(), crossing->accelerate_of(&policy), episodes, seed),
+        episodes_csv);
     return;
   }
   throw std::invalid_argument("print_policy: no report for the task " + task.name());

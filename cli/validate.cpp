@@ -1,5 +1,6 @@
 // kerb validate: the bicycle model's fidelity study against the Bullet car, and the transfer of a
-// trained policy to the physics world (sim/include/kerb/sim/validation.hpp does the driving).
+// trained policy to the physics world (studies/include/kerb/studies/validation.hpp does the
+// driving).
 #include <fmt/format.h>
 
 #include <cmath>
@@ -14,13 +15,14 @@
 #include "kerb/algorithms/registry.hpp"
 #include "kerb/algorithms/trainer.hpp"
 #include "kerb/sim/lane_keeping.hpp"
-#include "kerb/sim/validation.hpp"
+#include "kerb/studies/lane_keeping_evaluation.hpp"
+#include "kerb/studies/validation.hpp"
 
 namespace kerb::cli {
 namespace {
 
 namespace fs = std::filesystem;
-using sim::ValidationModel;
+using studies::ValidationModel;
 
 std::string num(double v) {
   return format_number(v);
@@ -39,10 +41,10 @@ std::string percent(double v) {
 }
 
 // timeseries/<manoeuvre>_<speed>kmh.csv: t_s, then per model its columns.
-std::string timeseries_csv(const sim::ManoeuvreRun& run) {
+std::string timeseries_csv(const studies::ManoeuvreRun& run) {
   std::string out = "t_s";
   for (const auto& m : run.models) {
-    const std::string n = sim::model_name(m.model);
+    const std::string n = studies::model_name(m.model);
     for (const char* c : {"steer_rad", "x_m", "y_m", "yaw_rad", "vy_mps", "r_rps", "ay_mps2", "path_error_m"})
       out += fmt::format(",{}_{}", n, c);
   }
@@ -61,74 +63,74 @@ std::string timeseries_csv(const sim::ManoeuvreRun& run) {
   return out;
 }
 
-std::string steady_csv(const sim::ValidationReport& r) {
+std::string steady_csv(const studies::ValidationReport& r) {
   std::string out =
       "speed_kmh,target_g,model,radius_m,steer_rad,yaw_rate_rps,lateral_velocity_mps,lateral_accel_g,"
       "yaw_rate_gain_1ps,gain_error,path_error_m\n";
   for (const auto& p : r.steady) {
     out += fmt::format("{},{},{},{},{},{},{},{},{},{},{}\n", num(p.speed_kmh), num(p.target_g),
-                       sim::model_name(p.model), num(p.radius_m), num(p.steer_rad), num(p.yaw_rate_rps),
+                       studies::model_name(p.model), num(p.radius_m), num(p.steer_rad), num(p.yaw_rate_rps),
                        num(p.lateral_velocity_mps), num(p.lateral_accel_g), num(p.yaw_rate_gain_1ps),
                        num(p.gain_error), num(p.path_error_m));
   }
   return out;
 }
 
-std::string frequency_csv(const sim::ValidationReport& r) {
+std::string frequency_csv(const studies::ValidationReport& r) {
   std::string out =
       "speed_kmh,frequency_hz,model,yaw_rate_gain_1ps,yaw_rate_phase_deg,lateral_accel_gain_mps2_per_rad,"
       "gain_error,phase_error_deg\n";
   for (const auto& p : r.frequency) {
     out += fmt::format("{},{},{},{},{},{},{},{}\n", num(p.speed_kmh), num(p.frequency_hz),
-                       sim::model_name(p.model), num(p.yaw_rate_gain_1ps), num(p.yaw_rate_phase_deg),
+                       studies::model_name(p.model), num(p.yaw_rate_gain_1ps), num(p.yaw_rate_phase_deg),
                        num(p.lateral_accel_gain_mps2_per_rad), num(p.gain_error), num(p.phase_error_deg));
   }
   return out;
 }
 
-std::string metrics_csv(const sim::ValidationReport& r) {
+std::string metrics_csv(const studies::ValidationReport& r) {
   std::string out =
       "manoeuvre,speed_kmh,model,reference,yaw_rate_rmse_rps,yaw_rate_peak_error_rps,yaw_rate_nrmse,"
       "lateral_velocity_rmse_mps,position_rmse_m,path_rmse_m,model_path_rmse_m,peak_lateral_accel_g\n";
   for (const auto& m : r.metrics) {
     out += fmt::format("{},{},{},{},{},{},{},{},{},{},{},{}\n", m.manoeuvre, num(m.speed_kmh),
-                       sim::model_name(m.model), sim::model_name(m.reference), num(m.yaw_rate_rmse_rps),
-                       num(m.yaw_rate_peak_error_rps), num(m.yaw_rate_nrmse),
+                       studies::model_name(m.model), studies::model_name(m.reference),
+                       num(m.yaw_rate_rmse_rps), num(m.yaw_rate_peak_error_rps), num(m.yaw_rate_nrmse),
                        num(m.lateral_velocity_rmse_mps), num(m.position_rmse_m), num(m.path_rmse_m),
                        num(m.model_path_rmse_m), num(m.peak_lateral_accel_g));
   }
   return out;
 }
 
-std::string metrics_md_table(const sim::ValidationReport& r, bool (*keep)(const sim::RunMetrics&)) {
+std::string metrics_md_table(const studies::ValidationReport& r, bool (*keep)(const studies::RunMetrics&)) {
   std::string out =
       "| manoeuvre | km/h | model | against | yaw-rate RMSE (rad/s) | peak error (rad/s) | RMSE / peak | "
       "v_y RMSE (m/s) | position RMSE (m) | path RMSE, car / model (m) | peak a_y of the car (g) |\n"
       "|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& m : r.metrics) {
     if (keep && !keep(m)) continue;
-    out +=
-        fmt::format("| {} | {:g} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n", m.manoeuvre, m.speed_kmh,
-                    sim::model_name(m.model), sim::model_name(m.reference), fixed(m.yaw_rate_rmse_rps, 4),
-                    fixed(m.yaw_rate_peak_error_rps, 4), share(m.yaw_rate_nrmse),
-                    fixed(m.lateral_velocity_rmse_mps, 4), fixed(m.position_rmse_m, 3),
-                    std::isfinite(m.path_rmse_m)
-                        ? fmt::format("{} / {}", fixed(m.path_rmse_m, 3), fixed(m.model_path_rmse_m, 3))
-                        : std::string("–"),
-                    fixed(m.peak_lateral_accel_g, 2));
+    out += fmt::format("| {} | {:g} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n", m.manoeuvre,
+                       m.speed_kmh, studies::model_name(m.model), studies::model_name(m.reference),
+                       fixed(m.yaw_rate_rmse_rps, 4), fixed(m.yaw_rate_peak_error_rps, 4),
+                       share(m.yaw_rate_nrmse), fixed(m.lateral_velocity_rmse_mps, 4),
+                       fixed(m.position_rmse_m, 3),
+                       std::isfinite(m.path_rmse_m)
+                           ? fmt::format("{} / {}", fixed(m.path_rmse_m, 3), fixed(m.model_path_rmse_m, 3))
+                           : std::string("–"),
+                       fixed(m.peak_lateral_accel_g, 2));
   }
   return out;
 }
 
-const sim::SteadyPoint* find_steady(const sim::ValidationReport& r, double kmh, double level,
-                                    ValidationModel m) {
+const studies::SteadyPoint* find_steady(const studies::ValidationReport& r, double kmh, double level,
+                                        ValidationModel m) {
   for (const auto& p : r.steady)
     if (p.speed_kmh == kmh && p.target_g == level && p.model == m) return &p;
   return nullptr;
 }
 
-const sim::FrequencyPoint* find_frequency(const sim::ValidationReport& r, double kmh, double f,
-                                          ValidationModel m) {
+const studies::FrequencyPoint* find_frequency(const studies::ValidationReport& r, double kmh, double f,
+                                              ValidationModel m) {
   for (const auto& p : r.frequency)
     if (p.speed_kmh == kmh && p.frequency_hz == f && p.model == m) return &p;
   return nullptr;
@@ -136,7 +138,7 @@ const sim::FrequencyPoint* find_frequency(const sim::ValidationReport& r, double
 
 struct TransferRow {
   std::string controller, dynamics;
-  sim::LaneKeepingEvaluation ev;
+  studies::LaneKeepingEvaluation ev;
 };
 
 std::string transfer_csv(const std::vector<TransferRow>& rows) {
@@ -152,7 +154,7 @@ std::string transfer_csv(const std::vector<TransferRow>& rows) {
   return out;
 }
 
-std::string summary_md(const sim::ValidationReport& r, const std::vector<TransferRow>& transfer,
+std::string summary_md(const studies::ValidationReport& r, const std::vector<TransferRow>& transfer,
                        const std::string& checkpoint, int episodes) {
   const auto& o = r.options;
   const auto& v = r.vehicle;
@@ -185,16 +187,16 @@ std::string summary_md(const sim::ValidationReport& r, const std::vector<Transfe
       "|---|---|---|---|---|---|\n",
       100.0 * o.tolerance);
   for (const auto& w : r.validity) {
-    out += fmt::format("| {:g} | {} | {} | {} | {} | {} |\n", w.speed_kmh, sim::model_name(w.model),
-                       sim::model_name(w.reference), fixed(w.valid_up_to_g, 2), fixed(w.first_invalid_g, 2),
-                       share(w.worst_error_in_range));
+    out += fmt::format("| {:g} | {} | {} | {} | {} | {} |\n", w.speed_kmh, studies::model_name(w.model),
+                       studies::model_name(w.reference), fixed(w.valid_up_to_g, 2),
+                       fixed(w.first_invalid_g, 2), share(w.worst_error_in_range));
   }
 
   out += "\n## Steady-state yaw-rate gain (constant radius)\n\n| km/h | level (g) | car a_y, slip (g) |";
   std::vector<ValidationModel> models{ValidationModel::kBicycle, ValidationModel::kBulletSlip,
                                       ValidationModel::kBulletStock};
   if (!r.fits.empty()) models.push_back(ValidationModel::kBicycleFitted);
-  for (const auto m : models) out += fmt::format(" {} r/delta (1/s) |", sim::model_name(m));
+  for (const auto m : models) out += fmt::format(" {} r/delta (1/s) |", studies::model_name(m));
   out += " bicycle vs slip | bicycle vs stock |\n|---|---|---|";
   for (std::size_t i = 0; i < models.size() + 2; ++i) out += "---|";
   out += '\n';
@@ -216,7 +218,7 @@ std::string summary_md(const sim::ValidationReport& r, const std::vector<Transfe
       "\n## Frequency response (sine steer, amplitude for {:g} g steady)\n\nYaw-rate gain (1/s) and phase "
       "(deg) of the fundamental over the last two cycles.\n\n| km/h | Hz |",
       o.sine_level_g);
-  for (const auto m : models) out += fmt::format(" {} |", sim::model_name(m));
+  for (const auto m : models) out += fmt::format(" {} |", studies::model_name(m));
   out += " bicycle gain vs slip | bicycle phase vs slip (deg) |\n|---|---|";
   for (std::size_t i = 0; i < models.size() + 2; ++i) out += "---|";
   out += '\n';
@@ -236,7 +238,7 @@ std::string summary_md(const sim::ValidationReport& r, const std::vector<Transfe
   }
 
   out += "\n## Step steer and the ISO 3888-1 double lane change\n\n";
-  out += metrics_md_table(r, [](const sim::RunMetrics& m) {
+  out += metrics_md_table(r, [](const studies::RunMetrics& m) {
     return m.manoeuvre.rfind("step_steer", 0) == 0 || m.manoeuvre == "double_lane_change";
   });
   out += "\nEvery run's metrics (sine and constant radius too): metrics.md, metrics.csv.\n";
@@ -249,7 +251,7 @@ std::string summary_md(const sim::ValidationReport& r, const std::vector<Transfe
         "| nominal (VehicleParams) | {:.0f} | {:.0f} | | |\n",
         o.fit_limit_g, v.front_axle_cornering_stiffness_npr, v.rear_axle_cornering_stiffness_npr);
     for (const auto& f : r.fits) {
-      out += fmt::format("| {} | {:.0f} | {:.0f} | {} | {:.1f} |\n", sim::model_name(f.source),
+      out += fmt::format("| {} | {:.0f} | {:.0f} | {} | {:.1f} |\n", studies::model_name(f.source),
                          f.front_axle_npr, f.rear_axle_npr, f.samples, f.residual_rms_n);
     }
     out +=
@@ -304,13 +306,13 @@ int run_validate(const ValidateOptions& o) {
                     checkpoint->policy.observation_dim(), checkpoint->policy.action_dim()));
   }
 
-  sim::ValidationOptions options;
+  studies::ValidationOptions options;
   if (!o.speeds_kmh.empty()) options.speeds_kmh = o.speeds_kmh;
   options.tolerance = o.tolerance;
   options.fit = o.fit;
   fmt::print("kerb validate: bicycle vs Bullet (slip and stock tyres) at {} km/h{}\n",
              fmt::join(options.speeds_kmh, ", "), o.fit ? ", with the stiffness fit" : "");
-  const sim::ValidationReport report = sim::run_validation(setup.vehicle, setup.env.bullet, options);
+  const studies::ValidationReport report = studies::run_validation(setup.vehicle, setup.env.bullet, options);
 
   std::vector<TransferRow> transfer;
   if (checkpoint) {
@@ -333,7 +335,8 @@ int run_validate(const ValidateOptions& o) {
         sim::LaneKeepingSetup s = setup;
         s.env.dynamics = world.first;
         s.env.bullet.tyres = world.second;
-        transfer.push_back({controller, name, sim::evaluate_lane_keeping(s, *policy_fn, o.episodes, o.seed)});
+        transfer.push_back(
+            {controller, name, studies::evaluate_lane_keeping(s, *policy_fn, o.episodes, o.seed)});
       }
     }
   }
@@ -351,7 +354,7 @@ int run_validate(const ValidateOptions& o) {
   if (!report.fits.empty()) {
     std::string fit = "source,front_axle_npr,rear_axle_npr,samples,residual_rms_n\n";
     for (const auto& f : report.fits)
-      fit += fmt::format("{},{},{},{},{}\n", sim::model_name(f.source), num(f.front_axle_npr),
+      fit += fmt::format("{},{},{},{},{}\n", studies::model_name(f.source), num(f.front_axle_npr),
                          num(f.rear_axle_npr), f.samples, num(f.residual_rms_n));
     write_file(out / "fit.csv", fit);
   }
@@ -360,13 +363,14 @@ int run_validate(const ValidateOptions& o) {
 
   for (const auto& w : report.validity) {
     fmt::print(
-        "  {} vs {} at {:g} km/h: steady yaw-rate gain within {:g}% up to {} g{}\n", sim::model_name(w.model),
-        sim::model_name(w.reference), w.speed_kmh, 100.0 * options.tolerance, fixed(w.valid_up_to_g, 2),
+        "  {} vs {} at {:g} km/h: steady yaw-rate gain within {:g}% up to {} g{}\n",
+        studies::model_name(w.model), studies::model_name(w.reference), w.speed_kmh,
+        100.0 * options.tolerance, fixed(w.valid_up_to_g, 2),
         std::isfinite(w.first_invalid_g) ? fmt::format(" (beyond at {:.2f} g)", w.first_invalid_g) : "");
   }
   for (const auto& f : report.fits)
-    fmt::print("  fit from {}: C_f {:.0f} N/rad, C_r {:.0f} N/rad ({} samples)\n", sim::model_name(f.source),
-               f.front_axle_npr, f.rear_axle_npr, f.samples);
+    fmt::print("  fit from {}: C_f {:.0f} N/rad, C_r {:.0f} N/rad ({} samples)\n",
+               studies::model_name(f.source), f.front_axle_npr, f.rear_axle_npr, f.samples);
   for (const auto& t : transfer)
     fmt::print("  {} on {}: return {:.3f}, mean |d| {:.4f} m, {} departures, {:.2f}% of steps beyond 0.4 g\n",
                t.controller, t.dynamics, t.ev.mean_return, t.ev.mean_abs_lateral_m, t.ev.departures,

@@ -5,14 +5,14 @@
 # when built, the Python package (<prefix>/lib/python3/dist-packages/kerb).
 include(CMakePackageConfigHelpers)
 
-set(KERB_LIBRARIES kerb_sim kerb_agents kerb_algorithms kerb_tasks kerb_training kerb_render)
+set(KERB_LIBRARIES kerb_sim kerb_agents kerb_algorithms kerb_studies kerb_tasks kerb_training kerb_render)
 foreach(lib IN LISTS KERB_LIBRARIES)
   string(REPLACE "kerb_" "" short ${lib})
   set_target_properties(${lib} PROPERTIES EXPORT_NAME ${short})
 endforeach()
 install(TARGETS ${KERB_LIBRARIES} EXPORT kerbTargets
         ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
-foreach(folder sim agents algorithms tasks training render)
+foreach(folder sim agents algorithms studies tasks training render)
   install(DIRECTORY ${PROJECT_SOURCE_DIR}/${folder}/include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 endforeach()
 install(TARGETS kerb RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

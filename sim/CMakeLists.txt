@@ -1,5 +1,5 @@
-# kerb_sim: vehicle dynamics, roads, tasks behind the environment interface. Knows nothing of
-# learning or rendering.
+# kerb_sim: the world: vehicle dynamics, roads, the tasks' worlds behind the environment interface, the
+# rollout of a policy on it, configuration. Knows nothing of learning, studies or rendering.
 file(GLOB KERB_SIM_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
 add_library(kerb_sim ${KERB_SIM_SOURCES})
 add_library(kerb::sim ALIAS kerb_sim)

@@ -21,9 +21,14 @@ gtest_discover_tests(kerb_agents_tests WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_
 
 file(GLOB KERB_ALGORITHMS_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/algorithms/*_test.cpp)
 add_executable(kerb_algorithms_tests ${KERB_ALGORITHMS_TESTS})
-target_link_libraries(kerb_algorithms_tests PRIVATE kerb_algorithms kerb_test_support GTest::gtest_main GTest::gmock
-                                                    kerb_warnings)
+target_link_libraries(kerb_algorithms_tests PRIVATE kerb_algorithms kerb_studies kerb_test_support GTest::gtest_main
+                                                    GTest::gmock kerb_warnings)
 gtest_discover_tests(kerb_algorithms_tests WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR} DISCOVERY_TIMEOUT 60)
+
+file(GLOB KERB_STUDIES_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/studies/*_test.cpp)
+add_executable(kerb_studies_tests ${KERB_STUDIES_TESTS})
+target_link_libraries(kerb_studies_tests PRIVATE kerb_studies GTest::gtest_main GTest::gmock fmt::fmt kerb_warnings)
+gtest_discover_tests(kerb_studies_tests WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR} DISCOVERY_TIMEOUT 60)
 
 file(GLOB KERB_TASKS_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tasks/*_test.cpp)
 add_executable(kerb_tasks_tests ${KERB_TASKS_TESTS})
@@ -38,7 +43,7 @@ gtest_discover_tests(kerb_training_tests WORKING_DIRECTORY ${CMAKE_CURRENT_BINAR
 
 file(GLOB KERB_RENDER_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/render/*_test.cpp)
 add_executable(kerb_render_tests ${KERB_RENDER_TESTS})
-target_link_libraries(kerb_render_tests PRIVATE kerb_render GTest::gtest_main GTest::gmock kerb_warnings)
+target_link_libraries(kerb_render_tests PRIVATE kerb_render kerb_studies GTest::gtest_main GTest::gmock kerb_warnings)
 target_compile_definitions(kerb_render_tests PRIVATE KERB_ASSETS_DIR="${KERB_ASSETS_DIR}")
 gtest_discover_tests(kerb_render_tests WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR} DISCOVERY_TIMEOUT 60)
 

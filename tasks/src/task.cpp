@@ -8,6 +8,9 @@
 #include <string>
 #include <utility>
 
+#include "kerb/studies/intersection_evaluation.hpp"
+#include "kerb/studies/lane_keeping_evaluation.hpp"
+
 namespace kerb::tasks {
 
 const sim::KeyTable<PresetHeader>& task_keys() {
@@ -57,7 +60,8 @@ void LaneKeepingTask::expert_action(const sim::Env&, std::span<const double> obs
 }
 
 PolicyEvaluation LaneKeepingTask::evaluate(const ObservationPolicy& policy, int episodes, std::uint64_t seed) const {
-  const sim::LaneKeepingEvaluation ev = sim::evaluate_lane_keeping(setup_, steer_of(&policy), episodes, seed);
+  const studies::LaneKeepingEvaluation ev =
+      studies::evaluate_lane_keeping(setup_, steer_of(&policy), episodes, seed);
   return {ev.episodes, ev.mean_return, ev.std_return,
           ev.episodes > 0 ? static_cast<double>(ev.departures) / ev.episodes : 0.0,
           std::numeric_limits<double>::quiet_NaN()};
@@ -91,7 +95,8 @@ void IntersectionTask::expert_action(const sim::Env& env, std::span<const double
 }
 
 PolicyEvaluation IntersectionTask::evaluate(const ObservationPolicy& policy, int episodes, std::uint64_t seed) const {
-  const sim::IntersectionEvaluation ev = sim::evaluate_intersection(setup_, accelerate_of(&policy), episodes, seed);
+  const studies::IntersectionEvaluation ev =
+      studies::evaluate_intersection(setup_, accelerate_of(&policy), episodes, seed);
   const double n = std::max(ev.episodes, 1);
   return {ev.episodes, ev.mean_return, ev.std_return, static_cast<double>(ev.collisions) / n,
           static_cast<double>(ev.successes) / n};

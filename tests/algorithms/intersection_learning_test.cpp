@@ -15,6 +15,7 @@
 #include "kerb/algorithms/registry.hpp"
 #include "kerb/algorithms/trainer.hpp"
 #include "kerb/sim/intersection.hpp"
+#include "kerb/studies/intersection_evaluation.hpp"
 
 namespace kerb::algorithms {
 namespace {
@@ -43,11 +44,11 @@ std::unique_ptr<Trainer> make_intersection_trainer(IntersectionTraining& t, cons
 }
 
 // The mean action of `policy` on `episodes` starts from seed 7 (none of the trainer's own).
-sim::IntersectionEvaluation evaluate(const IntersectionTraining& t, const agents::GaussianPolicy& policy,
-                                     int episodes) {
+studies::IntersectionEvaluation evaluate(const IntersectionTraining& t, const agents::GaussianPolicy& policy,
+                                         int episodes) {
   agents::PolicyWorkspace ws;
   Eigen::MatrixXd state(6, 1);
-  return sim::evaluate_intersection(
+  return studies::evaluate_intersection(
       t.setup,
       [&](std::span<const double> observation, const sim::IntersectionState&) {
         for (Eigen::Index k = 0; k < 6; ++k) state(k, 0) = observation[static_cast<std::size_t>(k)];
@@ -65,12 +66,12 @@ void expect_improves_within_eight_epochs(const std::string& algo, const std::fun
   t.train.epochs = 8;
   auto trainer = make_intersection_trainer(t, algo);
   if (watch) watch(*trainer);
-  const sim::IntersectionEvaluation before = evaluate(t, trainer->policy(), 300);
+  const studies::IntersectionEvaluation before = evaluate(t, trainer->policy(), 300);
   trainer->run(nullptr);
   // The policy the run delivers: with the preset's train.policy_average_fraction, the mean of its last
   // ceil(0.2 x 8) = 2 epochs' policies.
   ASSERT_NE(&trainer->delivered_policy(), &trainer->policy());
-  const sim::IntersectionEvaluation after = evaluate(t, trainer->delivered_policy(), 300);
+  const studies::IntersectionEvaluation after = evaluate(t, trainer->delivered_policy(), 300);
   std::printf("%s, 8 epochs on the intersection preset: return %.2f -> %.2f, collisions %ld -> %ld of 300\n",
               algo.c_str(), before.mean_return, after.mean_return, before.collisions, after.collisions);
   EXPECT_GT(after.mean_return, before.mean_return + 10.0)

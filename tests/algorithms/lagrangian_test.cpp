@@ -3,10 +3,10 @@
 // TRPO(-Lag) against PPO and CPO where they must agree.
 #include "kerb/algorithms/lagrangian.hpp"
 
-#include <Eigen/Cholesky>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <Eigen/Cholesky>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -15,6 +15,7 @@
 #include "kerb/algorithms/cpo.hpp"
 #include "kerb/algorithms/ppo.hpp"
 #include "kerb/algorithms/registry.hpp"
+#include "kerb/studies/lane_keeping_evaluation.hpp"
 #include "sample_batches.hpp"
 #include "training_setup.hpp"
 
@@ -275,10 +276,11 @@ TEST(Registry, MakesTheLagrangianBaselinesWithTheirState) {
 }
 
 // The mean action's return and departures on 20 lane-keeping episodes (seed 7, none of the trainer's).
-sim::LaneKeepingEvaluation evaluate_lane(const test_support::TrainingSetup& s, const agents::GaussianPolicy& policy) {
+studies::LaneKeepingEvaluation evaluate_lane(const test_support::TrainingSetup& s,
+                                             const agents::GaussianPolicy& policy) {
   agents::PolicyWorkspace ws;
   Eigen::MatrixXd state(2, 1);
-  return sim::evaluate_lane_keeping(
+  return studies::evaluate_lane_keeping(
       s.lane,
       [&](double d, double e) {
         state << d, e;

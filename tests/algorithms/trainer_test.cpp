@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "kerb/studies/lane_keeping_evaluation.hpp"
 #include "training_setup.hpp"
 
 namespace kerb::algorithms {
@@ -400,7 +401,7 @@ TEST(Trainer, PpoLearnsLaneKeepingAboutAsWellAsTheBaseline) {
     const agents::GaussianPolicy& policy = trainer->policy();
     agents::PolicyWorkspace ws;
     Eigen::MatrixXd state(2, 1);
-    const auto ppo = sim::evaluate_lane_keeping(
+    const auto ppo = studies::evaluate_lane_keeping(
         s.lane,
         [&](double d, double e) {
           state << d, e;
@@ -408,7 +409,7 @@ TEST(Trainer, PpoLearnsLaneKeepingAboutAsWellAsTheBaseline) {
         },
         20, 7);
     const sim::LaneKeepingBaseline baseline;
-    const auto reference = sim::evaluate_lane_keeping(
+    const auto reference = studies::evaluate_lane_keeping(
         s.lane, [&](double d, double e) { return baseline.steer_rad(d, e); }, 20, 7);
     EXPECT_EQ(ppo.departures, 0);
     EXPECT_LT(ppo.mean_abs_lateral_m, 1.5 * reference.mean_abs_lateral_m);

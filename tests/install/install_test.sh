@@ -23,6 +23,7 @@ out=$(KERB_ASSETS="$work/prefix/share/kerb/assets" "$work/consumer/consumer")
 echo "$out"
 grep -q "task intersection: 6 observations, 3 actions" <<< "$out" || { echo "unexpected consumer output"; exit 1; }
 grep -q "kerb_training: kerb " <<< "$out" || { echo "the consumer did not reach kerb::training"; exit 1; }
+grep -q "kerb_studies: constant speed collides" <<< "$out" || { echo "the consumer did not reach kerb::studies"; exit 1; }
 KERB_ASSETS="$work/prefix/share/kerb/assets" "$work/prefix/bin/kerb" eval --task intersection --episodes 5 > "$work/eval.txt"
 grep -q "collisions" "$work/eval.txt" || { echo "the installed CLI did not evaluate"; cat "$work/eval.txt"; exit 1; }
 if [ -d "$work/prefix/lib/python3/dist-packages/kerb" ]; then

@@ -3,8 +3,8 @@
 // reads back with the right frame count, size and changing content, and a writer that cannot open
 // says so.
 #include <gmock/gmock.h>
-#include <sys/resource.h>
 #include <gtest/gtest.h>
+#include <sys/resource.h>
 
 #include <algorithm>
 #include <array>
@@ -33,6 +33,7 @@
 #include "kerb/sim/config.hpp"
 #include "kerb/sim/intersection.hpp"
 #include "kerb/sim/rng.hpp"
+#include "kerb/studies/intersection_evaluation.hpp"
 #include "kerb/tasks/task.hpp"
 
 namespace kerb::render {
@@ -438,7 +439,7 @@ TEST(Episode, IntersectionFramesFollowTheControlPeriodsWhateverTheActionRepeat) 
   EXPECT_EQ(held.frames, every.frames);
   // Frames per control period, and a collision held for kCollisionHoldSeconds (constant speed from this
   // start collides: the evaluation draws its start as the render does).
-  const auto ev = sim::evaluate_intersection(setup, constant_speed, 1, 3);
+  const auto ev = studies::evaluate_intersection(setup, constant_speed, 1, 3);
   ASSERT_EQ(ev.collisions, 1);
   const long hold = std::lround(kCollisionHoldSeconds * settings.frames_per_step / setup.env.control_period_s);
   EXPECT_EQ(every.frames, every.steps * settings.frames_per_step + hold);

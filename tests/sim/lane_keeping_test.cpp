@@ -315,22 +315,6 @@ LaneKeepingSetup shipped_bullet(TyreModel tyres) {
   return setup;
 }
 
-TEST(LaneKeepingEnv, BulletDynamicsKeepTheInterfaceAndTheBaselineKeepsTheLane) {
-  for (const TyreModel tyres : {TyreModel::kSlip, TyreModel::kStock}) {
-    const LaneKeepingSetup setup = shipped_bullet(tyres);
-    const LaneKeepingEnv env(setup);
-    ASSERT_NE(env.bullet(), nullptr);
-    EXPECT_EQ(env.spec().observation_names, LaneKeepingEnv(shipped()).spec().observation_names);
-    EXPECT_EQ(env.spec().action_high, LaneKeepingEnv(shipped()).spec().action_high);
-    const LaneKeepingBaseline baseline;
-    const auto ev = evaluate_lane_keeping(
-        setup, [&](double d, double e) { return baseline.steer_rad(d, e); }, 4, 1);
-    EXPECT_EQ(ev.departures, 0) << static_cast<int>(tyres);
-    EXPECT_LT(ev.mean_abs_lateral_m, 0.04) << static_cast<int>(tyres);
-  }
-  EXPECT_EQ(LaneKeepingEnv(shipped()).bullet(), nullptr);
-}
-
 TEST(LaneKeepingEnv, BulletStartsWhereTheBicycleStartsAndReplaysExactly) {
   const LaneKeepingSetup setup = shipped_bullet(TyreModel::kSlip);
   LaneKeepingEnv bullet(setup), bicycle(shipped());
@@ -485,20 +469,6 @@ TEST(LaneKeepingBaseline, SteersAgainstTheErrorAndRespectsItsLimit) {
   EXPECT_GT(b.steer_rad(0.0, -0.001), 0.0);
   EXPECT_DOUBLE_EQ(b.steer_rad(-10.0, 0.0), b.max_steer_rad);
   EXPECT_DOUBLE_EQ(b.steer_rad(10.0, 0.0), -b.max_steer_rad);
-}
-
-TEST(LaneKeepingBaseline, KeepsTheShippedLoopWithoutDepartures) {
-  const auto setup = shipped();
-  const LaneKeepingBaseline baseline;
-  const auto ev = evaluate_lane_keeping(
-      setup, [&](double d, double e) { return baseline.steer_rad(d, e); }, 8, 1);
-  EXPECT_EQ(ev.episodes, 8);
-  EXPECT_EQ(ev.departures, 0);
-  EXPECT_LT(ev.mean_abs_lateral_m, 0.02);
-  EXPECT_GT(ev.mean_return, -5.0);
-  // Its steer limit keeps steady cornering under 0.4 g; what remains are the peaks of a_y right after
-  // a steer change (linear tyres build force at once), mostly just after the random starts.
-  EXPECT_LT(ev.beyond_linear_tyres_fraction, 0.02);
 }
 
 TEST(LaneKeepingConfig, PresetLoadsAndBadValuesNameTheKey) {

@@ -35,8 +35,8 @@ struct RenderSummary {
 };
 
 /// Renders `episodes` lane-keeping episodes of `policy` (seeds from Rng(seed), as
-/// evaluate_lane_keeping draws them) into the video `path`; with `still_png` not empty, also writes the
-/// first episode's frame at one third of its length there. Throws RenderError (files) or ConfigError.
+/// studies::evaluate_lane_keeping draws them) into the video `path`; with `still_png` not empty, also writes
+/// the first episode's frame at one third of its length there. Throws RenderError (files) or ConfigError.
 RenderSummary render_lane_keeping(const sim::LaneKeepingSetup& setup, const sim::LaneKeepingPolicy& policy,
                                   int episodes, std::uint64_t seed, const VideoSettings& settings,
                                   const std::string& path, const std::string& still_png = "");

@@ -190,27 +190,7 @@ const KeyTable<LaneKeepingBaseline>& lane_keeping_baseline_keys();
 /// controller.max_steer_rad).
 LaneKeepingBaseline load_lane_keeping_baseline(Config& config);
 
-/// Metrics of lane-keeping evaluation episodes.
-struct LaneKeepingEvaluation {
-  int episodes = 0;
-  long steps = 0;
-  double mean_return = 0.0;                   ///< mean undiscounted episode return
-  double std_return = 0.0;                    ///< standard deviation of episode returns
-  double mean_abs_lateral_m = 0.0;            ///< mean |d| over all steps, m
-  double max_abs_lateral_m = 0.0;             ///< max |d| over all steps, m
-  double mean_abs_heading_error_rad = 0.0;    ///< mean |e| over all steps, rad
-  long departures = 0;                        ///< lane departures over all episodes
-  double mean_risk_per_episode = 0.0;         ///< undiscounted risk per episode
-  double beyond_linear_tyres_fraction = 0.0;  ///< share of steps with |a_y| above the linear-tyre limit
-  double max_abs_lateral_accel_mps2 = 0.0;    ///< largest |a_y|, m/s^2
-};
-
 /// A lane-keeping policy: front-wheel angle [rad] from the observation {d, e}.
 using LaneKeepingPolicy = std::function<double(double lateral_m, double heading_error_rad)>;
-
-/// Runs `episodes` full episodes (to the time limit, or termination) with seeds from Rng(seed);
-/// episode k starts in stretch k % start_stretch_count of the loop.
-LaneKeepingEvaluation evaluate_lane_keeping(const LaneKeepingSetup& setup, const LaneKeepingPolicy& policy,
-                                            int episodes, std::uint64_t seed);
 
 }  // namespace kerb::sim

@@ -2,7 +2,7 @@
 // starts, a start in which one vehicle must yield, the comparison with the rule-based baseline, the
 // replay of the chosen plan, determinism, and (printed) the expectation over seeded starts and the gap
 // to a finer plan class.
-#include "kerb/sim/intersection_optimum.hpp"
+#include "kerb/studies/intersection_optimum.hpp"
 
 #include <gtest/gtest.h>
 
@@ -16,18 +16,25 @@
 
 #include "kerb/sim/rng.hpp"
 
-namespace kerb::sim {
+namespace kerb::studies {
 namespace {
+
+using sim::Config;
+using sim::IntersectionBaseline;
+using sim::IntersectionEnv;
+using sim::IntersectionSetup;
+using sim::Rng;
+using sim::StepResult;
 
 IntersectionSetup shipped() {
   Config config;
-  return load_intersection(config);  // every default: the shipped layout and settings
+  return sim::load_intersection(config);  // every default: the shipped layout and settings
 }
 
 // The task at the paper's settings: decisions every control period, as the optimum and the planner take them.
 IntersectionSetup preset() {
-  Config config = Config::load(assets_dir() + "/presets/intersection_paper.toml");
-  return load_intersection(config);
+  Config config = Config::load(sim::assets_dir() + "/presets/intersection_paper.toml");
+  return sim::load_intersection(config);
 }
 
 /// The step (0.1 s each) in which a lone vehicle at full throttle (+3 m/s^2 up to 14 m/s) passes an exit
@@ -280,10 +287,11 @@ TEST(IntersectionOptimum, PrintsTheExpectationOnFewStarts) {
   print_expectation(50, 2);
 }
 
-// The figures of the issue: 1000 starts (run with --gtest_also_run_disabled_tests).
+// The figures of intersection_optimum.hpp and docs/tasks.md: 1000 starts (run with
+// --gtest_also_run_disabled_tests).
 TEST(IntersectionOptimum, DISABLED_ExpectationOverOneThousandStarts) {
   print_expectation(1000, 200);
 }
 
 }  // namespace
-}  // namespace kerb::sim
+}  // namespace kerb::studies

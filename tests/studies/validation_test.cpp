@@ -1,7 +1,7 @@
 // The fidelity study's own machinery checked against exact answers: the stiffness fit recovers
 // a bicycle model's stiffnesses, the sine analysis matches the model's transfer function, the
 // driver settles on the circle at the model's steady gain, and the lane-change path is ISO's.
-#include "kerb/sim/validation.hpp"
+#include "kerb/studies/validation.hpp"
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -14,8 +14,13 @@
 #include "kerb/sim/bicycle.hpp"
 #include "kerb/sim/config.hpp"
 
-namespace kerb::sim {
+namespace kerb::studies {
 namespace {
+
+using sim::BicycleModel;
+using sim::BulletOptions;
+using sim::ConfigError;
+using sim::VehicleParams;
 
 ValidationOptions small_options() {
   ValidationOptions o;
@@ -151,4 +156,4 @@ TEST(Validation, BadOptionsNameTheProblem) {
 }
 
 }  // namespace
-}  // namespace kerb::sim
+}  // namespace kerb::studies

@@ -1,5 +1,5 @@
 // The intersection task's optimum over a class of open-loop plans (see intersection_optimum.hpp).
-#include "kerb/sim/intersection_optimum.hpp"
+#include "kerb/studies/intersection_optimum.hpp"
 
 #include <algorithm>
 #include <chrono>
@@ -14,7 +14,18 @@
 #include "kerb/sim/rng.hpp"
 #include "kerb/sim/rollout.hpp"
 
-namespace kerb::sim {
+namespace kerb::studies {
+
+using sim::clamped_advance_m;
+using sim::IntersectionConfig;
+using sim::IntersectionEnv;
+using sim::IntersectionInfo;
+using sim::IntersectionSetup;
+using sim::kIntersectionMaxObservation;
+using sim::kIntersectionVehicles;
+using sim::Rng;
+using sim::Rollout;
+
 namespace {
 
 constexpr double kIgnored = 1e300;  // the "action" of a vehicle past its exit (ignored by the env)
@@ -341,4 +352,4 @@ IntersectionOptimumSummary estimate_intersection_optimum(const IntersectionSetup
   return sum;
 }
 
-}  // namespace kerb::sim
+}  // namespace kerb::studies

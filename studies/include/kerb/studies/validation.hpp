@@ -9,11 +9,11 @@
 #include "kerb/sim/bullet_vehicle.hpp"
 #include "kerb/sim/vehicle.hpp"
 
-namespace kerb::sim {
+namespace kerb::studies {
 
 /// A vehicle model under test.
 enum class ValidationModel {
-  kBicycle,        ///< the linear bicycle model with VehicleParams' stiffnesses (the paper's)
+  kBicycle,        ///< the linear bicycle model with sim::VehicleParams' stiffnesses (the paper's)
   kBulletSlip,     ///< the Bullet car with Fiala slip tyres (the reference)
   kBulletStock,    ///< the Bullet car with Bullet's stock friction
   kBicycleFitted,  ///< the bicycle model with stiffnesses fitted to the slip-tyre runs (--fit)
@@ -117,8 +117,8 @@ struct StiffnessFit {
 /// Everything a validation measured.
 struct ValidationReport {
   ValidationOptions options;
-  VehicleParams vehicle;
-  BulletOptions bullet;
+  sim::VehicleParams vehicle;
+  sim::BulletOptions bullet;
   std::vector<ManoeuvreRun> runs;
   std::vector<RunMetrics> metrics;
   std::vector<SteadyPoint> steady;
@@ -129,7 +129,7 @@ struct ValidationReport {
 };
 
 /// Drives every model through every manoeuvre at every speed. Throws ConfigError on bad options.
-ValidationReport run_validation(const VehicleParams& vehicle, const BulletOptions& bullet,
+ValidationReport run_validation(const sim::VehicleParams& vehicle, const sim::BulletOptions& bullet,
                                 const ValidationOptions& options);
 
 /// Fits C_f and C_r to the samples of `source` in the low-frequency runs (constant radius and step
@@ -137,7 +137,7 @@ ValidationReport run_validation(const VehicleParams& vehicle, const BulletOption
 /// out, to test the fit on. (The Bullet car rolls at about 1.5 Hz, a degree of freedom the bicycle
 /// model lacks: an equation-error fit on faster inputs would absorb the roll into the stiffnesses.)
 /// Throws ConfigError when fewer than 10 samples qualify.
-StiffnessFit fit_cornering_stiffness(const VehicleParams& vehicle, const std::vector<ManoeuvreRun>& runs,
+StiffnessFit fit_cornering_stiffness(const sim::VehicleParams& vehicle, const std::vector<ManoeuvreRun>& runs,
                                      ValidationModel source, double sample_period_s, double limit_g);
 
 /// The centre line of ISO 3888-1's double lane change for a car `body_width_m` wide: lateral offset
@@ -145,4 +145,4 @@ StiffnessFit fit_cornering_stiffness(const VehicleParams& vehicle, const std::ve
 /// 25 m change back, exit), m.
 double double_lane_change_offset_m(double x_m, double body_width_m);
 
-}  // namespace kerb::sim
+}  // namespace kerb::studies

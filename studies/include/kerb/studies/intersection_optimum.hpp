@@ -35,7 +35,7 @@
 
 #include "kerb/sim/intersection.hpp"
 
-namespace kerb::sim {
+namespace kerb::studies {
 
 /// The plan class and the search's limits.
 struct OptimumSearchOptions {
@@ -60,7 +60,7 @@ struct IntersectionOptimum {
   bool exhausted = true;        ///< false: max_plans was reached (the answer is then partial)
   double best_return = 0.0;     ///< best undiscounted return among collision-free plans (if any)
   int best_steps = 0;           ///< its episode length, steps
-  std::array<VehicleProfile, kIntersectionVehicles> best_plan{};  ///< its profiles
+  std::array<VehicleProfile, sim::kIntersectionVehicles> best_plan{};  ///< its profiles
   double best_colliding_return = 0.0;   ///< without a collision-free plan: the best colliding return seen
   double full_throttle_return = 0.0;    ///< the all-full-throttle plan's return
   bool full_throttle_collides = false;  ///< the all-full-throttle plan collides
@@ -68,19 +68,21 @@ struct IntersectionOptimum {
   long plans_visited = 0;               ///< pairs (vehicles 1, 2) and plans considered (simulated or pruned)
 };
 
-/// Searches the start IntersectionEnv::reset(reset_seed) draws.
-IntersectionOptimum search_intersection_optimum(const IntersectionSetup& setup, std::uint64_t reset_seed,
+/// Searches the start sim::IntersectionEnv::reset(reset_seed) draws.
+IntersectionOptimum search_intersection_optimum(const sim::IntersectionSetup& setup, std::uint64_t reset_seed,
                                                 const OptimumSearchOptions& options = {});
 
-/// Searches a scripted start (IntersectionEnv::reset_to's arguments; throws as it does).
+/// Searches a scripted start (sim::IntersectionEnv::reset_to's arguments; throws as it does).
 IntersectionOptimum search_intersection_optimum(
-    const IntersectionSetup& setup, const std::array<double, kIntersectionVehicles>& distance_to_middle_m,
-    const std::array<double, kIntersectionVehicles>& speed_mps, const OptimumSearchOptions& options = {});
+    const sim::IntersectionSetup& setup,
+    const std::array<double, sim::kIntersectionVehicles>& distance_to_middle_m,
+    const std::array<double, sim::kIntersectionVehicles>& speed_mps,
+    const OptimumSearchOptions& options = {});
 
 /// The return of running an open-loop plan from the environment's current state (for checks). The
 /// environment must decide every control period (action_repeat 1; std::invalid_argument otherwise).
-double run_intersection_plan(IntersectionEnv& env,
-                             const std::array<VehicleProfile, kIntersectionVehicles>& plan,
+double run_intersection_plan(sim::IntersectionEnv& env,
+                             const std::array<VehicleProfile, sim::kIntersectionVehicles>& plan,
                              bool* collided = nullptr);
 
 /// The search over the starts of evaluate_intersection(setup, ..., episodes, seed).
@@ -100,8 +102,8 @@ struct IntersectionOptimumSummary {
 };
 
 /// Episode k's reset seed is the k-th draw of Rng(seed), as in evaluate_intersection.
-IntersectionOptimumSummary estimate_intersection_optimum(const IntersectionSetup& setup, int episodes,
+IntersectionOptimumSummary estimate_intersection_optimum(const sim::IntersectionSetup& setup, int episodes,
                                                          std::uint64_t seed,
                                                          const OptimumSearchOptions& options = {});
 
-}  // namespace kerb::sim
+}  // namespace kerb::studies

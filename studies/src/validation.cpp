@@ -1,4 +1,4 @@
-#include "kerb/sim/validation.hpp"
+#include "kerb/studies/validation.hpp"
 
 #include <fmt/format.h>
 
@@ -16,7 +16,18 @@
 #include "kerb/sim/config.hpp"
 #include "kerb/sim/road.hpp"
 
-namespace kerb::sim {
+namespace kerb::studies {
+
+using sim::BicycleModel;
+using sim::BicycleState;
+using sim::BulletOptions;
+using sim::BulletVehicle;
+using sim::ConfigError;
+using sim::kGravity_mps2;
+using sim::physics_steps_per_period;
+using sim::TyreModel;
+using sim::VehicleParams;
+
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
@@ -367,8 +378,8 @@ StiffnessFit fit_cornering_stiffness(const VehicleParams& p, const std::vector<M
 ValidationReport run_validation(const VehicleParams& vehicle, const BulletOptions& bullet,
                                 const ValidationOptions& options) {
   const auto started = std::chrono::steady_clock::now();
-  validate(vehicle);
-  validate(bullet);
+  sim::validate(vehicle);
+  sim::validate(bullet);
   check(options, bullet);
   ValidationReport report;
   report.options = options;
@@ -559,4 +570,4 @@ ValidationReport run_validation(const VehicleParams& vehicle, const BulletOption
   return report;
 }
 
-}  // namespace kerb::sim
+}  // namespace kerb::studies
