@@ -1,6 +1,6 @@
-// PPO's cost: one update as the PyTorch reference measures it: the clipped policy update plus the
-// value critic's fit, 10 epochs of minibatches of 64, 2 x 100 ELU networks, at batch 64 and 1024
-// (lane-keeping sizes: 2 observations, 1 action).
+// PPO's cost: one update as the PyTorch reference (bench/torch_reference.py) measures it: the clipped
+// policy update plus the value critic's fit, 10 epochs of minibatches of 64, 2 x 100 ELU networks, at
+// batch 64 and 1024 (lane-keeping sizes: 2 observations, 1 action).
 #include <benchmark/benchmark.h>
 
 #include <cstdint>
