@@ -1,8 +1,8 @@
 # What `cmake --install <build> --prefix <prefix>` installs: the libraries (static) with their headers
 # and an exported package, so that an outside project's find_package(kerb) gives kerb::sim,
-# kerb::agents, kerb::algorithms, kerb::tasks, kerb::training and kerb::render; the kerb CLI; the shipped assets
-# (<prefix>/share/kerb/assets, where an installed kerb finds them once the source tree is gone); and,
-# when built, the Python package (<prefix>/lib/python3/dist-packages/kerb).
+# kerb::agents, kerb::algorithms, kerb::studies, kerb::tasks, kerb::training and kerb::render; the kerb
+# CLI; the shipped assets (<prefix>/share/kerb/assets, where an installed kerb finds them once the source
+# tree is gone); and, when built, the Python package (<prefix>/lib/python3/dist-packages/kerb).
 include(CMakePackageConfigHelpers)
 
 set(KERB_LIBRARIES kerb_sim kerb_agents kerb_algorithms kerb_studies kerb_tasks kerb_training kerb_render)
