@@ -222,7 +222,10 @@ void ParallelLearners::collect(const GaussianPolicy& policy, const RunningNormal
   }
   // This rank's share, then every rank's sample sets (an error travels in its rank's message, so that
   // every rank throws it instead of waiting for the others).
-  const auto [first, end] = collective_->share(learners_.size(), collective_->rank());
+  // (Not a structured binding: clang before 16 cannot capture one in the lambda, and the fuzzing
+  // build uses clang.)
+  const std::pair<std::size_t, std::size_t> range = collective_->share(learners_.size(), collective_->rank());
+  const std::size_t first = range.first, end = range.second;
   std::string error;
   try {
     pool.parallel_for(end - first, [&](std::size_t k) { collect_one(first + k, policy, normalizer); });
