@@ -230,27 +230,31 @@ int serve_runs(const CompareOptions& o) {
   }
 }
 
-// Rank 0's verdict on the comparison's plan, broadcast to the other ranks before they ask for runs:
-// empty when the runs may start; sent by the destructor with an error when planning threw (rank 0
-// reports the error itself).
+// Rank 0's side of the other ranks' lifetime: the verdict on the comparison's plan, broadcast before
+// they ask for runs (empty: the runs may start; sent by the destructor with an error when planning
+// threw, which rank 0 reports itself), and once they serve runs, the end that they wait for.
 class PlanVerdict {
  public:
   ~PlanVerdict() {
-    if (!sent_) mpi::broadcast("the comparison was not planned");
+    if (!serving_) mpi::broadcast("the comparison was not planned");
   }
+  /// The other ranks start asking for runs.
   void runs_may_start() {
     mpi::broadcast("");
-    sent_ = true;
+    serving_ = true;
+  }
+  /// The comparison is written (or failed after the runs started): the other ranks end.
+  void end_serving() {
+    if (serving_)
+      for (int r = 1; r < mpi::size(); ++r) mpi::send(r, kEnd, "");
   }
 
  private:
-  bool sent_ = false;
+  bool serving_ = false;
 };
 
-// Rank 0's comparison (the whole comparison without MPI); `serving` is set once the other ranks serve
-// runs (and wait for kEnd).
-int compare_on_rank_0(const CompareOptions& o, bool& serving) {
-  PlanVerdict verdict;
+// Rank 0's comparison (the whole comparison without MPI).
+int compare_on_rank_0(const CompareOptions& o, PlanVerdict& verdict) {
   // The configuration is checked once, completely, before any run starts (each run checks it again).
   sim::Config config = load_preset(o.preset);
   if (o.epochs >= 0) config.set_override(fmt::format("train.epochs={}", o.epochs));
@@ -378,7 +382,6 @@ int compare_on_rank_0(const CompareOptions& o, bool& serving) {
   catch_interruptions();
   bool forwarded = false;
   verdict.runs_may_start();
-  serving = true;
   try {
     // Whether more runs start: none after an interruption or a failure.
     auto runs_left = [&] { return !interruption_flag().load() && failure.empty() && next < todo.size(); };
@@ -548,20 +551,16 @@ int run_compare(const CompareOptions& o) {
   // A rank here starts runs and evaluates on its threads: mpirun's binding to one core would put
   // them all on that core.
   if (mpi::launched_by_mpi()) mpi::release_binding();
-  bool serving = false;
-  if (mpi::size() == 1) return compare_on_rank_0(o, serving);
   if (mpi::rank() != 0) return mpi::broadcast("").empty() ? serve_runs(o) : 2;
-  auto end_serving = [&serving] {
-    if (serving)
-      for (int r = 1; r < mpi::size(); ++r) mpi::send(r, kEnd, "");
-  };
+  PlanVerdict verdict;
+  if (mpi::size() == 1) return compare_on_rank_0(o, verdict);
   try {
-    const int code = compare_on_rank_0(o, serving);
-    end_serving();
+    const int code = compare_on_rank_0(o, verdict);
+    verdict.end_serving();
     return code;
   } catch (const std::exception& e) {
     // The other ranks learnt of it (the plan's verdict, or every one told to stop) and end.
-    end_serving();
+    verdict.end_serving();
     throw training::RankError(e.what(), false);
   }
 }

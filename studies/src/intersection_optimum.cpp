@@ -114,12 +114,10 @@ std::vector<int> prefix_ids(const std::vector<Candidate>& cands, int max_steps) 
   return ids;
 }
 
-/// Runs the plan of candidate actions from a copy of the start; returns the return, writes the
-/// collision step (0: none) and whether every vehicle passed.
-double simulate(const IntersectionEnv& start, const std::array<const Candidate*, kIntersectionVehicles>& plan,
-                int& collision_step, bool& success, int& steps, IntersectionInfo& info) {
-  IntersectionEnv env = start;
-  const double lim = env.config().accel_limit_mps2;
+/// Rolls a plan out on `env` from its current state to the episode's end: vehicle i's action at
+/// control period t is action_at(i, t). Returns the return.
+template <class ActionAt>
+double roll_out_plan(IntersectionEnv& env, ActionAt&& action_at) {
   std::array<double, kIntersectionMaxObservation> obs_buffer{};
   std::array<double, 1> risk{};
   std::array<double, kIntersectionVehicles> act{};
@@ -127,13 +125,22 @@ double simulate(const IntersectionEnv& start, const std::array<const Candidate*,
   rollout.start_from_current_state();  // (the plan never reads the observation)
   std::size_t t = 0;                   // the step
   const auto plan_actions = [&](std::span<const double>, std::span<double> a) {
-    for (std::size_t i = 0; i < kIntersectionVehicles; ++i) {
-      const auto& actions = plan[i]->actions;
-      a[i] = t < actions.size() ? actions[t] : lim;
-    }
+    for (std::size_t i = 0; i < kIntersectionVehicles; ++i) a[i] = action_at(i, t);
     ++t;
   };
-  const double ret = rollout.run(plan_actions).episode_return;
+  return rollout.run(plan_actions).episode_return;
+}
+
+/// Runs the plan of candidate actions from a copy of the start; returns the return, writes the
+/// collision step (0: none) and whether every vehicle passed.
+double simulate(const IntersectionEnv& start, const std::array<const Candidate*, kIntersectionVehicles>& plan,
+                int& collision_step, bool& success, int& steps, IntersectionInfo& info) {
+  IntersectionEnv env = start;
+  const double lim = env.config().accel_limit_mps2;
+  const double ret = roll_out_plan(env, [&](std::size_t i, std::size_t t) {
+    const auto& actions = plan[i]->actions;
+    return t < actions.size() ? actions[t] : lim;
+  });
   collision_step = 0;
   if (env.info().collision) collision_step = env.info().episode_step;
   success = env.info().success;
@@ -283,17 +290,8 @@ double run_intersection_plan(IntersectionEnv& env,
   if (env.config().action_repeat != 1)
     throw std::invalid_argument("run_intersection_plan: plans are per control period (env action_repeat 1)");
   const double lim = env.config().accel_limit_mps2;
-  std::array<double, kIntersectionMaxObservation> obs_buffer{};
-  std::array<double, 1> risk{};
-  std::array<double, kIntersectionVehicles> act{};
-  Rollout rollout(env, {obs_buffer.data(), env.spec().observation_dim()}, act, risk);
-  rollout.start_from_current_state();  // (the plan never reads the observation)
-  int t = 0;                           // the step
-  const auto plan_actions = [&](std::span<const double>, std::span<double> a) {
-    for (std::size_t i = 0; i < kIntersectionVehicles; ++i) a[i] = profile_action(plan[i], t, lim);
-    ++t;
-  };
-  const double ret = rollout.run(plan_actions).episode_return;
+  const double ret = roll_out_plan(
+      env, [&](std::size_t i, std::size_t t) { return profile_action(plan[i], static_cast<int>(t), lim); });
   if (collided != nullptr) *collided = env.info().collision;
   return ret;
 }
