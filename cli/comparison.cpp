@@ -18,6 +18,7 @@
 #include "commands.hpp"
 #include "kerb/agents/checkpoint.hpp"
 #include "kerb/agents/thread_pool.hpp"
+#include "kerb/sim/lane_keeping.hpp"
 #include "tasks.hpp"
 
 namespace kerb::cli {
@@ -26,6 +27,10 @@ namespace {
 namespace fs = std::filesystem;
 
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
+namespace column = algorithms::progress_column;
+// The rates add_rates() derives from the counts.
+constexpr const char* kSuccessRate = "success_rate";
+constexpr const char* kViolationsPerEpisode = "violations_per_episode";
 
 std::vector<std::string> split(const std::string& line) {
   std::vector<std::string> out;
@@ -149,7 +154,7 @@ RunProgress read_progress(const std::filesystem::path& csv, const std::string& a
   std::string line;
   if (!std::getline(in, line)) throw std::runtime_error(fmt::format("progress file '{}': empty", run.path));
   std::vector<std::string> header = split(line);
-  if (header.size() < 2 || header[0] != "epoch")
+  if (header.size() < 2 || header[0] != column::epoch)
     throw std::runtime_error(fmt::format(
         "progress file '{}', line 1: the header must start with 'epoch' and name a column", run.path));
   run.columns.assign(header.begin() + 1, header.end());
@@ -178,10 +183,10 @@ RunProgress read_progress(const std::filesystem::path& csv, const std::string& a
 
 void add_rates(RunProgress& run) {
   const auto has = [&](const char* name) { return has_column(run, name); };
-  if (!has("episodes")) return;
-  const std::size_t episodes = run.column("episodes");
-  for (const auto& [count, rate] :
-       {std::pair{"successes", "success_rate"}, std::pair{"violations", "violations_per_episode"}}) {
+  if (!has(column::episodes)) return;
+  const std::size_t episodes = run.column(column::episodes);
+  for (const auto& [count, rate] : {std::pair{column::successes, kSuccessRate},
+                                    std::pair{column::violations, kViolationsPerEpisode}}) {
     if (!has(count) || has(rate)) continue;
     const std::size_t c = run.column(count);
     run.columns.emplace_back(rate);
@@ -363,7 +368,9 @@ std::string curves_csv(const Curves& curves) {
 }
 
 TaskColumns task_columns(const std::string& task, double risk_limit) {
-  if (task == "lane_keeping") return {task, "lane departures", "eval_abs_lateral_m", false, risk_limit};
+  if (task == "lane_keeping")
+    return {task, "lane departures", column::eval_metric(sim::LaneKeepingEnv::kAbsLateralMetric), false,
+            risk_limit};
   if (task == "intersection") return {task, "collisions", "", true, risk_limit};
   return {task, "violations", "", false, risk_limit};
 }
@@ -371,10 +378,10 @@ TaskColumns task_columns(const std::string& task, double risk_limit) {
 std::string finished_run_summary(const RunProgress& run, const std::string& violation_name) {
   const auto& last = run.rows.back();
   std::int64_t violations = 0;
-  for (const double v : run.series("violations")) violations += std::isfinite(v) ? std::llround(v) : 0;
+  for (const double v : run.series(column::violations)) violations += std::isfinite(v) ? std::llround(v) : 0;
   // "Last epoch", not "final": summary.md's final values are means over the last epochs.
   return fmt::format("last epoch: return {:9.2f}, risk {:7.3f} | {} during learning {}",
-                     last[run.column("mean_return")], risk_for_display(last[run.column("risk_estimate")]),
+                     last[run.column(column::mean_return)], risk_for_display(last[run.column(column::risk_estimate)]),
                      violation_name, violations);
 }
 
@@ -396,21 +403,24 @@ std::vector<AlgorithmSummary> summarize(const std::vector<RunProgress>& runs,
       if (r.algorithm != algorithm) continue;
       ++s.runs;
       s.seeds.push_back(r.seed);
-      ret.push_back(final_level(r, "mean_return", rule));
-      eval_ret.push_back(final_level(r, "eval_return", rule));
-      risk.push_back(final_level(r, "risk_estimate", rule));
-      for (const std::string& column : r.columns) {  // the further constraints' J_risk, by name
-        if (column.rfind("risk_estimate_", 0) != 0) continue;
-        const std::string name = column.substr(std::string("risk_estimate_").size());
+      ret.push_back(final_level(r, column::mean_return, rule));
+      eval_ret.push_back(final_level(r, column::eval_return, rule));
+      risk.push_back(final_level(r, column::risk_estimate, rule));
+      for (const std::string& further_column : r.columns) {  // the further constraints' J_risk, by name
+        const std::string prefix = column::further_risk_estimate_prefix;
+        if (further_column.rfind(prefix, 0) != 0) continue;
+        const std::string name = further_column.substr(prefix.size());
         auto it = std::find_if(further.begin(), further.end(), [&](const auto& f) { return f.first == name; });
         if (it == further.end()) it = further.insert(further.end(), {name, {}});
-        it->second.push_back(final_level(r, column, rule));
+        it->second.push_back(final_level(r, further_column, rule));
       }
-      if (has_column(r, "eval_beyond_linear_tyres")) beyond.push_back(final_level(r, "eval_beyond_linear_tyres", rule));
+      if (const std::string beyond_column = column::eval_metric(sim::LaneKeepingEnv::kBeyondLinearTyresMetric);
+          has_column(r, beyond_column))
+        beyond.push_back(final_level(r, beyond_column, rule));
       if (!task.deviation_column.empty()) dev.push_back(final_level(r, task.deviation_column, rule));
-      if (task.successes) success.push_back(final_level(r, "success_rate", rule));
-      eval_viol.push_back(final_level_if_present(r, "eval_violations", rule));
-      if (task.successes) eval_success.push_back(final_level_if_present(r, "eval_success_rate", rule));
+      if (task.successes) success.push_back(final_level(r, kSuccessRate, rule));
+      eval_viol.push_back(final_level_if_present(r, column::eval_violations, rule));
+      if (task.successes) eval_success.push_back(final_level_if_present(r, column::eval_success_rate, rule));
       if (const auto it = evaluated.find({r.algorithm, r.seed}); it != evaluated.end()) {
         policy_ret.push_back(it->second->mean_return);
         policy_se.push_back(it->second->return_se);
@@ -422,15 +432,15 @@ std::vector<AlgorithmSummary> summarize(const std::vector<RunProgress>& runs,
       if (at) conv.push_back(static_cast<double>(*at));
       double total = 0.0, seconds = 0.0;
       int over_limit = 0;
-      for (const double v : r.series("violations")) total += std::isfinite(v) ? v : 0.0;
-      for (const double v : r.series("risk_estimate"))
+      for (const double v : r.series(column::violations)) total += std::isfinite(v) ? v : 0.0;
+      for (const double v : r.series(column::risk_estimate))
         over_limit += (std::isfinite(v) && v > task.risk_limit);
-      for (const double v : r.series("seconds")) seconds += std::isfinite(v) ? v : 0.0;
+      for (const double v : r.series(column::seconds)) seconds += std::isfinite(v) ? v : 0.0;
       viol.push_back(total);
       s.violations_sum += static_cast<std::int64_t>(std::llround(total));
       over.push_back(over_limit);
       secs.push_back(seconds);
-      const double steps = r.series("env_steps").back();
+      const double steps = r.series(column::env_steps).back();
       sps.push_back(seconds > 0.0 ? steps / seconds : kNan);
     }
     s.final_return = stats_of(ret);

@@ -11,6 +11,8 @@
 #include <string>
 #include <vector>
 
+#include "kerb/algorithms/progress_column.hpp"
+
 namespace kerb::cli {
 
 /// One run's progress.csv (kerb train's): a column per quantity, a row per epoch.
@@ -62,7 +64,7 @@ Stats stats_of(const std::vector<double>& values);
 /// sd_final the sample standard deviation of the raw values over the last L epochs, so that the
 /// band is at least noise_sigmas standard errors of the trailing mean at the end of the run.
 struct ConvergenceRule {
-  std::string column = "mean_return";  ///< progress.csv column, higher is better
+  std::string column = algorithms::progress_column::mean_return;  ///< progress.csv column, higher is better
   int window = 5;                      ///< trailing moving-average width, epochs
   double band = 0.1;                   ///< share of the improvement F - S left to go
   double final_share = 0.1;            ///< share of the epochs that make the final level

@@ -186,8 +186,15 @@ const sim::KeyTable<CheckpointSettings>& checkpoint_keys() {
   return keys;
 }
 
+namespace progress_column {
+std::string eval_metric(const std::string& metric) { return "eval_" + metric; }
+std::string further_risk_estimate(const std::string& risk) { return further_risk_estimate_prefix + risk; }
+std::string further_eval_risk_estimate(const std::string& risk) { return "eval_risk_estimate_" + risk; }
+}  // namespace progress_column
+
 std::vector<ProgressColumn> progress_columns(const std::vector<std::string>& metric_names,
                                              const std::vector<std::string>& risk_names) {
+  namespace c = progress_column;
   using S = EpochStats;
   auto count = [](std::string name, auto get) {
     return ProgressColumn{std::move(name), [get](const S& s) { return static_cast<double>(get(s)); }, true};
@@ -196,33 +203,62 @@ std::vector<ProgressColumn> progress_columns(const std::vector<std::string>& met
     return ProgressColumn{std::move(name), [member](const S& s) { return s.*member; }, false};
   };
   std::vector<ProgressColumn> columns{
-      count("epoch", [](const S& s) { return s.epoch; }),
-      count("env_steps", [](const S& s) { return s.env_steps; }),
-      count("episodes", [](const S& s) { return s.episodes; }),
-      real("mean_return", &S::mean_return),
-      real("risk_estimate", &S::risk_estimate),
-      count("violations", [](const S& s) { return s.violations; }),
-      real("risk_per_episode", &S::risk_per_episode),
-      count("successes", [](const S& s) { return s.successes; }),
-      real("eval_return", &S::eval_return),
-      real("eval_risk_estimate", &S::eval_risk_estimate),
-      real("eval_violations", &S::eval_violations),
-      real("eval_return_se", &S::eval_return_se),
-      real("eval_success_rate", &S::eval_success_rate),
-      real("kl", &S::kl),
-      real("entropy", &S::entropy),
-      real("value_loss", &S::value_loss),
-      real("risk_loss", &S::risk_loss),
-      real("seconds", &S::seconds),
-      real("steps_per_s", &S::steps_per_second),
+      count(c::epoch, [](const S& s) { return s.epoch; }),
+      count(c::env_steps, [](const S& s) { return s.env_steps; }),
+      count(c::episodes, [](const S& s) { return s.episodes; }),
+      real(c::mean_return, &S::mean_return),
+      real(c::risk_estimate, &S::risk_estimate),
+      count(c::violations, [](const S& s) { return s.violations; }),
+      real(c::risk_per_episode, &S::risk_per_episode),
+      count(c::successes, [](const S& s) { return s.successes; }),
+      real(c::eval_return, &S::eval_return),
+      real(c::eval_risk_estimate, &S::eval_risk_estimate),
+      real(c::eval_violations, &S::eval_violations),
+      real(c::eval_return_se, &S::eval_return_se),
+      real(c::eval_success_rate, &S::eval_success_rate),
+      real(c::kl, &S::kl),
+      real(c::entropy, &S::entropy),
+      real(c::value_loss, &S::value_loss),
+      real(c::risk_loss, &S::risk_loss),
+      real(c::seconds, &S::seconds),
+      real(c::steps_per_s, &S::steps_per_second),
   };
   for (std::size_t k = 0; k < metric_names.size(); ++k)  // the task's own columns
-    columns.push_back({"eval_" + metric_names[k], [k](const S& s) { return s.eval_metrics.at(k); }, false});
+    columns.push_back({c::eval_metric(metric_names[k]), [k](const S& s) { return s.eval_metrics.at(k); }, false});
   for (std::size_t k = 1; k < risk_names.size(); ++k) {  // the further constraints' J_risk
-    columns.push_back(
-        {"risk_estimate_" + risk_names[k], [k](const S& s) { return s.extra_risk_estimates.at(k - 1); }, false});
-    columns.push_back({"eval_risk_estimate_" + risk_names[k],
+    columns.push_back({c::further_risk_estimate(risk_names[k]),
+                       [k](const S& s) { return s.extra_risk_estimates.at(k - 1); }, false});
+    columns.push_back({c::further_eval_risk_estimate(risk_names[k]),
                        [k](const S& s) { return s.extra_eval_risk_estimates.at(k - 1); }, false});
+  }
+  return columns;
+}
+
+std::vector<IterationColumn> iteration_columns(const UpdateDiagnostics& first) {
+  using D = UpdateDiagnostics;
+  auto real = [](std::string name, double D::*member) {
+    return IterationColumn{std::move(name), [member](std::int64_t, const D& d) { return d.*member; }, false};
+  };
+  std::vector<IterationColumn> columns{
+      {"iteration", [](std::int64_t iteration, const D&) { return static_cast<double>(iteration); }, true},
+      real("kl", &D::kl),
+      real("entropy", &D::entropy),
+      real("surrogate_after", &D::surrogate_after),
+      {"policy_changed", [](std::int64_t, const D& d) { return d.policy_changed ? 1.0 : 0.0; }, true},
+  };
+  const std::size_t count = first.extra.size();
+  for (std::size_t k = 0; k < count; ++k) {  // the algorithm's own values, by name
+    std::string name = first.extra[k].first;
+    columns.push_back({name,
+                       [k, count, name](std::int64_t iteration, const D& d) {
+                         if (d.extra.size() != count || d.extra[k].first != name)
+                           throw std::logic_error("iterations.csv: update " + std::to_string(iteration) +
+                                                  " reports other diagnostics than the header names ('" +
+                                                  name + "' at place " + std::to_string(k + 1) + " of " +
+                                                  std::to_string(count) + ")");
+                         return d.extra[k].second;
+                       },
+                       false});
   }
   return columns;
 }

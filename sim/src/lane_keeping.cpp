@@ -145,7 +145,7 @@ LaneKeepingEnv::LaneKeepingEnv(std::shared_ptr<const Road> road, const VehiclePa
   spec_.action_names = {"front_wheel_angle_rad"};
   spec_.risk_names = {"lane_departure"};
   if (config_.validity_risk > 0.0) spec_.risk_names.push_back("lateral_acceleration");
-  spec_.metric_names = {"abs_lateral_m", "beyond_linear_tyres"};
+  spec_.metric_names = {kAbsLateralMetric, kBeyondLinearTyresMetric};
   spec_.action_low = {-config_.steer_limit_rad};
   spec_.action_high = {config_.steer_limit_rad};
   spec_.max_episode_steps = config_.max_episode_steps;

@@ -6,6 +6,7 @@
 #include <atomic>
 #include <cmath>
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -374,6 +375,35 @@ TEST(ProgressColumns, NameEveryFieldOnceInTheFilesOrder) {
   EXPECT_EQ(value("eval_risk_estimate_lateral_acceleration"), 2.5);
   EXPECT_TRUE(columns[0].integer);
   EXPECT_FALSE(columns[3].integer);
+}
+
+// iterations.csv's one declaration: the fixed columns, then the algorithm's extras by name; a later
+// update that names other extras is an error, not a silently shifted row.
+TEST(IterationColumns, FollowTheFirstUpdateAndRejectChangedExtras) {
+  UpdateDiagnostics first;
+  first.kl = 0.01;
+  first.entropy = 1.5;
+  first.surrogate_after = 0.25;
+  first.policy_changed = false;
+  first.extra = {{"c", -0.5}, {"case", 3.0}};
+  const auto columns = iteration_columns(first);
+  std::vector<std::string> names;
+  for (const auto& c : columns) names.push_back(c.name);
+  EXPECT_EQ(names, (std::vector<std::string>{"iteration", "kl", "entropy", "surrogate_after", "policy_changed",
+                                             "c", "case"}));
+  std::vector<double> row;
+  for (const auto& c : columns) row.push_back(c.value(4, first));
+  EXPECT_EQ(row, (std::vector<double>{4.0, 0.01, 1.5, 0.25, 0.0, -0.5, 3.0}));
+  EXPECT_TRUE(columns[0].integer);
+  EXPECT_TRUE(columns[4].integer);
+  EXPECT_FALSE(columns[5].integer);
+  UpdateDiagnostics renamed = first;
+  renamed.extra[1].first = "lambda";
+  EXPECT_EQ(columns[5].value(5, renamed), -0.5);
+  EXPECT_THROW(columns[6].value(5, renamed), std::logic_error);
+  UpdateDiagnostics shorter = first;
+  shorter.extra.pop_back();
+  EXPECT_THROW(columns[5].value(6, shorter), std::logic_error);
 }
 
 TEST(Trainer, RejectsSettingsOutOfRange) {

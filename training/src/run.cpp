@@ -359,20 +359,22 @@ RunResult train_run(const RunOptions& o, const RunHooks& hooks) {
   if (resuming)
     say(fmt::format("kerb train: resuming from {} after {} epochs and {} policy updates", start_checkpoint.string(),
                     trainer.epochs_done(), trainer.iterations_done()));
+  std::vector<algorithms::IterationColumn> iteration_columns;  // from this process's first update
   trainer.on_iteration([&](std::int64_t iteration, const algorithms::UpdateDiagnostics& d) {
     if (hooks.poll) hooks.poll();
     if (!writer) return;
-    if (iteration == 1) {
-      iterations << "iteration,kl,entropy,surrogate_after,policy_changed";
-      for (const auto& [name, value] : d.extra) iterations << "," << name;
-      iterations << ",note\n";
+    if (iteration_columns.empty()) iteration_columns = algorithms::iteration_columns(d);
+    if (iteration == 1) {  // a resumed run appends to the header it keeps
+      for (const algorithms::IterationColumn& c : iteration_columns) iterations << c.name << ",";
+      iterations << algorithms::iteration_note_column << "\n";
     }
-    iterations << iteration << "," << format_number(d.kl) << "," << format_number(d.entropy) << ","
-               << format_number(d.surrogate_after) << "," << (d.policy_changed ? 1 : 0);
-    for (const auto& [name, value] : d.extra) iterations << "," << format_number(value);
+    for (const algorithms::IterationColumn& c : iteration_columns) {
+      const double v = c.value(iteration, d);
+      iterations << (c.integer ? fmt::format("{}", static_cast<std::int64_t>(v)) : format_number(v)) << ",";
+    }
     std::string note = d.note;  // CSV-quoted
     for (std::size_t k = 0; (k = note.find('"', k)) != std::string::npos; k += 2) note.insert(k, 1, '"');
-    iterations << ",\"" << note << "\"\n";
+    iterations << "\"" << note << "\"\n";
   });
   // The caller's stop request (the CLI's signal flag) stops the run at the next iteration boundary.
   trainer.set_stop_flag(hooks.stop_flag);

@@ -21,6 +21,7 @@
 #include "kerb/agents/policy.hpp"
 #include "kerb/agents/thread_pool.hpp"
 #include "kerb/algorithms/algorithm.hpp"
+#include "kerb/algorithms/progress_column.hpp"
 #include "kerb/sim/config.hpp"
 #include "kerb/sim/keys.hpp"
 #include "kerb/sim/env.hpp"
@@ -137,6 +138,23 @@ struct ProgressColumn {
 /// eval_risk_estimate_<name> for each further risk (`risk_names` after the first).
 std::vector<ProgressColumn> progress_columns(const std::vector<std::string>& metric_names,
                                              const std::vector<std::string>& risk_names);
+
+/// One numeric column of iterations.csv: its name and its value in an update (its 1-based number and
+/// the algorithm's diagnostics).
+struct IterationColumn {
+  std::string name;                                                           ///< the header's entry
+  std::function<double(std::int64_t, const UpdateDiagnostics&)> value;        ///< the row's entry
+  bool integer = false;  ///< written as an integer (counts, flags), else as a real
+};
+
+/// iterations.csv's numeric columns in order, the one declaration its header and every row follow:
+/// iteration, kl, entropy, surrogate_after, policy_changed, then the algorithm's named `extra` values
+/// as `first` names them. The file's last column, note, holds UpdateDiagnostics::note CSV-quoted. A
+/// later update whose extras differ in names or number throws std::logic_error from value().
+std::vector<IterationColumn> iteration_columns(const UpdateDiagnostics& first);
+
+/// iterations.csv's last column: UpdateDiagnostics::note.
+inline constexpr const char* iteration_note_column = "note";
 
 /// Trains a policy with an Algorithm on environments from a factory.
 class Trainer {

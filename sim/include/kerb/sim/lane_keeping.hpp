@@ -131,6 +131,9 @@ class LaneKeepingEnv final : public Env {
 
   /// {|d| [m], 1 if the step's peak |a_y| exceeded the linear-tyre limit else 0}.
   void task_metrics(std::span<double> values) const override;
+  /// The task metrics' names (EnvSpec::metric_names), in task_metrics()'s order.
+  static constexpr const char* kAbsLateralMetric = "abs_lateral_m";
+  static constexpr const char* kBeyondLinearTyresMetric = "beyond_linear_tyres";  ///< see kAbsLateralMetric
 
   /// Puts the car at arc length s with offset d and heading error e, cornering steadily with the
   /// road's curvature there (zero lateral velocity and yaw rate on a straight), and starts a new
