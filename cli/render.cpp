@@ -11,7 +11,7 @@
 
 #include "commands.hpp"
 #include "kerb/agents/checkpoint.hpp"
-#include "kerb/render/task_video.hpp"
+#include "render_module.hpp"
 #include "tasks.hpp"
 
 namespace kerb::cli {
@@ -53,8 +53,9 @@ int run_render(const RenderOptions& o) {
   const algorithms::TrainerConfig train = read_training_keys(config);
   config.check_all_used();
 
+  const RenderModule& renderer = render_module();
   render::VideoSettings settings;
-  settings.camera = render::parse_camera(o.camera);
+  settings.camera = renderer.parse_camera(o.camera);
   settings.width = o.width;
   settings.height = o.height;
   if (o.anti_aliasing == "multisample") settings.anti_aliasing = {4, 1};
@@ -79,7 +80,7 @@ int run_render(const RenderOptions& o) {
     throw render::RenderError(
         fmt::format("--out '{}': the folder '{}' does not exist", o.out, parent.string()));
   const render::RenderSummary r =
-      render::render_task(*task, policy ? &policy : nullptr, o.episodes, o.seed, settings, o.out, o.still);
+      renderer.render_task(*task, policy ? &policy : nullptr, o.episodes, o.seed, settings, o.out, o.still);
   fmt::print(
       "kerb render: {} | {} | {} episode(s), {} steps, {} frames {} x {} ({}) "
       "in {:.2f} s ({:.0f} frames/s)\n",

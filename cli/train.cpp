@@ -10,10 +10,10 @@
 #include "commands.hpp"
 #include "interruption.hpp"
 #include "progress_time.hpp"
+#include "render_module.hpp"
 #include "kerb/agents/checkpoint.hpp"
 #include "kerb/algorithms/trainer.hpp"
 #include "kerb/mpi/world.hpp"
-#include "kerb/render/task_video.hpp"
 #include "kerb/training/run.hpp"
 #include "tasks.hpp"
 
@@ -87,11 +87,13 @@ int run_train(const TrainOptions& o) {
         train_progress(r.elapsed_s, epochs_time_left(r.elapsed_s, s.epoch - r.epochs_before, epochs - s.epoch)));
     std::fflush(stdout);
   };
-  hooks.render_video = [&o](const training::VideoRequest& v) {
+  // The renderer is loaded only by a run that draws, before it trains.
+  const RenderModule* renderer = o.video_every > 0 ? &render_module() : nullptr;
+  hooks.render_video = [&o, renderer](const training::VideoRequest& v) {
     const agents::Checkpoint current = v.trainer.checkpoint();
     const ObservationPolicy policy = mean_action_policy(current);
     render::VideoSettings settings;
-    settings.camera = render::parse_camera(o.camera);
+    settings.camera = renderer->parse_camera(o.camera);
     settings.width = 800;
     settings.height = 600;
     settings.frames_per_step = 2;
@@ -99,7 +101,7 @@ int run_train(const TrainOptions& o) {
     settings.epoch = v.epoch;
     const algorithms::TrainerConfig& train = v.trainer.config();
     const render::RenderSummary r =
-        render::render_task_learners(v.task, policy, train.learners, train.seed, settings, v.path.string());
+        renderer->render_task_learners(v.task, policy, train.learners, train.seed, settings, v.path.string());
     fmt::print("  video {} ({} frames, {:.1f} s)\n", r.path, r.frames, r.seconds);
   };
   // Ctrl-C, SIGTERM or SIGHUP stop the run at the next iteration boundary.

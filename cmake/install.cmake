@@ -1,8 +1,9 @@
 # What `cmake --install <build> --prefix <prefix>` installs: the libraries (static) with their headers
 # and an exported package, so that an outside project's find_package(kerb) gives kerb::sim,
 # kerb::agents, kerb::algorithms, kerb::studies, kerb::tasks, kerb::training and kerb::render; the kerb
-# CLI; the shipped assets (<prefix>/share/kerb/assets, where an installed kerb finds them once the source
-# tree is gone); and, when built, the Python package (<prefix>/lib/python3/dist-packages/kerb).
+# CLI with its render module (<prefix>/lib/kerb); the shipped assets (<prefix>/share/kerb/assets, where
+# an installed kerb finds them once the source tree is gone); and, when built, the Python package
+# (<prefix>/lib/python3/dist-packages/kerb).
 include(CMakePackageConfigHelpers)
 
 set(KERB_LIBRARIES kerb_sim kerb_agents kerb_algorithms kerb_studies kerb_tasks kerb_training kerb_render)
@@ -16,6 +17,7 @@ foreach(folder sim agents algorithms studies tasks training render)
   install(DIRECTORY ${PROJECT_SOURCE_DIR}/${folder}/include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 endforeach()
 install(TARGETS kerb RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(TARGETS kerb_render_module LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}/kerb)  # cli/render_module.hpp
 install(DIRECTORY ${PROJECT_SOURCE_DIR}/assets/ DESTINATION ${CMAKE_INSTALL_DATADIR}/kerb/assets)
 
 set(KERB_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/kerb)

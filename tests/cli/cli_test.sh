@@ -332,6 +332,28 @@ if [ -n "$(ls -A "$run/failed")" ]; then
   echo "FAIL: a failed render left $(ls "$run/failed")"; failures=$((failures + 1))
 fi
 
+# The renderers are a module that only the commands that draw load: the executable links no rendering
+# library, and a kerb without its module trains and evaluates, and names the module when asked to draw.
+if ldd "$kerb" | grep -Eq "opencv|OSMesa|avcodec|LLVM"; then
+  echo "FAIL: the kerb executable links the rendering stack:"; ldd "$kerb" | grep -E "opencv|OSMesa|avcodec|LLVM"
+  failures=$((failures + 1))
+fi
+mkdir -p "$run/lone"
+cp "$kerb" "$run/lone/kerb"
+assets="$(cd "$(dirname "$0")/../../assets" && pwd)"
+kerb_full=$kerb
+kerb="$run/lone/kerb"
+KERB_ASSETS=$assets expect 0 "kerb train: done" -- train --task lane_keeping --algo ppo --epochs 1 --out "$run/lone/r" \
+  --set train.iterations_per_epoch=1
+KERB_ASSETS=$assets expect 2 "lone/kerb-render.so: no such file" -- \
+  render --task lane_keeping --out "$run/lone/x.mp4"
+KERB_ASSETS=$assets expect 2 "cannot load kerb's renderer" -- train --task lane_keeping --epochs 1 --out "$run/lone/v" \
+  --video-every 1
+if [ -e "$run/lone/v/progress.csv" ]; then
+  echo "FAIL: kerb train trained a run whose videos it cannot draw"; failures=$((failures + 1))
+fi
+kerb=$kerb_full
+
 # kerb inspect reads a policy's mean and std at given observations, and names a wrong size.
 expect 0 "observation 0.3,0 +\| mean [-+][0-9.]+ std [0-9.]+" -- inspect --checkpoint "$run/r/checkpoints/final.kerbckpt" \
   --observation 0,0 --observation 0.3,0

@@ -26,6 +26,11 @@ grep -q "kerb_training: kerb " <<< "$out" || { echo "the consumer did not reach 
 grep -q "kerb_studies: constant speed collides" <<< "$out" || { echo "the consumer did not reach kerb::studies"; exit 1; }
 KERB_ASSETS="$work/prefix/share/kerb/assets" "$work/prefix/bin/kerb" eval --task intersection --episodes 5 > "$work/eval.txt"
 grep -q "collisions" "$work/eval.txt" || { echo "the installed CLI did not evaluate"; cat "$work/eval.txt"; exit 1; }
+# The installed CLI draws with its installed render module (<prefix>/lib/kerb).
+KERB_ASSETS="$work/prefix/share/kerb/assets" "$work/prefix/bin/kerb" render --task lane_keeping --width 64 --height 48 \
+  --set env.max_episode_steps=5 --out "$work/render.mp4" > "$work/render.txt" ||
+  { echo "the installed CLI did not render"; cat "$work/render.txt"; exit 1; }
+test -s "$work/render.mp4" || { echo "the installed CLI wrote no video"; exit 1; }
 if [ -d "$work/prefix/lib/python3/dist-packages/kerb" ]; then
   PYTHONPATH="$work/prefix/lib/python3/dist-packages" /usr/bin/python3 -c \
     'import kerb; e = kerb.make("lane_keeping"); o, _ = e.reset(seed=1); assert o.shape == (2,); print("python: kerb", kerb.__file__)'
