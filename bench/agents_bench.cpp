@@ -10,6 +10,7 @@
 
 #include "kerb/agents/mlp.hpp"
 #include "kerb/agents/policy.hpp"
+#include "kerb/algorithms/conjugate_gradient.hpp"
 #include "kerb/sim/rng.hpp"
 
 namespace {
@@ -126,5 +127,46 @@ void BM_PolicyFisherProductAfterForward(benchmark::State& state) {
 BENCHMARK(BM_PolicyFisherProductAfterForward)
     ->ArgNames({"batch", "actions", "factored"})
     ->ArgsProduct({{64, 256}, {1, 3}, {0, 1}});
+
+// One solve of (F + 0.01 I) x = b on a fresh forward pass, as CPO solves for its step: range(0) the
+// batch, range(1) the actions (as above), range(2) the method: 10 or 15 conjugate-gradient iterations
+// through the Jacobian factors (training stops after about 10 at its tolerance; the benchmarks of the
+// updates run 15), or 0, the exact solve through the samples' Gram matrix
+// (GaussianPolicy::fisher_solve_after_forward). Each includes the forward pass and the factors.
+void BM_PolicyFisherSolve(benchmark::State& state) {
+  const Eigen::Index batch = state.range(0), actions = state.range(1);
+  const int cg_iterations = static_cast<int>(state.range(2));
+  const Eigen::Index inputs = actions == 1 ? 2 : 6;
+  const std::vector<double> low(static_cast<std::size_t>(actions), -3.0), high(static_cast<std::size_t>(actions), 3.0);
+  kerb::agents::PolicyConfig config;
+  config.output_scale = 1.0;
+  kerb::agents::GaussianPolicy policy(inputs, low, high, config);
+  kerb::sim::Rng rng(5);
+  policy.init(rng);
+  const MatrixXd states = random_matrix(inputs, batch, rng);
+  const VectorXd b = random_matrix(policy.param_count(), 1, rng);
+  VectorXd x(policy.param_count());
+  kerb::agents::PolicyWorkspace ws;
+  kerb::algorithms::CgWorkspace cg;
+  auto solve = [&] {
+    policy.forward(states, ws);
+    if (cg_iterations == 0) {
+      policy.fisher_solve_after_forward(b, 0.01, ws, x);
+      return;
+    }
+    auto fvp = [&](const VectorXd& v, VectorXd& out) { policy.fisher_vector_product_after_forward(v, 0.01, ws, out); };
+    kerb::algorithms::conjugate_gradient(fvp, b, cg_iterations, 0.0, x, cg);
+  };
+  solve();  // sizes every buffer
+  for (auto _ : state) {
+    solve();
+    benchmark::DoNotOptimize(x.data());
+    benchmark::ClobberMemory();
+  }
+  state.SetItemsProcessed(state.iterations() * batch);
+}
+BENCHMARK(BM_PolicyFisherSolve)
+    ->ArgNames({"batch", "actions", "cg_iterations"})
+    ->ArgsProduct({{16, 64, 128, 256}, {1, 3}, {0, 10, 15}});
 
 }  // namespace

@@ -325,6 +325,41 @@ struct MlpPasses {
       add_layer_gradient(net, l, l == last ? seed : ConstRef(b.delta[u]), b, grad);
     }
   }
+
+  // J J^T through the factors (Mlp::jacobian_gram): per layer, the factors' Gram G_l^T G_l (out_dim B
+  // square) times, entrywise over each output pair's B x B block, the inputs' a_{l-1}^T a_{l-1} + 1.
+  // The output layer's factor is the identity (its blocks only on the diagonal); the last hidden
+  // layer's, G(k) = E .* W_out(k, :)^T, is built here in gram_top.
+  static void jacobian_gram(const Mlp& net, const S* params, MlpBuffers<S>& b, Eigen::MatrixXd& gram) {
+    const Index batch = b.input.cols(), outputs = net.out_dim(), last = net.layer_count() - 1;
+    gram.setZero(outputs * batch, outputs * batch);
+    for (Index l = 0; l <= last; ++l) {
+      const auto u = static_cast<std::size_t>(l);
+      const Matrix& in = l == 0 ? b.input : b.act[u - 1];
+      b.gram_inner.noalias() = in.transpose() * in;
+      b.gram_inner.array() += S(1);
+      if (l == last) {
+        for (Index k = 0; k < outputs; ++k)
+          gram.block(k * batch, k * batch, batch, batch) += b.gram_inner.template cast<double>();
+        continue;
+      }
+      const Matrix* g = l < last - 1 ? &b.jacobian[u] : &b.gram_top;
+      if (l == last - 1) {
+        b.gram_top.resize(net.sizes_[u + 1], outputs * batch);
+        const auto w_out = weights(net, params, last);
+        for (Index k = 0; k < outputs; ++k)
+          b.gram_top.middleCols(k * batch, batch).array() =
+              elu_derivative(b.pre[u], b.act[u]).colwise() * w_out.row(k).transpose().array();
+      }
+      b.gram_factors.noalias() = g->transpose() * *g;
+      for (Index k = 0; k < outputs; ++k)
+        for (Index q = 0; q < outputs; ++q)
+          gram.block(k * batch, q * batch, batch, batch) +=
+              (b.gram_factors.block(k * batch, q * batch, batch, batch).array() * b.gram_inner.array())
+                  .matrix()
+                  .template cast<double>();
+    }
+  }
 };
 
 Mlp::Mlp(std::vector<Index> sizes, Precision precision) : sizes_(std::move(sizes)), precision_(precision) {
@@ -487,6 +522,19 @@ void Mlp::jacobian_transpose_product(const Eigen::Ref<const Eigen::MatrixXd>& u,
   b.grad.setZero(param_count());
   MlpPasses<float>::jacobian_transpose_product(*this, b.params.data(), b.d_out, b, b.grad.data());
   grad_params += b.grad.cast<double>();
+}
+
+
+void Mlp::jacobian_gram(MlpWorkspace& ws, Eigen::MatrixXd& gram) const {
+  require_forward(ws, "jacobian_gram");
+  if (precision_ == Precision::kDouble) {
+    if (!ws.f64.jacobian_ready) MlpPasses<double>::build_jacobian(*this, params_.data(), ws.f64);
+    MlpPasses<double>::jacobian_gram(*this, params_.data(), ws.f64, gram);
+    return;
+  }
+  MlpBuffers<float>& b = ws.f32;
+  if (!b.jacobian_ready) MlpPasses<float>::build_jacobian(*this, b.params.data(), b);
+  MlpPasses<float>::jacobian_gram(*this, b.params.data(), b, gram);
 }
 
 }  // namespace kerb::agents

@@ -413,4 +413,46 @@ void GaussianPolicy::fisher_product(const Eigen::Ref<const Eigen::VectorXd>& v, 
   out = ws.scratch + damping * v;  // elementwise, so out may be v itself
 }
 
+bool GaussianPolicy::fisher_solve_after_forward(const Eigen::Ref<const Eigen::MatrixXd>& rhs, double damping,
+                                                PolicyWorkspace& ws, Eigen::Ref<Eigen::MatrixXd> x) const {
+  if (!(damping > 0.0) || !std::isfinite(damping))
+    throw std::invalid_argument("GaussianPolicy::fisher_solve_after_forward: damping must be > 0, got " +
+                                std::to_string(damping));
+  if (rhs.rows() != param_count() || x.rows() != param_count() || x.cols() != rhs.cols())
+    throw std::invalid_argument(
+        "GaussianPolicy::fisher_solve_after_forward: rhs and x must be param_count() x r alike");
+  const Index a = action_dim(), batch = ws.stddev.cols(), m = 2 * a * batch;
+  // S in the Gram's order (output k of sample i at k B + i): the square roots of fisher_product()'s
+  // weights, (1/B) dmean_dz^2 / std^2 for the mean's outputs and (2/B) dstd_dz^2 / std^2 for the std's.
+  ws.fisher_scale.resize(m);
+  const double inv_batch = 1.0 / static_cast<double>(batch);
+  for (Index i = 0; i < batch; ++i) {
+    for (Index k = 0; k < a; ++k) {
+      const double inv_std = 1.0 / ws.stddev(k, i);
+      ws.fisher_scale(k * batch + i) = std::sqrt(inv_batch) * inv_std * std::abs(ws.dmean_dz(k, i));
+      ws.fisher_scale((a + k) * batch + i) = std::sqrt(2.0 * inv_batch) * inv_std * std::abs(ws.dstd_dz(k, i));
+    }
+  }
+  net_.jacobian_gram(ws.net, ws.fisher_gram);
+  ws.fisher_gram.array().colwise() *= ws.fisher_scale.array();
+  ws.fisher_gram.array().rowwise() *= ws.fisher_scale.transpose().array();
+  ws.fisher_gram.diagonal().array() += damping;
+  ws.fisher_llt.compute(ws.fisher_gram);
+  if (ws.fisher_llt.info() != Eigen::Success) return false;
+  ws.fisher_rhs.resize(m);
+  ws.fisher_seed.resize(2 * a, batch);
+  for (Index c = 0; c < rhs.cols(); ++c) {
+    const Eigen::MatrixXd& jz = net_.jacobian_product(rhs.col(c), ws.net);  // J rhs, 2 act_dim x B
+    for (Index k = 0; k < 2 * a; ++k)
+      for (Index i = 0; i < batch; ++i) ws.fisher_rhs(k * batch + i) = ws.fisher_scale(k * batch + i) * jz(k, i);
+    ws.fisher_llt.solveInPlace(ws.fisher_rhs);
+    for (Index k = 0; k < 2 * a; ++k)
+      for (Index i = 0; i < batch; ++i) ws.fisher_seed(k, i) = ws.fisher_scale(k * batch + i) * ws.fisher_rhs(k * batch + i);
+    ws.scratch.setZero(param_count());
+    net_.jacobian_transpose_product(ws.fisher_seed, ws.net, ws.scratch);
+    x.col(c) = (rhs.col(c) - ws.scratch) / damping;
+  }
+  return x.allFinite();
+}
+
 }  // namespace kerb::agents

@@ -42,12 +42,51 @@ Eigen::VectorXd limits_of(const Constraints& constraints) {
 }
 
 
+// Solves (F + damping I) x_j = b_j exactly on the forward pass ws holds for every b_j not zero (the others
+// get x_j = 0), as conjugate gradient's results: no iterations, and with `residuals` the residual |b_j -
+// (F + damping I) x_j| through one Fisher product each (into product).
+void solve_fisher_exactly(const agents::GaussianPolicy& policy, double damping, agents::PolicyWorkspace& ws,
+                          const std::vector<const Eigen::VectorXd*>& b, const std::vector<Eigen::VectorXd*>& x,
+                          CgResult* results, bool residuals, Eigen::MatrixXd& rhs, Eigen::MatrixXd& solution,
+                          Eigen::VectorXd& product) {
+  const Eigen::Index params = policy.param_count();
+  Eigen::Index columns = 0;
+  for (const Eigen::VectorXd* v : b) columns += v->squaredNorm() > 0.0 ? 1 : 0;
+  rhs.resize(params, columns);
+  solution.resize(params, columns);
+  Eigen::Index c = 0;
+  for (const Eigen::VectorXd* v : b)
+    if (v->squaredNorm() > 0.0) rhs.col(c++) = *v;
+  const bool finite = columns == 0 || policy.fisher_solve_after_forward(rhs, damping, ws, solution);
+  c = 0;
+  for (std::size_t j = 0; j < b.size(); ++j) {
+    results[j] = CgResult{};
+    if (b[j]->squaredNorm() == 0.0) {
+      x[j]->setZero(params);
+      continue;
+    }
+    *x[j] = solution.col(c++);
+    results[j].finite = finite;
+    if (finite && residuals) {
+      policy.fisher_vector_product_after_forward(*x[j], damping, ws, product);
+      results[j].residual_norm = (*b[j] - product).norm();
+      results[j].finite = std::isfinite(results[j].residual_norm);
+    }
+  }
+}
+
 // Cases 2 to 4 must not lower the reward surrogate; cases 0 and 1 only have to restore feasibility.
 bool requires_reward_gain(CpoCase c) {
   return c == CpoCase::kPartlyFeasible || c == CpoCase::kWhollyFeasible || c == CpoCase::kNoConstraint;
 }
 
 }  // namespace
+
+bool solves_fisher_exactly(const CpoConfig& config, Eigen::Index actions, Eigen::Index samples) {
+  if (!(config.damping > 0.0) || samples < 1 || samples > kFisherChunk) return false;
+  return config.fisher_solve == FisherSolve::kExact ||
+         (config.fisher_solve == FisherSolve::kAuto && 2 * actions * samples <= kExactFisherRows);
+}
 
 Eigen::Index fisher_stride(const CpoConfig& config) {
   return static_cast<Eigen::Index>(std::max(1.0, std::round(1.0 / config.fisher_fraction)));
@@ -66,7 +105,13 @@ const sim::KeyTable<CpoConfig>& cpo_keys() {
                    "backtracking fractions ratio^j, j = 0 .. steps - 1, tried in turn")
           .real("cpo.line_search_ratio", &CpoConfig::line_search_ratio, 1e-3, 0.999, "", "the backtracking factor")
           .real("cpo.fisher_fraction", &CpoConfig::fisher_fraction, 1e-3, 1.0, "",
-                "share of the samples in the Fisher-vector products (every round(1 / this)-th)");
+                "share of the samples in the Fisher-vector products (every round(1 / this)-th)")
+          .choice("cpo.fisher_solve", &CpoConfig::fisher_solve,
+                  {{"cg", FisherSolve::kCg}, {"exact", FisherSolve::kExact}, {"auto", FisherSolve::kAuto}},
+                  "how (F + damping I) x = b is solved: \"cg\", conjugate gradient (the paper's); \"exact\", "
+                  "through the samples' Gram matrix where the Fisher has at most 256 samples and damping > 0; "
+                  "\"auto\", exact where its Gram matrix has at most 256 rows (2 x actions x samples), there "
+                  "the cheaper");
   return keys;
 }
 
@@ -119,6 +164,21 @@ Eigen::MatrixXd Cpo::pooled_S(std::span<const LearnerBatch> batches, const std::
   risk_gradients(policy);
   bool prepared = false;
   auto fvp = [&](const Eigen::VectorXd& v, Eigen::VectorXd& result) { pooled_fisher(policy, v, result); };
+  if (solves_fisher_exactly(config_, policy.action_dim(), (total + fisher_stride(config_) - 1) / fisher_stride(config_))) {
+    prepare_chunks(policy);
+    std::vector<const Eigen::VectorXd*> rhs;
+    std::vector<Eigen::VectorXd*> x;
+    for (std::size_t i = 0; i < b_.size(); ++i) {
+      rhs.push_back(&b_[i]);
+      x.push_back(&p_[i]);
+    }
+    std::vector<CgResult> results(b_.size());
+    solve_fisher_exactly(policy, config_.damping, fisher_chunks_[0].ws, rhs, x, results.data(), false, exact_rhs_,
+                         exact_x_, fisher_chunks_[0].product);
+    for (std::size_t i = 0; i < b_.size(); ++i)
+      if (!results[i].finite) p_[i].setConstant(policy.param_count(), kNan);
+    return risk_gram(b_, p_);
+  }
   for (Eigen::Index k = 0; k < m; ++k) {
     const auto i = static_cast<std::size_t>(k);
     if (b_[i].squaredNorm() == 0.0) {
@@ -143,8 +203,9 @@ void Cpo::risk_gradients(const agents::GaussianPolicy& policy) {
 }
 
 void Cpo::prepare_chunks(const agents::GaussianPolicy& policy) {
-  // 256 samples per chunk: wide enough for efficient matrix products, many enough to share out.
-  constexpr Eigen::Index kChunk = 256;
+  // kFisherChunk (256) samples per chunk: wide enough for efficient matrix products, many enough to
+  // share out.
+  constexpr Eigen::Index kChunk = kFisherChunk;
   auto split = [&](Eigen::Index total, std::vector<Chunk>& chunks) {
     const auto count = static_cast<std::size_t>((total + kChunk - 1) / kChunk);
     chunks.resize(count);
@@ -312,16 +373,34 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
 
     // The Fisher-vector products of all solves reuse one forward pass per chunk of the pool.
     prepare_chunks(policy);
-    auto fvp = [&](const Eigen::VectorXd& v, Eigen::VectorXd& result) { pooled_fisher(policy, v, result); };
-    cg_g = conjugate_gradient(fvp, g_, config_.cg_iterations, config_.cg_tolerance, x_g_, cg_ws_);
-    bool finite = cg_g.finite;
-    for (std::size_t k = 0; k < m; ++k) {
-      if (constrained_ && b_[k].squaredNorm() > 0.0) {
-        cg_b[k] = conjugate_gradient(fvp, b_[k], config_.cg_iterations, config_.cg_tolerance, p_[k], cg_ws_);
-      } else {
-        p_[k].setZero(params);
+    bool finite = true;
+    if (solves_fisher_exactly(config_, policy.action_dim(), fisher_source_->cols())) {
+      // One factorization for g and every b_i (the one chunk's forward pass); the residuals are logged.
+      std::vector<const Eigen::VectorXd*> rhs{&g_};
+      std::vector<Eigen::VectorXd*> x{&x_g_};
+      for (std::size_t k = 0; k < m; ++k) {
+        if (!constrained_) p_[k].setZero(params);
+        rhs.push_back(constrained_ ? &b_[k] : &p_[k]);  // unconstrained: a zero side, x = 0
+        x.push_back(&p_[k]);
       }
-      finite = finite && cg_b[k].finite;
+      std::vector<CgResult> results(1 + m);
+      solve_fisher_exactly(policy, config_.damping, fisher_chunks_[0].ws, rhs, x, results.data(), true, exact_rhs_,
+                           exact_x_, fisher_chunks_[0].product);
+      cg_g = results[0];
+      for (std::size_t k = 0; k < m; ++k) cg_b[k] = results[1 + k];
+      for (const CgResult& r : results) finite = finite && r.finite;
+    } else {
+      auto fvp = [&](const Eigen::VectorXd& v, Eigen::VectorXd& result) { pooled_fisher(policy, v, result); };
+      cg_g = conjugate_gradient(fvp, g_, config_.cg_iterations, config_.cg_tolerance, x_g_, cg_ws_);
+      finite = cg_g.finite;
+      for (std::size_t k = 0; k < m; ++k) {
+        if (constrained_ && b_[k].squaredNorm() > 0.0) {
+          cg_b[k] = conjugate_gradient(fvp, b_[k], config_.cg_iterations, config_.cg_tolerance, p_[k], cg_ws_);
+        } else {
+          p_[k].setZero(params);
+        }
+        finite = finite && cg_b[k].finite;
+      }
     }
     problem.q = g_.dot(x_g_);
     for (Eigen::Index j = 0; j < mi; ++j) problem.r(j) = g_.dot(p_[static_cast<std::size_t>(j)]);
@@ -498,6 +577,21 @@ const Eigen::MatrixXd& Pcpo::learner_S(std::size_t i, const LearnerBatch& batch,
     for (Eigen::Index j = 0; j < kept; ++j) k.fisher_states.col(j) = set.observations.col(j * stride);
     policy.forward(k.fisher_states, k.fisher_ws);
     fisher_ws = &k.fisher_ws;
+  }
+  if (solves_fisher_exactly(config(), policy.action_dim(), fisher_ws == &k.ws ? n : k.fisher_states.cols())) {
+    std::vector<const Eigen::VectorXd*> rhs;
+    std::vector<Eigen::VectorXd*> x;
+    for (std::size_t c = 0; c < m; ++c) {
+      rhs.push_back(&k.b[c]);
+      x.push_back(&k.p[c]);
+    }
+    std::vector<CgResult> results(m);
+    solve_fisher_exactly(policy, config().damping, *fisher_ws, rhs, x, results.data(), false, k.exact_rhs, k.exact_x,
+                         k.cg.product);
+    for (std::size_t c = 0; c < m; ++c)
+      if (!results[c].finite) k.p[c].setConstant(policy.param_count(), kNan);
+    k.S = risk_gram(k.b, k.p);
+    return k.S;
   }
   auto fvp = [&](const Eigen::VectorXd& v, Eigen::VectorXd& out) {
     policy.fisher_vector_product_after_forward(v, config().damping, *fisher_ws, out);

@@ -236,6 +236,39 @@ TEST(Mlp, BatchedPassesEqualPerSamplePassesAcrossProductChunks) {
 // The Jacobian factors give forward mode's J v and reverse mode's J^T u, on nets with three, two, one and
 // no hidden layers, across product chunks (400 samples of the 100-unit net), and are rebuilt after the next
 // forward pass (stale factors would give the previous input's products).
+// The Gram matrix J J^T through the factors against J built explicitly, column by column (J e_p by
+// forward mode), for no, one and three hidden layers, in both precisions.
+TEST(Mlp, JacobianGramIsTheGramOfTheExplicitJacobian) {
+  sim::Rng rng(23);
+  Mlp one_hidden({4, 9, 3});
+  one_hidden.init(rng, 1.0);
+  Mlp linear({3, 2});
+  linear.init(rng, 1.0);
+  const Mlp deep = odd_net(rng);  // 3 -> 7 -> 5 -> 4 -> 2
+  for (const Mlp* net : std::initializer_list<const Mlp*>{&one_hidden, &linear, &deep}) {
+    SCOPED_TRACE(net->layer_count());
+    const Eigen::Index batch = 5, outputs = net->out_dim();
+    const MatrixXd x = random_matrix(net->in_dim(), batch, rng, 1.5);
+    MatrixXd jacobian(outputs * batch, net->param_count());  // row k B + i: output k of sample i
+    MlpWorkspace ws;
+    for (Eigen::Index p = 0; p < net->param_count(); ++p) {
+      const MatrixXd jp = net->jvp(x, VectorXd::Unit(net->param_count(), p), ws);
+      for (Eigen::Index k = 0; k < outputs; ++k) jacobian.col(p).segment(k * batch, batch) = jp.row(k).transpose();
+    }
+    const MatrixXd expected = jacobian * jacobian.transpose();
+    MatrixXd gram;
+    net->forward(x, ws);
+    net->jacobian_gram(ws, gram);
+    EXPECT_LT(relative_error(gram, expected), 1e-13);
+    Mlp single = *net;
+    single.set_precision(Precision::kFloat);
+    MlpWorkspace wf;
+    single.forward(x, wf);
+    single.jacobian_gram(wf, gram);
+    EXPECT_LT(relative_error(gram, expected), 1e-5);
+  }
+}
+
 TEST(Mlp, JacobianProductsAgreeWithForwardAndReverseMode) {
   sim::Rng rng(19);
   Mlp wide({2, 100, 100, 6});

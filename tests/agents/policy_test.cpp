@@ -406,6 +406,53 @@ TEST(GaussianPolicy, FisherVectorProductMatchesTheExplicitFisherMatrix) {
 // The products of a solve (after one forward pass) go through the network's Jacobian factors: the same F v
 // as forward mode to rounding, on the small policy's explicit matrix and on the paper's 2 x 100 net with
 // three actions over 300 samples; with ws.factored_fisher off, forward mode itself.
+// The exact solve through the samples' Gram matrix against the dense (F + damping I) built from
+// products and solved by Cholesky, and against conjugate gradient run to convergence: fewer samples
+// than parameters (F of low rank, the case it is for), two actions, several right-hand sides.
+TEST(GaussianPolicy, ExactFisherSolveAgreesWithTheDenseSolveAndConjugateGradient) {
+  sim::Rng rng(41);
+  const GaussianPolicy policy = small_policy(rng);  // 3 -> 6 -> 5 -> 4 outputs, 83 parameters
+  const Eigen::Index n = policy.param_count();
+  for (const Eigen::Index batch : {Eigen::Index{3}, Eigen::Index{9}}) {
+    SCOPED_TRACE(batch);
+    const MatrixXd states = random_matrix(3, batch, rng);
+    PolicyWorkspace ws;
+    policy.forward(states, ws);
+    const double damping = 0.01;
+    MatrixXd dense(n, n);
+    VectorXd column(n);
+    for (Eigen::Index j = 0; j < n; ++j) {
+      policy.fisher_vector_product_after_forward(VectorXd::Unit(n, j), damping, ws, column);
+      dense.col(j) = column;
+    }
+    dense = 0.5 * (dense + dense.transpose());
+    const MatrixXd rhs = random_matrix(n, 3, rng);
+    const MatrixXd expected = dense.llt().solve(rhs);
+    MatrixXd x(n, 3);
+    ASSERT_TRUE(policy.fisher_solve_after_forward(rhs, damping, ws, x));
+    EXPECT_LT(relative_error(x, expected), 1e-9);
+    // The residual of the exact solve, through the products conjugate gradient uses.
+    policy.fisher_vector_product_after_forward(x.col(0), damping, ws, column);
+    EXPECT_LT((column - rhs.col(0)).norm(), 1e-9 * rhs.col(0).norm());
+    // Conjugate gradient, many iterations from x = 0 (in exact arithmetic at most n): the same x.
+    VectorXd r = rhs.col(1), d = r, cg = VectorXd::Zero(n), ad(n);
+    for (int k = 0; k < 4 * n && r.norm() > 1e-14 * rhs.col(1).norm(); ++k) {
+      policy.fisher_vector_product_after_forward(d, damping, ws, ad);
+      const double alpha = r.squaredNorm() / d.dot(ad);
+      cg += alpha * d;
+      const VectorXd next = r - alpha * ad;
+      d = next + (next.squaredNorm() / r.squaredNorm()) * d;
+      r = next;
+    }
+    EXPECT_LT(relative_error(x.col(1), cg), 1e-7);
+  }
+  MatrixXd x(n, 1);
+  PolicyWorkspace ws;
+  policy.forward(random_matrix(3, 2, rng), ws);
+  EXPECT_THROW(policy.fisher_solve_after_forward(MatrixXd::Ones(n, 1), 0.0, ws, x), std::invalid_argument);
+  EXPECT_THROW(policy.fisher_solve_after_forward(MatrixXd::Ones(n - 1, 1), 0.1, ws, x), std::invalid_argument);
+}
+
 TEST(GaussianPolicy, FisherProductsAfterAForwardPassAgreeWithForwardMode) {
   sim::Rng rng(34);
   GaussianPolicy small = small_policy(rng, {3});

@@ -443,6 +443,62 @@ TEST(Cpo, FloatNetworksGiveNearlyTheSameStep) {
   }
 }
 
+// The exact Fisher solve (cpo.fisher_solve = "exact") takes conjugate gradient's step once CG is run to
+// convergence: the same case, s, per-learner s_i and step, for CPO and Parallel CPO, in each case of
+// the step; its residuals are logged, its CG iterations are none.
+TEST(Cpo, ExactFisherSolveTakesConvergedConjugateGradientsStep) {
+  CpoConfig converged;
+  converged.cg_iterations = 2000;
+  converged.cg_tolerance = 1e-13;
+  CpoConfig exact;
+  exact.fisher_solve = FisherSolve::kExact;
+  for (const double risk : {0.5, 1.02, 30.0}) {
+    SCOPED_TRACE("risk " + std::to_string(risk));
+    Fixture f({risk, 0.5 * risk, risk, 2.0 * risk});  // 4 x 16 samples
+    for (const bool parallel : {false, true}) {
+      SCOPED_TRACE(parallel ? "pcpo" : "cpo");
+      agents::GaussianPolicy by_cg = f.policy, by_gram = f.policy;
+      std::unique_ptr<Cpo> a = parallel ? std::make_unique<Pcpo>(converged, kLimit) : std::make_unique<Cpo>(converged, kLimit);
+      std::unique_ptr<Cpo> b = parallel ? std::make_unique<Pcpo>(exact, kLimit) : std::make_unique<Cpo>(exact, kLimit);
+      sim::Rng rng(1, 0);
+      const UpdateDiagnostics dc = a->update(f.batches, by_cg, rng);
+      const UpdateDiagnostics dx = b->update(f.batches, by_gram, rng);
+      EXPECT_EQ(extra(dc, "case"), extra(dx, "case"));
+      EXPECT_NEAR(extra(dx, "s"), extra(dc, "s"), 1e-6 * std::abs(extra(dc, "s")));
+      EXPECT_NEAR(extra(dx, "q"), extra(dc, "q"), 1e-6 * std::abs(extra(dc, "q")));
+      if (parallel)
+        for (int i = 0; i < 4; ++i) {
+          const std::string s_i = "s_" + std::to_string(i);
+          EXPECT_NEAR(extra(dx, s_i), extra(dc, s_i), 1e-6 * std::abs(extra(dc, s_i)));
+        }
+      EXPECT_EQ(extra(dx, "cg_iterations_g"), 0.0);
+      EXPECT_GT(extra(dc, "cg_iterations_g"), 15.0);
+      EXPECT_LT(extra(dx, "cg_residual_g"), 1e-9);
+      const Eigen::VectorXd sc = by_cg.params() - f.policy.params(), sx = by_gram.params() - f.policy.params();
+      ASSERT_GT(sc.norm(), 0.0);
+      EXPECT_LT((sx - sc).norm(), 1e-5 * sc.norm());
+    }
+  }
+}
+
+// Which solver cpo.fisher_solve picks: "auto" by the Gram matrix's rows, "exact" up to one chunk, never
+// without damping.
+TEST(Cpo, FisherSolveChoosesTheExactSolveBySize) {
+  CpoConfig c;
+  EXPECT_FALSE(solves_fisher_exactly(c, 1, 64));  // "cg", the default
+  c.fisher_solve = FisherSolve::kAuto;
+  EXPECT_TRUE(solves_fisher_exactly(c, 1, 64));    // lane keeping's pool: 128 rows
+  EXPECT_TRUE(solves_fisher_exactly(c, 1, 128));   // 256 rows
+  EXPECT_FALSE(solves_fisher_exactly(c, 1, 129));
+  EXPECT_TRUE(solves_fisher_exactly(c, 3, 42));    // the intersection: 252 rows
+  EXPECT_FALSE(solves_fisher_exactly(c, 3, 64));
+  c.fisher_solve = FisherSolve::kExact;
+  EXPECT_TRUE(solves_fisher_exactly(c, 3, 256));
+  EXPECT_FALSE(solves_fisher_exactly(c, 3, 257));  // beyond one chunk: conjugate gradient
+  c.damping = 0.0;
+  EXPECT_FALSE(solves_fisher_exactly(c, 1, 16));   // Woodbury needs damping > 0
+}
+
 // A non-finite advantage aborts the step with a reason and keeps the old policy.
 TEST(Cpo, NonFiniteInputKeepsThePolicy) {
   Fixture f({0.2, 0.5, 0.9, 0.1});

@@ -39,6 +39,7 @@ struct MlpBuffers {
   std::vector<Matrix> jacobian;  ///< Jacobian factors: d out_k / d pre[l] for the hidden layers l below the
                                  ///< last, sizes[l+1] x (out_dim B), column block k (B columns) for output k
   bool jacobian_ready = false;   ///< the factors belong to the last forward()
+  Matrix gram_inner, gram_factors, gram_top;  ///< jacobian_gram(): a^T a + 1, G^T G, the last hidden G
 };
 
 /// Per-call scratch of an Mlp: the last input, per-layer pre-activations and activations, and the
@@ -145,6 +146,15 @@ class Mlp {
   /// rounding.
   void jacobian_transpose_product(const Eigen::Ref<const Eigen::MatrixXd>& u, MlpWorkspace& ws,
                                   Eigen::Ref<Eigen::VectorXd> grad_params) const;
+
+  /// The Gram matrix J J^T of the forward pass ws holds, J (out_dim B x param_count()) the outputs'
+  /// Jacobian with respect to the parameters: out_dim B square, row and column k B + i for output k of
+  /// sample i (the factors' column-block order). Per layer l with input activations a_{l-1} and factors
+  /// G_l = d out / d pre_l, entry ((k, i), (k', j)) gains (G_l(k)_i . G_l(k')_j) (a_{l-1,i} . a_{l-1,j} +
+  /// 1), W_l's and b_l's share: two matrix products per layer, never J itself (the per-sample gradient
+  /// Gram of, e.g., Goodfellow 2015, "Efficient per-example gradient computations"). Builds the factors
+  /// if the forward pass has none yet. For the exact Fisher solve of a small batch.
+  void jacobian_gram(MlpWorkspace& ws, Eigen::MatrixXd& gram) const;
 
  private:
   template <typename S>

@@ -6,6 +6,7 @@
 // Batches are column-major: states obs_dim x B, actions and distribution parameters act_dim x B.
 #pragma once
 
+#include <Eigen/Cholesky>
 #include <Eigen/Core>
 #include <vector>
 
@@ -41,6 +42,11 @@ struct PolicyWorkspace {
   Eigen::VectorXd scratch;     ///< param_count() scratch of the Fisher-vector product
   bool factored_fisher = true;  ///< fisher_vector_product_after_forward() through the network's Jacobian
                                 ///< factors when they take at most kFisherFactorBytes (false: forward mode)
+  Eigen::MatrixXd fisher_gram;            ///< fisher_solve_after_forward(): damping I + S J J^T S
+  Eigen::LLT<Eigen::MatrixXd> fisher_llt;  ///< its Cholesky factor
+  Eigen::VectorXd fisher_scale;           ///< S, the square roots of the Fisher's output weights
+  Eigen::VectorXd fisher_rhs;             ///< a right-hand side through S J, then solved
+  Eigen::MatrixXd fisher_seed;            ///< S times the solved side, 2 act_dim x B
 };
 
 /// The most memory a workspace's Jacobian factors may take (Mlp::jacobian_factor_bytes); larger batches
@@ -173,6 +179,16 @@ class GaussianPolicy {
   /// faster on a 2 x 100 net, bench BM_PolicyFisherProductAfterForward). The same F v to rounding.
   void fisher_vector_product_after_forward(const Eigen::Ref<const Eigen::VectorXd>& v, double damping,
                                            PolicyWorkspace& ws, Eigen::Ref<Eigen::VectorXd> out) const;
+  /// Solves (F + damping I) x = rhs exactly, for each column of rhs (param_count() x r), F the Fisher
+  /// of the forward pass ws holds, damping > 0. With F = J^T S^2 J (J the Jacobian of the network's
+  /// 2 act_dim outputs over the B samples, S^2 the weights fisher_vector_product() applies), the
+  /// Woodbury identity gives x = (rhs - J^T S (damping I + S J J^T S)^{-1} S J rhs) / damping: the
+  /// samples' Gram matrix J J^T (Mlp::jacobian_gram, 2 act_dim B square), one Cholesky factorization,
+  /// then one Jacobian and one transpose product per column, where conjugate gradient takes one
+  /// Fisher product per iteration. Returns false if the factorization fails or x is not finite.
+  /// Throws std::invalid_argument on sizes or a damping that is not > 0.
+  bool fisher_solve_after_forward(const Eigen::Ref<const Eigen::MatrixXd>& rhs, double damping,
+                                  PolicyWorkspace& ws, Eigen::Ref<Eigen::MatrixXd> x) const;
 
  private:
   // Sizes ws's own buffers for batch B.

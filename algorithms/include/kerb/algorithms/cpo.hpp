@@ -30,6 +30,22 @@
 
 namespace kerb::algorithms {
 
+/// How CPO solves its Fisher systems (F + damping I) x = b (cpo.fisher_solve).
+enum class FisherSolve {
+  kCg,     ///< conjugate gradient, cpo.cg_iterations and cpo.cg_tolerance (the paper's solver)
+  kExact,  ///< through the samples' Gram matrix (GaussianPolicy::fisher_solve_after_forward) whenever the
+           ///< Fisher's samples are at most kFisherChunk and damping > 0; conjugate gradient otherwise
+  kAuto,   ///< kExact where it is the cheaper: a Gram matrix of at most kExactFisherRows rows
+};
+
+/// The samples of one chunk of CPO's pool (its Fisher products and line search run chunk by chunk).
+inline constexpr Eigen::Index kFisherChunk = 256;
+
+/// FisherSolve::kAuto's bound on the Gram matrix's rows, 2 x actions x samples: where the exact solve
+/// costs less than 10 conjugate-gradient iterations on the 2 x 100 policy (bench BM_PolicyFisherSolve:
+/// 2.6 x faster at 128 rows, 1.3 x at 256, 1.6 x slower at 512).
+inline constexpr Eigen::Index kExactFisherRows = 256;
+
 /// CPO's and Parallel CPO's settings (config section [cpo]).
 struct CpoConfig {
   double max_kl =
@@ -42,8 +58,13 @@ struct CpoConfig {
   double fisher_fraction = 1.0;    ///< share of the pool in the Fisher-vector products (every round(1 /
                                  ///< this)-th sample, as TRPO subsamples its Fisher); the gradients, the line
                                  ///< search and the KL always use every sample
+  FisherSolve fisher_solve = FisherSolve::kCg;  ///< how (F + damping I) x = b is solved
   LinearizedTolerances tolerances;  ///< thresholds of the degenerate cases
 };
+
+/// Whether CPO solves the Fisher of `samples` samples of a policy with `actions` actions exactly (through
+/// the Gram matrix) under `config` (FisherSolve), rather than by conjugate gradient.
+bool solves_fisher_exactly(const CpoConfig& config, Eigen::Index actions, Eigen::Index samples);
 
 /// Every how many samples the Fisher-vector products take one: round(1 / fisher_fraction), at least 1.
 Eigen::Index fisher_stride(const CpoConfig& config);
@@ -154,6 +175,7 @@ class Cpo : public Algorithm {
   RiskPenalty penalty_;                          // trpo-lag's multiplier; none for the others
   agents::PolicyWorkspace ws_;
   CgWorkspace cg_ws_;
+  Eigen::MatrixXd exact_rhs_, exact_x_;  // the exact solve's right-hand sides and solutions
   std::vector<Chunk> chunks_, fisher_chunks_;
   Eigen::MatrixXd fisher_states_;  // the Fisher's subsample when fisher_fraction < 1
   const Eigen::MatrixXd* fisher_source_ =
@@ -238,6 +260,7 @@ class Pcpo final : public Cpo {
   struct LearnerScratch {
     agents::PolicyWorkspace ws, fisher_ws;
     CgWorkspace cg;
+    Eigen::MatrixXd exact_rhs, exact_x;  // the exact solve's right-hand sides and solutions
     Eigen::VectorXd weights;
     std::vector<Eigen::VectorXd> b, p;  // per constraint
     Eigen::MatrixXd fisher_states;  // the Fisher's subsample of the learner's samples
