@@ -10,7 +10,8 @@ Runs, in order:
   1. build/release/bench/kerb_bench on the suite's benchmarks (medians of --repetitions):
      env steps/s of each task and dynamics (lane keeping on the bicycle model, on the Bullet car
      with slip and with stock tyres, the intersection), the 2 x 100 MLP's forward and
-     forward-backward passes, the policy's Fisher-vector product, one training iteration of each
+     forward-backward passes, the policy's Fisher-vector product and Fisher solve (exact and by
+     conjugate gradient), one training iteration of each
      algorithm at the paper's size, PPO's and CPO's updates, and Parallel CPO's iteration with 1 to
      16 learners on 1 and 2 threads (BM_LearnerScaling).
   2. `kerb compare --task lane_keeping --seeds 5 --no-video --no-plots` into OUT/compare: the whole
@@ -42,6 +43,8 @@ SUITE = [
     ("MLP 2x100 forward", r"^BM_MlpForward/batch:(1|64|4096)/out:2/float:0$", None),
     ("MLP 2x100 forward + backward", r"^BM_MlpForwardBackward/batch:(1|64|4096)/out:2/float:0$", None),
     ("Fisher-vector product", r"^BM_PolicyFisherVectorProduct/batch:64/float:0$", None),
+    ("Fisher solve, exact (0) or 10 CG iterations", r"^BM_PolicyFisherSolve/batch:(16|64)/actions:1/cg_iterations:(0|10)$",
+     None),
     ("PPO update with value fit", r"^BM_PpoUpdateWithValueFit/batch:(64|1024)/float:[01]$", None),
     ("CPO update with critics", r"^BM_CpoUpdateWithCritics/batch:(64|1024|16384)/threads:[12]/float:[01](/real_time)?$", None),
     ("one iteration (paper's size)", r"^BM_Iteration/(ppo|cpo|pcpo)/learners:4/steps:16/threads:1/real_time$",
