@@ -84,7 +84,8 @@ CpoConfig load_cpo_config(sim::Config& config);
 /// feasible_learners, c, q, r, s, case, lambda, nu, predicted_gain, predicted_risk_change,
 /// reward_surrogate_change, risk_surrogate_change, line_search_fraction (0: rejected),
 /// line_search_trials, step_norm (the accepted parameter change, Euclidean), cg_residual_g, cg_residual_b,
-/// cg_iterations_g, cg_iterations_b, c_all (J_risk of every learner's samples minus the limit), then
+/// cg_iterations_g, cg_iterations_b (0 where the exact Fisher solve took the place of conjugate gradient,
+/// the residuals then those of its solution), c_all (J_risk of every learner's samples minus the limit), then
 /// c_<i> and s_<i> for every learner i (s_<i> is NaN where the algorithm does not compute it). These
 /// are the first constraint's; each further constraint adds c, r, s, nu, predicted_risk_change,
 /// risk_surrogate_change, cg_residual_b, cg_iterations_b, c_all and c_<i> with its suffix
