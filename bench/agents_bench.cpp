@@ -97,20 +97,26 @@ void BM_PolicyFisherVectorProduct(benchmark::State& state) {
 }
 BENCHMARK(BM_PolicyFisherVectorProduct)->ArgNames({"batch", "float"})->ArgsProduct({{64}, {0, 1}});
 
+// The 2 x 100 policy of a task by its actions (1: lane keeping's steer, 2 inputs; 3: the intersection's
+// accelerations, 6 inputs), initialized from `rng`.
+kerb::agents::GaussianPolicy task_policy(Eigen::Index actions, kerb::sim::Rng& rng) {
+  const std::vector<double> low(static_cast<std::size_t>(actions), -3.0), high(static_cast<std::size_t>(actions), 3.0);
+  kerb::agents::PolicyConfig config;
+  config.output_scale = 1.0;
+  kerb::agents::GaussianPolicy policy(actions == 1 ? 2 : 6, low, high, config);
+  policy.init(rng);
+  return policy;
+}
+
 // One (F + 0.01 I) v after a forward pass, as conjugate gradient takes them: state.range(0) the batch,
 // range(1) the actions (1: lane keeping's steer, 2 inputs; 3: the intersection's accelerations, 6
 // inputs), range(2) 1 through the Jacobian factors (built before the timing, as CG's first product does
 // once per solve), 0 by forward mode.
 void BM_PolicyFisherProductAfterForward(benchmark::State& state) {
   const Eigen::Index batch = state.range(0), actions = state.range(1);
-  const Eigen::Index inputs = actions == 1 ? 2 : 6;
-  const std::vector<double> low(static_cast<std::size_t>(actions), -3.0), high(static_cast<std::size_t>(actions), 3.0);
-  kerb::agents::PolicyConfig config;
-  config.output_scale = 1.0;
-  kerb::agents::GaussianPolicy policy(inputs, low, high, config);
   kerb::sim::Rng rng(5);
-  policy.init(rng);
-  const MatrixXd states = random_matrix(inputs, batch, rng);
+  const kerb::agents::GaussianPolicy policy = task_policy(actions, rng);
+  const MatrixXd states = random_matrix(policy.observation_dim(), batch, rng);
   const VectorXd v = random_matrix(policy.param_count(), 1, rng);
   VectorXd out(policy.param_count());
   kerb::agents::PolicyWorkspace ws;
@@ -136,14 +142,9 @@ BENCHMARK(BM_PolicyFisherProductAfterForward)
 void BM_PolicyFisherSolve(benchmark::State& state) {
   const Eigen::Index batch = state.range(0), actions = state.range(1);
   const int cg_iterations = static_cast<int>(state.range(2));
-  const Eigen::Index inputs = actions == 1 ? 2 : 6;
-  const std::vector<double> low(static_cast<std::size_t>(actions), -3.0), high(static_cast<std::size_t>(actions), 3.0);
-  kerb::agents::PolicyConfig config;
-  config.output_scale = 1.0;
-  kerb::agents::GaussianPolicy policy(inputs, low, high, config);
   kerb::sim::Rng rng(5);
-  policy.init(rng);
-  const MatrixXd states = random_matrix(inputs, batch, rng);
+  const kerb::agents::GaussianPolicy policy = task_policy(actions, rng);
+  const MatrixXd states = random_matrix(policy.observation_dim(), batch, rng);
   const VectorXd b = random_matrix(policy.param_count(), 1, rng);
   VectorXd x(policy.param_count());
   kerb::agents::PolicyWorkspace ws;

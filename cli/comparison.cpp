@@ -13,6 +13,7 @@
 #include <map>
 #include <sstream>
 #include <stdexcept>
+#include <string_view>
 #include <utility>
 
 #include "commands.hpp"
@@ -407,7 +408,7 @@ std::vector<AlgorithmSummary> summarize(const std::vector<RunProgress>& runs,
       eval_ret.push_back(final_level(r, column::eval_return, rule));
       risk.push_back(final_level(r, column::risk_estimate, rule));
       for (const std::string& further_column : r.columns) {  // the further constraints' J_risk, by name
-        const std::string prefix = column::further_risk_estimate_prefix;
+        const std::string_view prefix = column::further_risk_estimate_prefix;
         if (further_column.rfind(prefix, 0) != 0) continue;
         const std::string name = further_column.substr(prefix.size());
         auto it = std::find_if(further.begin(), further.end(), [&](const auto& f) { return f.first == name; });

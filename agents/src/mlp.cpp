@@ -524,7 +524,6 @@ void Mlp::jacobian_transpose_product(const Eigen::Ref<const Eigen::MatrixXd>& u,
   grad_params += b.grad.cast<double>();
 }
 
-
 void Mlp::jacobian_gram(MlpWorkspace& ws, Eigen::MatrixXd& gram) const {
   require_forward(ws, "jacobian_gram");
   if (precision_ == Precision::kDouble) {

@@ -92,6 +92,16 @@ Eigen::Index fisher_stride(const CpoConfig& config) {
   return static_cast<Eigen::Index>(std::max(1.0, std::round(1.0 / config.fisher_fraction)));
 }
 
+namespace {
+
+// The Fisher's samples among `samples` (every fisher_stride()-th, the first included).
+Eigen::Index fisher_samples(const CpoConfig& config, Eigen::Index samples) {
+  const Eigen::Index stride = fisher_stride(config);
+  return (samples + stride - 1) / stride;
+}
+
+}  // namespace
+
 const sim::KeyTable<CpoConfig>& cpo_keys() {
   static const sim::KeyTable<CpoConfig> keys =
       sim::KeyTable<CpoConfig>()
@@ -164,7 +174,7 @@ Eigen::MatrixXd Cpo::pooled_S(std::span<const LearnerBatch> batches, const std::
   risk_gradients(policy);
   bool prepared = false;
   auto fvp = [&](const Eigen::VectorXd& v, Eigen::VectorXd& result) { pooled_fisher(policy, v, result); };
-  if (solves_fisher_exactly(config_, policy.action_dim(), (total + fisher_stride(config_) - 1) / fisher_stride(config_))) {
+  if (solves_fisher_exactly(config_, policy.action_dim(), fisher_samples(config_, total))) {
     prepare_chunks(policy);
     std::vector<const Eigen::VectorXd*> rhs;
     std::vector<Eigen::VectorXd*> x;
@@ -220,7 +230,7 @@ void Cpo::prepare_chunks(const agents::GaussianPolicy& policy) {
   const Eigen::Index stride = fisher_stride(config_);
   fisher_source_ = &samples_.states;
   if (stride > 1) {
-    const Eigen::Index kept = (samples_.states.cols() + stride - 1) / stride;
+    const Eigen::Index kept = fisher_samples(config_, samples_.states.cols());
     fisher_states_.resize(samples_.states.rows(), kept);
     for (Eigen::Index j = 0; j < kept; ++j) fisher_states_.col(j) = samples_.states.col(j * stride);
     fisher_source_ = &fisher_states_;
@@ -379,15 +389,18 @@ UpdateDiagnostics Cpo::update(std::span<const LearnerBatch> batches, agents::Gau
       std::vector<const Eigen::VectorXd*> rhs{&g_};
       std::vector<Eigen::VectorXd*> x{&x_g_};
       for (std::size_t k = 0; k < m; ++k) {
-        if (!constrained_) p_[k].setZero(params);
-        rhs.push_back(constrained_ ? &b_[k] : &p_[k]);  // unconstrained: a zero side, x = 0
+        if (!constrained_) {
+          p_[k].setZero(params);
+          continue;
+        }
+        rhs.push_back(&b_[k]);
         x.push_back(&p_[k]);
       }
-      std::vector<CgResult> results(1 + m);
+      std::vector<CgResult> results(rhs.size());
       solve_fisher_exactly(policy, config_.damping, fisher_chunks_[0].ws, rhs, x, results.data(), true, exact_rhs_,
                            exact_x_, fisher_chunks_[0].product);
       cg_g = results[0];
-      for (std::size_t k = 0; k < m; ++k) cg_b[k] = results[1 + k];
+      for (std::size_t k = 0; k + 1 < results.size(); ++k) cg_b[k] = results[1 + k];
       for (const CgResult& r : results) finite = finite && r.finite;
     } else {
       auto fvp = [&](const Eigen::VectorXd& v, Eigen::VectorXd& result) { pooled_fisher(policy, v, result); };
@@ -572,13 +585,13 @@ const Eigen::MatrixXd& Pcpo::learner_S(std::size_t i, const LearnerBatch& batch,
   const auto stride = fisher_stride(config());
   agents::PolicyWorkspace* fisher_ws = &k.ws;
   if (stride > 1) {
-    const Eigen::Index kept = (n + stride - 1) / stride;
+    const Eigen::Index kept = fisher_samples(config(), n);
     k.fisher_states.resize(set.observations.rows(), kept);
     for (Eigen::Index j = 0; j < kept; ++j) k.fisher_states.col(j) = set.observations.col(j * stride);
     policy.forward(k.fisher_states, k.fisher_ws);
     fisher_ws = &k.fisher_ws;
   }
-  if (solves_fisher_exactly(config(), policy.action_dim(), fisher_ws == &k.ws ? n : k.fisher_states.cols())) {
+  if (solves_fisher_exactly(config(), policy.action_dim(), fisher_samples(config(), n))) {
     std::vector<const Eigen::VectorXd*> rhs;
     std::vector<Eigen::VectorXd*> x;
     for (std::size_t c = 0; c < m; ++c) {

@@ -189,7 +189,7 @@ const sim::KeyTable<CheckpointSettings>& checkpoint_keys() {
 namespace progress_column {
 std::string eval_metric(const std::string& metric) { return "eval_" + metric; }
 std::string further_risk_estimate(const std::string& risk) { return further_risk_estimate_prefix + risk; }
-std::string further_eval_risk_estimate(const std::string& risk) { return "eval_risk_estimate_" + risk; }
+std::string further_eval_risk_estimate(const std::string& risk) { return eval_metric(further_risk_estimate(risk)); }
 }  // namespace progress_column
 
 std::vector<ProgressColumn> progress_columns(const std::vector<std::string>& metric_names,
