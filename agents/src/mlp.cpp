@@ -2,6 +2,7 @@
 #include "kerb/agents/mlp.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <bit>
 #include <cmath>
 #include <cstdint>
@@ -375,7 +376,13 @@ Mlp::Mlp(std::vector<Index> sizes, Precision precision) : sizes_(std::move(sizes
   params_.setZero(offset);
 }
 
+std::uint64_t Mlp::new_params_version() {
+  static std::atomic<std::uint64_t> last{0};
+  return last.fetch_add(1, std::memory_order_relaxed) + 1;
+}
+
 void Mlp::init(sim::Rng& rng, double output_scale) {
+  params_version_ = new_params_version();
   const Index last = layer_count() - 1;
   for (Index l = 0; l <= last; ++l) {
     const Index fan_in = sizes_[static_cast<std::size_t>(l)];
@@ -416,7 +423,12 @@ const Eigen::MatrixXd& Mlp::forward(const Eigen::Ref<const Eigen::MatrixXd>& x, 
     MlpPasses<double>::forward(*this, params_.data(), ws.f64);
     return ws.f64.pre.back();
   }
-  ws.f32.params = params_.cast<float>();  // the parameters may have changed since the last call
+  // The float copy is converted again only when the parameters have changed since (their version):
+  // a batch-1 pass, an action, costs about as much as the conversion.
+  if (ws.f32_params_version != params_version_ || ws.f32.params.size() != params_.size()) {
+    ws.f32.params = params_.cast<float>();
+    ws.f32_params_version = params_version_;
+  }
   ws.f32.input = x.cast<float>();
   MlpPasses<float>::forward(*this, ws.f32.params.data(), ws.f32);
   ws.output_f32 = ws.f32.pre.back().cast<double>();

@@ -414,6 +414,37 @@ TEST(Mlp, FloatPrecisionAgreesWithDouble) {
   EXPECT_LT((twice - 2.0 * gf).norm(), 1e-6 * gf.norm());
 }
 
+// A float workspace keeps its converted parameters only while they are unchanged: after a change
+// through params() or init(), and for another network (a copy changed since) in the same workspace,
+// forward() gives what a fresh workspace gives; unchanged, the same output bit for bit.
+TEST(Mlp, FloatCopyFollowsEveryChangeOfTheParameters) {
+  Mlp net({3, 20, 20, 2}, Precision::kFloat);
+  sim::Rng rng(7, 0);
+  net.init(rng, 1.0);
+  Eigen::MatrixXd x(3, 5);
+  for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = rng.normal();
+  const auto fresh = [&x](const Mlp& m) {
+    MlpWorkspace ws;
+    return Eigen::MatrixXd(m.forward(x, ws));
+  };
+  MlpWorkspace ws;
+  const Eigen::MatrixXd y0 = net.forward(x, ws);
+  EXPECT_EQ(Eigen::MatrixXd(net.forward(x, ws)), y0);
+  const std::uint64_t before = net.params_version();
+  net.params()(net.layer_offset(2)) += 0.5;  // an output weight
+  EXPECT_NE(net.params_version(), before);
+  const Eigen::MatrixXd y1 = net.forward(x, ws);
+  EXPECT_NE(y1, y0);
+  EXPECT_EQ(y1, fresh(net));
+  Mlp copy = net;  // the same values: the same version
+  EXPECT_EQ(copy.params_version(), net.params_version());
+  copy.params() *= 0.5;
+  EXPECT_EQ(Eigen::MatrixXd(copy.forward(x, ws)), fresh(copy));
+  EXPECT_EQ(Eigen::MatrixXd(net.forward(x, ws)), y1);  // back to net, in the workspace copy used
+  net.init(rng, 1.0);
+  EXPECT_EQ(Eigen::MatrixXd(net.forward(x, ws)), fresh(net));
+}
+
 // The float ELU's exponential is accurate to float rounding over the whole negative range.
 TEST(Mlp, FloatEluMatchesLibm) {
   Mlp net({1, 1, 1}, Precision::kFloat);

@@ -443,6 +443,35 @@ TEST(Cpo, FloatNetworksGiveNearlyTheSameStep) {
   }
 }
 
+// Under the exact Fisher solve single-precision networks take double precision's step: one direct
+// solve of the small Gram system does not magnify float's rounding as 15 conjugate-gradient
+// iterations do (the test above). Measured on these problems: steps 1.0e-4 (damping 0.1) and 1.2e-5
+// (damping 1, the presets') apart relative to the step, s 1e-5 and 2e-6; under CG 0.14 and 1e-3.
+TEST(Cpo, FloatNetworksUnderTheExactSolveTakeTheDoubleStep) {
+  for (const double damping : {0.1, 1.0}) {
+    for (const double risk : {0.5, 1.02, 30.0}) {
+      SCOPED_TRACE("damping " + std::to_string(damping) + ", risk " + std::to_string(risk));
+      CpoConfig config;
+      config.damping = damping;
+      config.fisher_solve = FisherSolve::kExact;
+      Fixture f({risk, risk, risk, risk}, 16);
+      agents::GaussianPolicy in_double = f.policy, in_float = f.policy;
+      in_float.set_precision(agents::Precision::kFloat);
+      Cpo a(config, kLimit), b(config, kLimit);
+      sim::Rng rng(1, 0);
+      const UpdateDiagnostics dd = a.update(f.batches, in_double, rng);
+      const UpdateDiagnostics df = b.update(f.batches, in_float, rng);
+      EXPECT_EQ(extra(dd, "case"), extra(df, "case"));
+      EXPECT_NEAR(extra(dd, "s"), extra(df, "s"), 1e-4 * std::abs(extra(dd, "s")));
+      const Eigen::VectorXd sd = in_double.params() - f.policy.params(),
+                            sf = in_float.params() - f.policy.params();
+      ASSERT_GT(sd.norm(), 0.0);
+      EXPECT_LT((sf - sd).norm(), 1e-3 * sd.norm());
+      EXPECT_TRUE(df.policy_changed);
+    }
+  }
+}
+
 // The exact Fisher solve (cpo.fisher_solve = "exact") takes conjugate gradient's step once CG is run to
 // convergence: the same case, s, per-learner s_i and step, for CPO and Parallel CPO, in each case of
 // the step; its residuals are logged, its CG iterations are none.

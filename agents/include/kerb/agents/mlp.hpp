@@ -9,6 +9,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <cstdint>
 #include <vector>
 
 #include "kerb/sim/rng.hpp"
@@ -17,7 +18,8 @@ namespace kerb::agents {
 
 /// The arithmetic of an Mlp's passes. Parameters, inputs, outputs and gradients are double in
 /// both; kFloat runs the matrix products and activations in single precision (twice the SIMD
-/// width: about twice as fast on AVX2), on a float copy of the parameters taken at every forward().
+/// width: about twice as fast on AVX2), on a float copy of the parameters that a workspace keeps
+/// while they stay unchanged (see Mlp::params()).
 enum class Precision { kDouble, kFloat };
 
 /// "double" or "float".
@@ -52,6 +54,7 @@ struct MlpWorkspace {
   Eigen::MatrixXd output_f32;                ///< kFloat: the last output, converted to double
   Eigen::MatrixXd tangent_f32;               ///< kFloat: the last jvp result, converted to double
   Precision precision = Precision::kDouble;  ///< of the last forward()
+  std::uint64_t f32_params_version = 0;      ///< kFloat: the Mlp::params_version() f32.params was converted from (0: none)
 
   /// Batch size the workspace is sized for (0 before the first use).
   Eigen::Index batch_size() const {
@@ -92,10 +95,18 @@ class Mlp {
   Eigen::Index layer_count() const { return static_cast<Eigen::Index>(sizes_.size()) - 1; }
   /// Number of parameters, sum_l sizes[l+1] (sizes[l] + 1).
   Eigen::Index param_count() const { return params_.size(); }
-  /// All parameters, flat (layout in the class comment). Changing them changes the network.
-  Eigen::VectorXd& params() { return params_; }
+  /// All parameters, flat (layout in the class comment), to change: each call gives the parameters a
+  /// new version, so a kFloat workspace converts them again at its next forward(). Change them through
+  /// the returned reference before the next pass, not by a reference kept from an earlier call.
+  Eigen::VectorXd& params() {
+    params_version_ = new_params_version();
+    return params_;
+  }
   /// All parameters, flat.
   const Eigen::VectorXd& params() const { return params_; }
+  /// Identifies the parameters' values: unique to every change of any network's parameters (through
+  /// params() or init()), kept by copies, which hold the same values.
+  std::uint64_t params_version() const { return params_version_; }
 
   /// Weights of layer l, sizes[l+1] x sizes[l] (a view into params()).
   Eigen::Map<const Eigen::MatrixXd> weights(Eigen::Index l) const;
@@ -160,6 +171,9 @@ class Mlp {
   template <typename S>
   friend struct MlpPasses;
 
+  // A version no network's parameters have had (process-wide, thread-safe; never 0).
+  static std::uint64_t new_params_version();
+
   // Whether ws holds a forward pass of this network in its precision; throws naming `caller` if not.
   void require_forward(const MlpWorkspace& ws, const char* caller) const;
 
@@ -167,6 +181,7 @@ class Mlp {
   Precision precision_ = Precision::kDouble;
   std::vector<Eigen::Index> offsets_;  // offsets_[l]: start of W_l in params_
   Eigen::VectorXd params_;
+  std::uint64_t params_version_ = new_params_version();
 };
 
 }  // namespace kerb::agents
