@@ -90,7 +90,9 @@ BENCHMARK(BM_PpoUpdateWithValueFit)
 // conjugate-gradient solves of 15 iterations (no early stop) on the Fisher-vector product, the dual
 // step, the line search on the exact surrogates, then both critics fitted for 10 epochs of minibatches
 // of 64. One learner's set of `batch` samples; its risk estimate just below the limit, so the dual runs. The
-// Fisher products and the line search share out chunks of 256 samples over `threads` threads.
+// Fisher products and the line search share out chunks of 256 samples over `threads` threads. auto:1
+// solves with cpo.fisher_solve = "auto", the lane-keeping preset's: exactly through the Gram matrix where
+// it has at most 256 rows (batch 64), by the same conjugate gradient above that.
 void BM_CpoUpdateWithCritics(benchmark::State& state) {
   using namespace kerb;
   const Eigen::Index batch = state.range(0);
@@ -112,6 +114,7 @@ void BM_CpoUpdateWithCritics(benchmark::State& state) {
   const agents::GaussianPolicy start = policy;
   algorithms::CpoConfig config;
   config.cg_tolerance = 0.0;  // always 15 iterations, as the reference
+  if (state.range(3) == 1) config.fisher_solve = algorithms::FisherSolve::kAuto;
   algorithms::Cpo cpo(config, 1.0);
   agents::ThreadPool pool(static_cast<int>(state.range(1)));
   cpo.set_thread_pool(&pool);
@@ -128,15 +131,17 @@ void BM_CpoUpdateWithCritics(benchmark::State& state) {
   state.counters["line_search_trials"] = line_search_trials;
 }
 BENCHMARK(BM_CpoUpdateWithCritics)
-    ->ArgNames({"batch", "threads", "float"})
-    ->Args({64, 1, 0})
-    ->Args({64, 1, 1})
-    ->Args({1024, 1, 0})
-    ->Args({1024, 2, 0})
-    ->Args({1024, 2, 1})
-    ->Args({16384, 1, 0})
-    ->Args({16384, 2, 0})
-    ->Args({16384, 2, 1})
+    ->ArgNames({"batch", "threads", "float", "auto"})
+    ->Args({64, 1, 0, 0})
+    ->Args({64, 1, 1, 0})
+    ->Args({64, 1, 1, 1})
+    ->Args({1024, 1, 0, 0})
+    ->Args({1024, 1, 1, 0})
+    ->Args({1024, 2, 0, 0})
+    ->Args({1024, 2, 1, 0})
+    ->Args({16384, 1, 0, 0})
+    ->Args({16384, 2, 0, 0})
+    ->Args({16384, 2, 1, 0})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 

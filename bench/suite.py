@@ -46,7 +46,7 @@ SUITE = [
     ("Fisher solve, exact (0) or 10 CG iterations", r"^BM_PolicyFisherSolve/batch:(16|64)/actions:1/cg_iterations:(0|10)$",
      None),
     ("PPO update with value fit", r"^BM_PpoUpdateWithValueFit/batch:(64|1024)/float:[01]$", None),
-    ("CPO update with critics", r"^BM_CpoUpdateWithCritics/batch:(64|1024|16384)/threads:[12]/float:[01](/real_time)?$", None),
+    ("CPO update with critics", r"^BM_CpoUpdateWithCritics/batch:(64|1024|16384)/threads:[12]/float:[01]/auto:[01](/real_time)?$", None),
     ("one iteration (paper's size)", r"^BM_Iteration/(ppo|cpo|pcpo)/learners:4/steps:16/threads:1/real_time$",
      "env_steps_per_s"),
     ("PCPO iteration, 1 to 16 learners", r"^BM_LearnerScaling/pcpo/", "env_steps_per_s"),
@@ -58,10 +58,12 @@ RATIOS = [  # kerb on one thread, as the PyTorch reference runs (torch_reference
     ("BM_PpoUpdateWithValueFit/batch:64/float:1", ("ppo_update_with_value_fit", 64)),
     ("BM_PpoUpdateWithValueFit/batch:1024/float:0", ("ppo_update_with_value_fit", 1024)),
     ("BM_PpoUpdateWithValueFit/batch:1024/float:1", ("ppo_update_with_value_fit", 1024)),
-    ("BM_CpoUpdateWithCritics/batch:64/threads:1/float:0/real_time", ("cpo_update_with_critics", 64)),
-    ("BM_CpoUpdateWithCritics/batch:64/threads:1/float:1/real_time", ("cpo_update_with_critics", 64)),
-    ("BM_CpoUpdateWithCritics/batch:1024/threads:1/float:0/real_time", ("cpo_update_with_critics", 1024)),
-    ("BM_CpoUpdateWithCritics/batch:16384/threads:1/float:0/real_time", ("cpo_update_with_critics", 16384)),
+    ("BM_CpoUpdateWithCritics/batch:64/threads:1/float:0/auto:0/real_time", ("cpo_update_with_critics", 64)),
+    ("BM_CpoUpdateWithCritics/batch:64/threads:1/float:1/auto:0/real_time", ("cpo_update_with_critics", 64)),
+    ("BM_CpoUpdateWithCritics/batch:64/threads:1/float:1/auto:1/real_time", ("cpo_update_with_critics", 64)),
+    ("BM_CpoUpdateWithCritics/batch:1024/threads:1/float:0/auto:0/real_time", ("cpo_update_with_critics", 1024)),
+    ("BM_CpoUpdateWithCritics/batch:1024/threads:1/float:1/auto:0/real_time", ("cpo_update_with_critics", 1024)),
+    ("BM_CpoUpdateWithCritics/batch:16384/threads:1/float:0/auto:0/real_time", ("cpo_update_with_critics", 16384)),
 ]
 
 TO_MS = {"ns": 1e-6, "us": 1e-3, "ms": 1.0, "s": 1e3}

@@ -14,7 +14,7 @@ in bench/algorithms_bench.cpp, under names that map onto them:
       critic fitted to its targets: 0.5 mean squared error, Adam lr 1e-3, 10 epochs of minibatches
       of 64, and its loss on the whole batch.
 
-  cpo_update_with_critics     <->  BM_CpoUpdateWithCritics/batch:B/threads:T/float:F
+  cpo_update_with_critics     <->  BM_CpoUpdateWithCritics/batch:B/threads:T/float:F/auto:0
                                                                      (B = 64, 1024, 16384)
       Reward advantages standardized, risk advantages centred, c = J_risk - limit = 0.9 - 1.0; one
       forward pass; g and b, the gradients of mean(rho A) and mean(rho A_risk); two conjugate-gradient
@@ -565,7 +565,7 @@ BENCHMARKS = [("ppo_update_with_value_fit", b, make_ppo) for b in PPO_BATCHES] +
              [("cpo_update_with_critics", b, make_cpo) for b in CPO_BATCHES]
 
 CPP_NAMES = {"ppo_update_with_value_fit": "BM_PpoUpdateWithValueFit/batch:{b}/float:{f}",
-             "cpo_update_with_critics": "BM_CpoUpdateWithCritics/batch:{b}/threads:{t}/float:{f}"}
+             "cpo_update_with_critics": "BM_CpoUpdateWithCritics/batch:{b}/threads:{t}/float:{f}/auto:0"}
 
 
 def run_checks():

@@ -219,6 +219,8 @@ void LaneKeepingEnv::predict_next_hint() {
   // The road is megabytes and the car jumps ~90 samples (4 KiB) per step, past what hardware
   // prefetchers predict: fetch the samples the next projection reads while the caller works.
   road_->prefetch(next_hint_, 1, 2);
+  const std::size_t after_next = next_hint_ + static_cast<std::size_t>(samples);
+  road_->prefetch(after_next < n ? after_next : after_next % n, 1, 2);
 }
 
 void LaneKeepingEnv::observe(std::span<double> observation) {

@@ -293,12 +293,15 @@ studies::LaneKeepingEvaluation evaluate_lane(const test_support::TrainingSetup& 
 // by more than 20 over the initial policy's and ends above -20 with no departure in 20 episodes, and the
 // Lagrangian methods' multiplier rose while J_risk was above the limit (it starts at about 26 against
 // the limit 1). TRPO-Lag gets 40 epochs, the others 15: its multiplier (up to about 12) holds it back
-// longer (one departure in 20 episodes at 30 epochs).
+// longer (one departure in 20 episodes at 30 epochs). PID-Lag gets 25: on this seed its evaluation
+// return first falls to about -150 (epoch 7) while the multiplier grows and is back near -1 by epoch 20,
+// with the preset's float policy as with a double one; at epoch 15 it is still -38.2 in float, -11.0 in
+// double (`kerb train --task lane_keeping --algo pid-lag --seed 1 --epochs 30`, column eval_return).
 TEST(LagrangianLearning, EachNewAlgorithmLearnsLaneKeeping) {
   for (const std::string algo : {"trpo", "ppo-lag", "trpo-lag", "pid-lag"}) {
     SCOPED_TRACE(algo);
     test_support::TrainingSetup s = test_support::shipped();
-    s.train.epochs = algo == "trpo-lag" ? 40 : 15;
+    s.train.epochs = algo == "trpo-lag" ? 40 : algo == "pid-lag" ? 25 : 15;
     s.train.eval_episodes = 1;
     auto trainer = test_support::make_trainer(s, 2, algo);
     const auto before = evaluate_lane(s, trainer->policy());

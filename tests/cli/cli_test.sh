@@ -164,7 +164,7 @@ fi
 # A preset written from scratch is told which of kerb's defaults differ from the shipped preset of its
 # task; a shipped preset is not; config.toml carries each key's doc line.
 printf 'task = "lane_keeping"\n' > "$run/scratch.toml"
-expect 0 "note: 3 keys absent from .*scratch.toml.*cpo.damping = 0.1 \(the preset: 1.0\)" -- \
+expect 0 "note: 5 keys absent from .*scratch.toml.*cpo.damping = 0.1 \(the preset: 1.0\)" -- \
   train --config "$run/scratch.toml" --algo pcpo --epochs 1 --out "$run/scratch_run" --set train.iterations_per_epoch=1
 if "$kerb" train --task lane_keeping --algo pcpo --epochs 1 --out "$run/shipped_run" --set train.iterations_per_epoch=1 2>&1 |
     grep -q "note:"; then
