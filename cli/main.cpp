@@ -105,8 +105,8 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", "kerb 0.1.0");
   // The list of verbs ends with the main job and a first run (the footer is set after the verbs).
   const std::string overview_footer =
-      "The main job, the paper's lane-keeping comparison of PCPO, CPO and PPO over 5 seeds (about 2 "
-      "minutes on 2 cores); it ends by saying where its figures, summary and video are:\n" +
+      "The main job, the paper's lane-keeping comparison of PCPO, CPO and PPO over 5 seeds (about a "
+      "minute on 2 cores); it ends by saying where its figures, summary and video are:\n" +
       example("compare --task lane_keeping --algos pcpo,cpo,ppo --seeds 5 --out runs/compare") +
       "\nA first training run, then its policy's evaluation:\n" +
       example("train --task lane_keeping --algo pcpo --out runs/pcpo") +
@@ -192,7 +192,7 @@ int main(int argc, char** argv) {
       "writes the learning curves over seeds (curves.csv), every final policy's evaluation on many episodes "
       "(final_eval.csv), the summaries (summary.md, summary.json), the figures (figures/) and a video of the "
       "first algorithm's final policy. An interrupted comparison continues with --resume.\n\n"
-      "Example, the main job: the paper's lane-keeping comparison (about 2 minutes on 2 cores):\n" +
+      "Example, the main job: the paper's lane-keeping comparison (about a minute on 2 cores):\n" +
       example("compare --task lane_keeping --algos pcpo,cpo,ppo --seeds 5 --out runs/compare"));
   add_preset_options(*compare_cmd, compare.preset);
   compare_cmd
