@@ -4,7 +4,7 @@ wall time and, optionally, the PyTorch reference's update times and the speed ra
 
 Usage (from the project root, after `cmake --workflow --preset release`, on an idle machine):
 
-    /usr/bin/python3 bench/suite.py [--out runs/bench] [--repetitions 3] [--no-compare] [--torch]
+    /usr/bin/python3 bench/suite.py [--out runs/bench] [--repetitions 3] [--no-compare] [--intersection] [--torch]
 
 Runs, in order:
   1. build/release/bench/kerb_bench on the suite's benchmarks (medians of --repetitions):
@@ -17,7 +17,10 @@ Runs, in order:
   2. `kerb compare --task lane_keeping --seeds 5 --no-video --no-plots` into OUT/compare: the whole
      lane-keeping comparison (3 algorithms x 5 seeds, the preset's epochs), timed (--no-compare skips
      it; --compare-epochs N shortens it).
-  3. with --torch: bench/torch_reference.py (Debian's python3-torch; install libopenblas0-pthread
+  3. with --intersection: the README's intersection comparison, `kerb compare --task intersection
+     --algos trpo-lag,pcpo,cpo,ppo --seeds 5 --no-video --no-plots` into OUT/compare_intersection,
+     timed the same way (about half an hour on a 2-core VM; --compare-epochs shortens it too).
+  4. with --torch: bench/torch_reference.py (Debian's python3-torch; install libopenblas0-pthread
      too, or PyTorch runs on the slow reference BLAS) and the ratio of each PyTorch update time to
      kerb's for the same work.
 
@@ -106,10 +109,16 @@ def google_benchmarks(bench, out_dir, repetitions, min_time):
     return rows, data.get("context", {}), " ".join(command)
 
 
-def comparison(kerb, out_dir, epochs):
-    folder = os.path.join(out_dir, "compare")
-    command = [kerb, "compare", "--task", "lane_keeping", "--seeds", "5", "--out", folder, "--no-video",
-               "--no-plots", "--force"]
+# The timed comparisons: task, algorithms, output folder under OUT.
+LANE_KEEPING = ("lane_keeping", "pcpo,cpo,ppo", "compare")
+INTERSECTION = ("intersection", "trpo-lag,pcpo,cpo,ppo", "compare_intersection")
+
+
+def comparison(kerb, out_dir, epochs, which):
+    task, algos, name = which
+    folder = os.path.join(out_dir, name)
+    command = [kerb, "compare", "--task", task, "--algos", algos, "--seeds", "5", "--out", folder,
+               "--no-video", "--no-plots", "--force"]
     if epochs:
         command += ["--epochs", str(epochs)]
     start = time.monotonic()
@@ -141,7 +150,8 @@ def main():
     parser.add_argument("--repetitions", type=int, default=3, help="repetitions per benchmark (median)")
     parser.add_argument("--min-time", default="0.5", help="Google Benchmark's --benchmark_min_time, seconds")
     parser.add_argument("--no-compare", action="store_true", help="skip the lane-keeping comparison")
-    parser.add_argument("--compare-epochs", type=int, default=0, help="epochs of the comparison (0: the preset's)")
+    parser.add_argument("--intersection", action="store_true", help="also time the intersection comparison")
+    parser.add_argument("--compare-epochs", type=int, default=0, help="epochs of the comparisons (0: the presets')")
     parser.add_argument("--torch", action="store_true", help="also run the PyTorch reference and the ratios")
     args = parser.parse_args()
 
@@ -156,7 +166,9 @@ def main():
     result = {"machine": {"host": platform.node(), "cpus": os.cpu_count(), "context": context},
               "kerb_bench_command": bench_command, "benchmarks": rows}
     if not args.no_compare:
-        result["comparison"] = comparison(kerb, args.out, args.compare_epochs)
+        result["comparison"] = comparison(kerb, args.out, args.compare_epochs, LANE_KEEPING)
+    if args.intersection:
+        result["intersection_comparison"] = comparison(kerb, args.out, args.compare_epochs, INTERSECTION)
     if args.torch:
         records, torch_command = torch_reference(args.out, args.repetitions)
         result["torch_command"] = torch_command
@@ -180,10 +192,11 @@ def main():
     for r in rows:
         rate = r.get(r["counter"]) if r["counter"] else None
         print(f"{r['name']:<76} {r['ms']:>12.4g} {'' if rate is None else f'{rate:>12.4g}'}")
-    if "comparison" in result:
-        c = result["comparison"]
-        print(f"\nlane-keeping comparison, {len(c['algorithms'])} algorithms x {len(c['seeds'])} seeds x "
-              f"{c['epochs']} epochs: {c['wall_seconds']:.1f} s wall time")
+    for key, label in (("comparison", "lane-keeping"), ("intersection_comparison", "intersection")):
+        if key in result:
+            c = result[key]
+            print(f"\n{label} comparison, {len(c['algorithms'])} algorithms x {len(c['seeds'])} seeds x "
+                  f"{c['epochs']} epochs: {c['wall_seconds']:.1f} s wall time")
     for r in result.get("ratios", []):
         print(f"{r['kerb']:<56} {r['kerb_ms']:8.3g} ms vs PyTorch {r['torch_ms']:8.3g} ms: {r['ratio']:.1f} x")
     print(f"\nwrote {path}")
