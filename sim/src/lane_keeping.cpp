@@ -217,7 +217,8 @@ void LaneKeepingEnv::predict_next_hint() {
   const std::size_t n = road_->sample_count(), i = info_.projection.index + static_cast<std::size_t>(samples);
   next_hint_ = i < n ? i : i % n;
   // The road is megabytes and the car jumps ~90 samples (4 KiB) per step, past what hardware
-  // prefetchers predict: fetch the samples the next projection reads while the caller works.
+  // prefetchers predict: fetch the samples the next projection reads while the caller works, and
+  // those of the step after (one step, ~100 ns, is shorter than a fetch from memory can take).
   road_->prefetch(next_hint_, 1, 2);
   const std::size_t after_next = next_hint_ + static_cast<std::size_t>(samples);
   road_->prefetch(after_next < n ? after_next : after_next % n, 1, 2);
