@@ -214,14 +214,14 @@ void LaneKeepingEnv::predict_next_hint() {
                            (stretch > 0.1 ? stretch : 1.0);
   const double samples =
       std::clamp(advance_m * inv_spacing_m_ + 0.5, 0.0, static_cast<double>(road_->sample_count() - 1));
-  const std::size_t n = road_->sample_count(), i = info_.projection.index + static_cast<std::size_t>(samples);
-  next_hint_ = i < n ? i : i % n;
+  const std::size_t n = road_->sample_count(), advance = static_cast<std::size_t>(samples);
+  const auto on_loop = [n](std::size_t j) { return j < n ? j : j % n; };
+  next_hint_ = on_loop(info_.projection.index + advance);
   // The road is megabytes and the car jumps ~90 samples (4 KiB) per step, past what hardware
   // prefetchers predict: fetch the samples the next projection reads while the caller works, and
   // those of the step after (one step, ~100 ns, is shorter than a fetch from memory can take).
   road_->prefetch(next_hint_, 1, 2);
-  const std::size_t after_next = next_hint_ + static_cast<std::size_t>(samples);
-  road_->prefetch(after_next < n ? after_next : after_next % n, 1, 2);
+  road_->prefetch(on_loop(next_hint_ + advance), 1, 2);
 }
 
 void LaneKeepingEnv::observe(std::span<double> observation) {
